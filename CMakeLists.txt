@@ -1,0 +1,60 @@
+cmake_minimum_required(VERSION 3.25)
+project(lockstep VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+
+# --- The determinism flags (DESIGN.md): fixed here, never left to defaults. ---
+# The ISA level changes the bits of vectorised code, so it is a build option
+# and is recorded in `lockstep --version` and every run file.
+set(LOCKSTEP_ISA "x86-64-v3" CACHE STRING "Target ISA passed to -march (x86-64, x86-64-v2, x86-64-v3, x86-64-v4)")
+option(LOCKSTEP_WERROR "Treat warnings as errors" ON)
+option(LOCKSTEP_BUILD_BENCH "Build the Google Benchmark binaries" ON)
+
+set(LOCKSTEP_FP_FLAGS "-ffp-contract=off -fno-fast-math")
+add_compile_options(-march=${LOCKSTEP_ISA} -ffp-contract=off -fno-fast-math -Wall -Wextra)
+if(LOCKSTEP_WERROR)
+  add_compile_options(-Werror)
+endif()
+# Eigen must never spawn its own threads: all parallelism goes through the
+# engine's shard loop, whose reductions are ordered.
+add_compile_definitions(EIGEN_DONT_PARALLELIZE)
+
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+
+# --- Dependencies: Debian packages only, all through find_package. ---
+find_package(TBB REQUIRED)
+find_package(Random123 REQUIRED)
+find_package(xxhash REQUIRED)
+find_package(hwy REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(GTest REQUIRED)
+if(LOCKSTEP_BUILD_BENCH)
+  find_package(benchmark REQUIRED)
+endif()
+find_package(Threads REQUIRED)
+
+execute_process(COMMAND git -C ${CMAKE_CURRENT_SOURCE_DIR} rev-parse --short=12 HEAD
+  OUTPUT_VARIABLE LOCKSTEP_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT LOCKSTEP_GIT_COMMIT)
+  set(LOCKSTEP_GIT_COMMIT "unknown")
+endif()
+configure_file(engine/build_info.h.in ${CMAKE_BINARY_DIR}/generated/engine/build_info.h @ONLY)
+
+# Folders are the architecture; each is one library, dependencies point down:
+# engine <- envs <- (algos) <- cli, and io <- cli.
+add_subdirectory(engine)
+add_subdirectory(envs)
+add_subdirectory(io)
+add_subdirectory(cli)
+
+enable_testing()
+add_subdirectory(tests)
+if(LOCKSTEP_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

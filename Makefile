@@ -1,0 +1,59 @@
+# Human entry points. Everything goes through the CMake presets.
+#   make deps   install the Debian packages lockstep needs (idempotent)
+#   make build  deps if missing, then the release build
+#   make test   build, then every ctest suite
+#   make demo   build, then the main job
+#   make bench  build, then the benchmarks (figures go to bench/RESULTS.md by hand)
+
+PRESET ?= release
+BUILD_DIR := build/$(PRESET)
+LOCKSTEP := $(BUILD_DIR)/bin/lockstep
+JOBS ?= $(shell nproc)
+
+# Everything the project needs now or in the issues already planned.
+DEB_PACKAGES := g++ cmake ninja-build pkg-config git \
+  libeigen3-dev libtbb-dev libbox2d-dev libhdf5-dev \
+  libcli11-dev libtomlplusplus-dev libspdlog-dev libfmt-dev \
+  librandom123-dev libxxhash-dev libhwy-dev libsleef-dev \
+  libgtest-dev libgmock-dev libbenchmark-dev \
+  libcairo2-dev libpng-dev python3 python3-h5py python3-numpy
+
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+MISSING = $(shell dpkg-query -W -f='$${Package} $${Status}\n' $(DEB_PACKAGES) 2>/dev/null \
+  | awk '$$NF == "installed" {print $$1}' | sort > .deps-have; \
+  echo $(DEB_PACKAGES) | tr ' ' '\n' | sort | comm -23 - .deps-have; rm -f .deps-have)
+
+.PHONY: deps build test demo bench clean format
+
+deps:
+	@missing="$(MISSING)"; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing: $$missing"; \
+	  $(SUDO) apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $$missing; \
+	else echo "deps: all Debian packages present"; fi
+
+build: deps
+	cmake --preset $(PRESET) >/dev/null
+	cmake --build --preset $(PRESET) -j $(JOBS)
+
+test: build
+	ctest --preset $(PRESET) -j $(JOBS)
+
+demo: build
+	$(LOCKSTEP) --version
+	$(LOCKSTEP) envs
+	$(LOCKSTEP) bench env CartPole-v1 --num-envs 4096 --threads $(JOBS) --steps 2000
+
+bench: build
+	$(BUILD_DIR)/bin/bench_envs --benchmark_counters_tabular=true
+	@for env in CartPole-v1 Pendulum-v1 Acrobot-v1; do \
+	  for phys in exact fast; do for t in 1 2; do \
+	    $(LOCKSTEP) bench env $$env --num-envs 4096 --threads $$t --steps 2000 --physics $$phys --json; \
+	  done; done; done
+
+format:
+	clang-format -i $$(git ls-files '*.h' '*.cpp')
+
+clean:
+	rm -rf build

@@ -1,0 +1,2 @@
+add_executable(bench_envs bench_envs.cpp)
+target_link_libraries(bench_envs PRIVATE lockstep_envs benchmark::benchmark)

@@ -1,0 +1,84 @@
+#pragma once
+// The one random stream type of lockstep: Philox4x32-10 (Random123), keyed by
+// (seed, purpose) and addressed by (index, counter). A value depends only on
+// those four numbers, never on the thread that draws it or on draw order across
+// indices, which is what makes any --threads give the same bits.
+//
+// Layout of one Philox call: key = seed (2 x 32 bit); counter words =
+// {block number low, block number high, index, purpose}. Each block yields four
+// 32-bit words; `counter` counts the words consumed, so a stream is plain data
+// (four integers) and can be checkpointed and restored exactly.
+#include <Random123/philox.h>
+
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <numbers>
+
+namespace lockstep {
+
+// Every use of randomness has its own purpose, so streams never overlap.
+enum class StreamPurpose : uint32_t {
+  EnvReset = 1,      // initial states, index = env instance
+  BenchActions = 2,  // random actions of `lockstep bench env`, index = step
+  Test = 0xFFFF,     // unit tests
+};
+
+inline std::array<uint32_t, 4> philox_block(uint64_t seed, uint32_t purpose, uint32_t index,
+                                            uint64_t block) {
+  using Philox = r123::Philox4x32;
+  Philox::ctr_type ctr = {{static_cast<uint32_t>(block), static_cast<uint32_t>(block >> 32), index,
+                           purpose}};
+  Philox::key_type key = {{static_cast<uint32_t>(seed), static_cast<uint32_t>(seed >> 32)}};
+  Philox::ctr_type out = Philox()(ctr, key);
+  return {out[0], out[1], out[2], out[3]};
+}
+
+struct RngStream {
+  uint64_t seed = 0;
+  uint32_t purpose = 0;
+  uint32_t index = 0;
+  uint64_t counter = 0;  // 32-bit words consumed so far
+
+  RngStream() = default;
+  RngStream(uint64_t seed_, StreamPurpose purpose_, uint32_t index_, uint64_t counter_ = 0)
+      : seed(seed_), purpose(static_cast<uint32_t>(purpose_)), index(index_), counter(counter_) {}
+
+  uint32_t next_u32() {
+    const auto block = philox_block(seed, purpose, index, counter >> 2);
+    return block[counter++ & 3];
+  }
+  uint64_t next_u64() {
+    const uint64_t hi = next_u32();
+    return (hi << 32) | next_u32();
+  }
+  // [0, 1) with 24 random bits: every float32 multiple of 2^-24.
+  float uniform_float() { return static_cast<float>(next_u32() >> 8) * 0x1p-24f; }
+  // [0, 1) with 53 random bits: every double multiple of 2^-53.
+  double uniform_double() { return static_cast<double>(next_u64() >> 11) * 0x1p-53; }
+  // NumPy's Generator.uniform formula: low + (high - low) * U[0, 1).
+  double uniform(double low, double high) { return low + (high - low) * uniform_double(); }
+  // Uniform integer in [0, n) without modulo bias (Lemire's multiply-and-reject).
+  uint32_t uniform_int(uint32_t n) {
+    uint64_t product = static_cast<uint64_t>(next_u32()) * n;
+    uint32_t low = static_cast<uint32_t>(product);
+    if (low < n) {
+      const uint32_t threshold = static_cast<uint32_t>(-n) % n;
+      while (low < threshold) {
+        product = static_cast<uint64_t>(next_u32()) * n;
+        low = static_cast<uint32_t>(product);
+      }
+    }
+    return static_cast<uint32_t>(product >> 32);
+  }
+  // Standard normal by Box-Muller (one value per two uniforms; glibc log/cos,
+  // so the bits are fixed for a given build).
+  double normal() {
+    const double u1 = 1.0 - uniform_double();  // (0, 1]: log stays finite
+    const double u2 = uniform_double();
+    return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
+  }
+  float normal_float() { return static_cast<float>(normal()); }
+};
+
+}  // namespace lockstep

@@ -1,0 +1,161 @@
+#pragma once
+// The one adapter from an environment's SoA step kernel to a VectorEnv. It owns
+// everything that is not physics: sharding, action checks, the time limit,
+// same-step auto-reset, episode statistics and the reset streams. An
+// environment file then only has to provide a kernel:
+//
+//   struct Kernel {
+//     using Action = int32_t or float;
+//     static constexpr size_t kObsDim, kActionDim;
+//     static constexpr int32_t kNumActions;          // discrete kernels only
+//     explicit Kernel(const VectorEnvOptions&);      // may reject a physics mode
+//     void resize(size_t n);
+//     template <class V> void visit_state(V&& v);    // v("name", std::vector<T>&)
+//     void reset(size_t i, RngStream& rng, float* obs);  // obs: all rows
+//     void step(size_t begin, size_t end, const Action* actions, float* obs,
+//               double* reward, uint8_t* terminated);    // arrays: all rows
+//   };
+#include <cmath>
+#include <cstring>
+#include <string>
+#include <type_traits>
+
+#include "engine/error.h"
+#include "engine/rng.h"
+#include "engine/thread_pool.h"
+#include "engine/vector_env.h"
+
+namespace lockstep {
+
+template <class Kernel>
+class SoaVectorEnv final : public VectorEnv {
+  using Action = typename Kernel::Action;
+  static constexpr bool kDiscrete = std::is_same_v<Action, int32_t>;
+
+ public:
+  SoaVectorEnv(EnvSpec spec, const VectorEnvOptions& options, ThreadPool& pool)
+      : VectorEnv(std::move(spec), options.num_envs, options.max_episode_steps),
+        kernel_(options),
+        pool_(pool),
+        shard_size_(options.shard_size == 0 ? 256 : options.shard_size),
+        seed_(1, 0),
+        reset_counter_(options.num_envs, 0),
+        episode_length_(options.num_envs, 0),
+        episode_return_(options.num_envs, 0.0) {
+    if (num_envs_ == 0) throw InputError("num_envs must be at least 1");
+    kernel_.resize(num_envs_);
+  }
+
+  Kernel& kernel() { return kernel_; }
+
+  void reset(uint64_t seed) override {
+    seed_[0] = seed;
+    pool_.for_each_shard(num_envs_, shard_size_, [&](size_t, size_t begin, size_t end) {
+      for (size_t i = begin; i < end; ++i) {
+        reset_counter_[i] = 0;
+        reset_instance(i);
+        episode_length_[i] = 0;
+        episode_return_[i] = 0.0;
+        terminated_[i] = truncated_[i] = 0;
+        rewards_[i] = 0.0;
+      }
+    });
+    finished_.clear();
+  }
+
+  void step(std::span<const int32_t> actions) override { step_checked(actions); }
+  void step(std::span<const float> actions) override { step_checked(actions); }
+
+  std::vector<BufferView> state_buffers() override {
+    std::vector<BufferView> views;
+    kernel_.visit_state([&](const char* name, auto& values) { views.push_back(view_of(name, values)); });
+    views.push_back(view_of("episode_length", episode_length_));
+    views.push_back(view_of("episode_return", episode_return_));
+    views.push_back(view_of("reset_seed", seed_));
+    views.push_back(view_of("reset_counter", reset_counter_));
+    views.push_back(view_of("observations", observations_));
+    return views;
+  }
+
+ private:
+  template <class A>
+  void step_checked(std::span<const A> actions) {
+    if constexpr (!std::is_same_v<A, Action>) {
+      throw InputError(spec_.id + " takes " + (kDiscrete ? "discrete (integer)" : "continuous (float)") +
+                       " actions, got " + (kDiscrete ? "float" : "integer") + " actions");
+    } else {
+      const size_t expected = num_envs_ * action_dim_;
+      if (actions.size() != expected)
+        throw InputError(spec_.id + ": expected " + std::to_string(expected) + " actions (" +
+                         std::to_string(num_envs_) + " instances x " + std::to_string(action_dim_) +
+                         "), got " + std::to_string(actions.size()));
+      check_actions(actions);
+      step_unchecked(actions.data());
+    }
+  }
+
+  // Reject invalid actions before anything changes, naming the instance.
+  void check_actions(std::span<const Action> actions) const {
+    bool bad = false;  // one branch-free pass (vectorisable); find the index only on failure
+    if constexpr (kDiscrete) {
+      for (Action a : actions) bad |= static_cast<uint32_t>(a) >= static_cast<uint32_t>(Kernel::kNumActions);
+    } else {
+      for (Action a : actions) bad |= a != a;  // NaN; infinities are clipped like any value
+    }
+    if (!bad) return;
+    for (size_t k = 0; k < actions.size(); ++k) {
+      const size_t instance = k / action_dim_;
+      if constexpr (kDiscrete) {
+        if (static_cast<uint32_t>(actions[k]) >= static_cast<uint32_t>(Kernel::kNumActions))
+          throw InputError(spec_.id + ": action " + std::to_string(actions[k]) + " of instance " +
+                           std::to_string(instance) + " is outside Discrete(" +
+                           std::to_string(Kernel::kNumActions) + ")");
+      } else if (std::isnan(actions[k])) {
+        throw InputError(spec_.id + ": action of instance " + std::to_string(instance) + " is NaN");
+      }
+    }
+  }
+
+  void step_unchecked(const Action* actions) {
+    const int limit = max_episode_steps_;
+    pool_.for_each_shard(num_envs_, shard_size_, [&](size_t, size_t begin, size_t end) {
+      kernel_.step(begin, end, actions, observations_.data(), rewards_.data(), terminated_.data());
+      for (size_t i = begin; i < end; ++i) {
+        episode_return_[i] += rewards_[i];
+        ++episode_length_[i];
+        // Gymnasium's TimeLimit: truncated whether or not terminated is also set.
+        truncated_[i] = limit > 0 && episode_length_[i] >= limit;
+        if (terminated_[i] | truncated_[i]) {
+          std::memcpy(&final_obs_[i * obs_dim_], &observations_[i * obs_dim_], obs_dim_ * sizeof(float));
+          reset_instance(i);
+        }
+      }
+    });
+    // Collect ended episodes in instance order (independent of the thread count).
+    finished_.clear();
+    for (size_t i = 0; i < num_envs_; ++i) {
+      if (terminated_[i] | truncated_[i]) {
+        finished_.push_back({static_cast<uint32_t>(i), episode_length_[i], episode_return_[i],
+                             terminated_[i] != 0});
+        episode_length_[i] = 0;
+        episode_return_[i] = 0.0;
+      }
+    }
+  }
+
+  void reset_instance(size_t i) {
+    RngStream rng(seed_[0], StreamPurpose::EnvReset, static_cast<uint32_t>(i), reset_counter_[i]);
+    kernel_.reset(i, rng, observations_.data());
+    reset_counter_[i] = rng.counter;
+  }
+
+  Kernel kernel_;
+  ThreadPool& pool_;
+  size_t shard_size_;
+  std::vector<uint64_t> seed_;           // one element, a buffer so it checkpoints like the rest
+  std::vector<uint64_t> reset_counter_;  // words consumed from each instance's reset stream
+  std::vector<int32_t> episode_length_;
+  std::vector<double> episode_return_;
+};
+
+}  // namespace lockstep

@@ -1,0 +1,35 @@
+#pragma once
+// Everything that must survive a checkpoint is exposed as named, typed
+// buffers. io/ writes and reads them, the digest hashes them; no engine,
+// environment or algorithm code knows about file formats.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "engine/spaces.h"
+
+namespace lockstep {
+
+struct BufferView {
+  std::string name;
+  Dtype dtype;
+  void* data;
+  size_t count;  // elements
+};
+
+template <class T>
+constexpr Dtype dtype_of();
+template <> constexpr Dtype dtype_of<float>() { return Dtype::Float32; }
+template <> constexpr Dtype dtype_of<double>() { return Dtype::Float64; }
+template <> constexpr Dtype dtype_of<int32_t>() { return Dtype::Int32; }
+template <> constexpr Dtype dtype_of<int64_t>() { return Dtype::Int64; }
+template <> constexpr Dtype dtype_of<uint8_t>() { return Dtype::UInt8; }
+template <> constexpr Dtype dtype_of<uint32_t>() { return Dtype::UInt32; }
+template <> constexpr Dtype dtype_of<uint64_t>() { return Dtype::UInt64; }
+
+template <class T>
+BufferView view_of(std::string name, std::vector<T>& values) {
+  return {std::move(name), dtype_of<T>(), values.data(), values.size()};
+}
+
+}  // namespace lockstep

@@ -1,0 +1,15 @@
+#include "engine/thread_pool.h"
+
+#include <thread>
+
+namespace lockstep {
+
+static int resolve_threads(int threads) {
+  if (threads > 0) return threads;
+  const unsigned cores = std::thread::hardware_concurrency();
+  return cores == 0 ? 1 : static_cast<int>(cores);
+}
+
+ThreadPool::ThreadPool(int threads) : threads_(resolve_threads(threads)), arena_(threads_) {}
+
+}  // namespace lockstep

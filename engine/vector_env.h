@@ -1,0 +1,88 @@
+#pragma once
+// A batch of N instances of one environment, stepped together.
+//
+// `step` fills preallocated structure-of-arrays outputs. Instances whose
+// episode ended in this step (terminated or truncated by the time limit) are
+// reset in the same step: `observations()` then holds the first observation of
+// the new episode and `final_observations()` the last one of the old episode,
+// so truncated episodes can be bootstrapped. There is one virtual call per
+// batch, never per instance.
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "engine/spaces.h"
+#include "engine/state.h"
+
+namespace lockstep {
+
+enum class Physics : uint8_t {
+  Exact,  // bit-identical to Gymnasium (glibc scalar math)
+  Fast,   // SIMD vector math, within a stated ULP tolerance of Gymnasium
+};
+// Gymnasium's arithmetic mixes NumPy and Python scalars; its bits depend on
+// NumPy's promotion rules (see tests/data/README.md). V2 is current NumPy.
+enum class NumpySemantics : uint8_t { V2, V1 };
+
+struct VectorEnvOptions {
+  size_t num_envs = 1;
+  size_t shard_size = 256;  // instances per shard; never derived from --threads
+  Physics physics = Physics::Exact;
+  NumpySemantics numpy = NumpySemantics::V2;
+  int max_episode_steps = -1;  // -1: the spec's limit; 0: none
+};
+
+struct EpisodeEnd {
+  uint32_t instance;
+  int32_t length;
+  double episode_return;
+  bool terminated;  // false: truncated by the time limit
+};
+
+class ThreadPool;
+
+class VectorEnv {
+ public:
+  virtual ~VectorEnv() = default;
+
+  const EnvSpec& spec() const { return spec_; }
+  size_t num_envs() const { return num_envs_; }
+  size_t obs_dim() const { return obs_dim_; }
+  size_t action_dim() const { return action_dim_; }  // 1 for Discrete
+  int max_episode_steps() const { return max_episode_steps_; }
+
+  // Resets every instance; instance i draws from the stream (seed, EnvReset, i).
+  virtual void reset(uint64_t seed) = 0;
+  // Discrete envs take num_envs() ints in [0, n); Box envs num_envs() *
+  // action_dim() floats (clipped as Gymnasium does; NaN is an error). The wrong
+  // kind or count of actions is an InputError naming the problem.
+  virtual void step(std::span<const int32_t> actions) = 0;
+  virtual void step(std::span<const float> actions) = 0;
+  // Every buffer needed to continue exactly (environment SoA state, episode
+  // counters, reset stream counters, current observations).
+  virtual std::vector<BufferView> state_buffers() = 0;
+
+  std::span<const float> observations() const { return observations_; }        // [N][obs_dim]
+  std::span<const float> final_observations() const { return final_obs_; }      // rows where done
+  std::span<const double> rewards() const { return rewards_; }                  // [N]
+  std::span<const uint8_t> terminated() const { return terminated_; }           // [N]
+  std::span<const uint8_t> truncated() const { return truncated_; }             // [N]
+  std::span<const EpisodeEnd> finished_episodes() const { return finished_; }  // this step
+
+ protected:
+  VectorEnv(EnvSpec spec, size_t num_envs, int max_episode_steps);
+
+  EnvSpec spec_;
+  size_t num_envs_;
+  size_t obs_dim_;
+  size_t action_dim_;
+  int max_episode_steps_;
+  std::vector<float> observations_;
+  std::vector<float> final_obs_;
+  std::vector<double> rewards_;
+  std::vector<uint8_t> terminated_;
+  std::vector<uint8_t> truncated_;
+  std::vector<EpisodeEnd> finished_;  // capacity num_envs: push_back never allocates
+};
+
+}  // namespace lockstep

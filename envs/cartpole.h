@@ -1,0 +1,126 @@
+#pragma once
+// CartPole-v1 / -v0 (gymnasium/envs/classic_control/cartpole.py), euler integrator.
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <numbers>
+#include <vector>
+
+#include "engine/rng.h"
+#include "engine/vector_env.h"
+#include "envs/vector_math.h"
+
+namespace lockstep::envs {
+
+struct CartPole {
+  // Gymnasium's constants, with its names.
+  static constexpr double gravity = 9.8;
+  static constexpr double masscart = 1.0;
+  static constexpr double masspole = 0.1;
+  static constexpr double total_mass = masspole + masscart;
+  static constexpr double length = 0.5;  // half the pole's length
+  static constexpr double polemass_length = masspole * length;
+  static constexpr double force_mag = 10.0;
+  static constexpr double tau = 0.02;
+  static constexpr double theta_threshold_radians = 12 * 2 * std::numbers::pi / 360;
+  static constexpr double x_threshold = 2.4;
+  static constexpr double reset_bound = 0.05;
+
+  using Action = int32_t;
+  static constexpr size_t kObsDim = 4;
+  static constexpr size_t kActionDim = 1;
+  static constexpr const char* kActionColumn = "action";  // its name in golden CSVs
+  static constexpr int32_t kNumActions = 2;
+  static constexpr const char* kObsNames[kObsDim] = {"x", "x_dot", "theta", "theta_dot"};
+
+  Physics physics;
+  std::vector<double> x, x_dot, theta, theta_dot;
+
+  explicit CartPole(const VectorEnvOptions& options) : physics(options.physics) {}
+
+  void resize(size_t n) {
+    for (auto* v : {&x, &x_dot, &theta, &theta_dot}) v->assign(n, 0.0);
+  }
+
+  template <class V>
+  void visit_state(V&& visit) {
+    visit("x", x);
+    visit("x_dot", x_dot);
+    visit("theta", theta);
+    visit("theta_dot", theta_dot);
+  }
+
+  // reset(): uniform(-0.05, 0.05, size=4), float64.
+  void reset(size_t i, RngStream& rng, float* obs) {
+    x[i] = rng.uniform(-reset_bound, reset_bound);
+    x_dot[i] = rng.uniform(-reset_bound, reset_bound);
+    theta[i] = rng.uniform(-reset_bound, reset_bound);
+    theta_dot[i] = rng.uniform(-reset_bound, reset_bound);
+    observe(i, i + 1, obs);
+  }
+
+  void observe(size_t begin, size_t end, float* obs) const {
+    for (size_t i = begin; i < end; ++i) {
+      obs[4 * i + 0] = static_cast<float>(x[i]);
+      obs[4 * i + 1] = static_cast<float>(x_dot[i]);
+      obs[4 * i + 2] = static_cast<float>(theta[i]);
+      obs[4 * i + 3] = static_cast<float>(theta_dot[i]);
+    }
+  }
+
+  void step(size_t begin, size_t end, const Action* action, float* obs, double* reward,
+            uint8_t* terminated) {
+    if (physics == Physics::Fast) {
+      step_fast(begin, end, action, obs, reward, terminated);
+      return;
+    }
+    for (size_t i = begin; i < end; ++i) {
+      const double costheta = std::cos(theta[i]);
+      const double sintheta = std::sin(theta[i]);
+      integrate(i, action[i], costheta, sintheta, obs, reward, terminated);
+    }
+  }
+
+  // Same arithmetic, with sin/cos from Highway for a chunk at a time; the rest
+  // of the loop has no calls and the compiler vectorises it.
+  void step_fast(size_t begin, size_t end, const Action* action, float* obs, double* reward,
+                 uint8_t* terminated) {
+    constexpr size_t kChunk = 64;
+    double sines[kChunk], cosines[kChunk];
+    for (size_t c = begin; c < end; c += kChunk) {
+      const size_t n = std::min(kChunk, end - c);
+      vmath::sincos(&theta[c], sines, cosines, n);
+      for (size_t k = 0; k < n; ++k)
+        integrate(c + k, action[c + k], cosines[k], sines[k], obs, reward, terminated);
+    }
+  }
+
+  inline void integrate(size_t i, int32_t a, double costheta, double sintheta, float* obs,
+                        double* reward, uint8_t* terminated) {
+    const double force = a == 1 ? force_mag : -force_mag;
+    // np.square is x*x (unlike `**2`, which is libm pow).
+    const double temp = (force + polemass_length * (theta_dot[i] * theta_dot[i]) * sintheta) / total_mass;
+    const double thetaacc =
+        (gravity * sintheta - costheta * temp) /
+        (length * (4.0 / 3.0 - masspole * (costheta * costheta) / total_mass));
+    const double xacc = temp - polemass_length * thetaacc * costheta / total_mass;
+    // Euler: every update uses the old values.
+    const double new_x = x[i] + tau * x_dot[i];
+    const double new_x_dot = x_dot[i] + tau * xacc;
+    const double new_theta = theta[i] + tau * theta_dot[i];
+    const double new_theta_dot = theta_dot[i] + tau * thetaacc;
+    x[i] = new_x;
+    x_dot[i] = new_x_dot;
+    theta[i] = new_theta;
+    theta_dot[i] = new_theta_dot;
+    terminated[i] = (new_x < -x_threshold) | (new_x > x_threshold) |
+                    (new_theta < -theta_threshold_radians) | (new_theta > theta_threshold_radians);
+    reward[i] = 1.0;  // also on the terminating step
+    obs[4 * i + 0] = static_cast<float>(new_x);
+    obs[4 * i + 1] = static_cast<float>(new_x_dot);
+    obs[4 * i + 2] = static_cast<float>(new_theta);
+    obs[4 * i + 3] = static_cast<float>(new_theta_dot);
+  }
+};
+
+}  // namespace lockstep::envs

@@ -1,0 +1,228 @@
+#include "envs/registry.h"
+
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <numbers>
+#include <type_traits>
+
+#include "engine/error.h"
+#include "engine/soa_env.h"
+#include "envs/acrobot.h"
+#include "envs/cartpole.h"
+#include "envs/mountain_car.h"
+#include "envs/mountain_car_continuous.h"
+#include "envs/pendulum.h"
+
+namespace lockstep::envs {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kPi = std::numbers::pi;
+
+using Factory = std::unique_ptr<VectorEnv> (*)(const EnvSpec&, const VectorEnvOptions&, ThreadPool&);
+using Replayer = ReplayReport (*)(const EnvSpec&, const ColumnTable&, const VectorEnvOptions&,
+                                  ThreadPool&, const ReplayTolerance&);
+
+struct Entry {
+  EnvInfo info;
+  Factory make;
+  Replayer replay;
+};
+
+template <class Kernel>
+std::unique_ptr<VectorEnv> make_env(const EnvSpec& spec, const VectorEnvOptions& options, ThreadPool& pool) {
+  return std::make_unique<SoaVectorEnv<Kernel>>(spec, options, pool);
+}
+
+// --- replay of golden transitions -------------------------------------------
+
+int64_t ordered_bits(double v) {
+  int64_t b;
+  std::memcpy(&b, &v, sizeof b);
+  return b >= 0 ? b : -(b & std::numeric_limits<int64_t>::max());
+}
+int32_t ordered_bits(float v) {
+  int32_t b;
+  std::memcpy(&b, &v, sizeof b);
+  return b >= 0 ? b : -(b & std::numeric_limits<int32_t>::max());
+}
+template <class T>
+bool same_bits(T a, T b) {
+  return std::memcmp(&a, &b, sizeof(T)) == 0;
+}
+
+struct Comparer {
+  std::vector<ColumnCheck> columns;
+  std::vector<uint8_t> row_bad;
+
+  template <class T>
+  void compare(const std::string& name, const std::vector<double>& expected, const T* actual,
+               size_t stride, uint64_t tolerance_ulp) {
+    ColumnCheck check{name};
+    for (size_t r = 0; r < expected.size(); ++r) {
+      const T want = static_cast<T>(expected[r]);
+      const T got = actual[r * stride];
+      const double ulp = std::fabs(static_cast<double>(ordered_bits(want)) - static_cast<double>(ordered_bits(got)));
+      check.worst_ulp = std::max(check.worst_ulp, ulp);
+      if (!same_bits(want, got) && !(ulp <= static_cast<double>(tolerance_ulp))) {
+        ++check.mismatches;
+        row_bad[r] = 1;
+      }
+    }
+    columns.push_back(check);
+  }
+  void compare_flags(const std::string& name, const std::vector<double>& expected, const std::vector<uint8_t>& actual) {
+    ColumnCheck check{name};
+    for (size_t r = 0; r < expected.size(); ++r) {
+      if ((expected[r] != 0) != (actual[r] != 0)) {
+        ++check.mismatches;
+        row_bad[r] = 1;
+      }
+    }
+    columns.push_back(check);
+  }
+};
+
+template <class Kernel>
+ReplayReport replay(const EnvSpec& spec, const ColumnTable& table, const VectorEnvOptions& base_options,
+                    ThreadPool& pool, const ReplayTolerance& tolerance) {
+  using Action = typename Kernel::Action;
+  const size_t rows = table.rows();
+  if (rows == 0) throw InputError(table.source + ": no rows");
+  VectorEnvOptions options = base_options;
+  options.num_envs = rows;
+  Kernel kernel(options);
+  kernel.resize(rows);
+
+  // The recorded state before the step.
+  kernel.visit_state([&](const char* name, auto& values) {
+    using T = typename std::decay_t<decltype(values)>::value_type;
+    if constexpr (std::is_same_v<T, double>) {
+      values = table.numbers(name);
+    } else if constexpr (std::is_same_v<T, uint8_t>) {  // state_is_float32
+      const auto& dtype = table.text("state_dtype");
+      for (size_t r = 0; r < rows; ++r) values[r] = dtype[r] == "float32";
+    }
+  });
+
+  // The recorded actions, checked like VectorEnv::step checks them.
+  constexpr bool kDiscrete = std::is_same_v<Action, int32_t>;
+  const std::vector<double> recorded = table.numbers(Kernel::kActionColumn);
+  std::vector<Action> actions(rows);
+  for (size_t r = 0; r < rows; ++r) {
+    if constexpr (kDiscrete) {
+      if (!(recorded[r] >= 0 && recorded[r] < Kernel::kNumActions) || recorded[r] != std::floor(recorded[r]))
+        throw InputError(table.source + ":" + std::to_string(table.lines[r]) + ": action " +
+                         table.text(Kernel::kActionColumn)[r] + " is outside Discrete(" +
+                         std::to_string(Kernel::kNumActions) + ")");
+      actions[r] = static_cast<int32_t>(recorded[r]);
+    } else {
+      actions[r] = static_cast<float>(recorded[r]);  // the float32 value Gymnasium was given
+      if (std::isnan(actions[r]))
+        throw InputError(table.source + ":" + std::to_string(table.lines[r]) + ": action is NaN");
+    }
+  }
+
+  std::vector<float> obs(rows * Kernel::kObsDim);
+  std::vector<double> reward(rows);
+  std::vector<uint8_t> terminated(rows);
+  pool.for_each_shard(rows, options.shard_size, [&](size_t, size_t begin, size_t end) {
+    kernel.step(begin, end, actions.data(), obs.data(), reward.data(), terminated.data());
+  });
+
+  Comparer comparer;
+  comparer.row_bad.assign(rows, 0);
+  kernel.visit_state([&](const char* name, auto& values) {
+    using T = typename std::decay_t<decltype(values)>::value_type;
+    if constexpr (std::is_same_v<T, double>)
+      comparer.compare(std::string("next_") + name, table.numbers(std::string("next_") + name),
+                       values.data(), 1, tolerance.state_ulp);
+  });
+  for (size_t k = 0; k < Kernel::kObsDim; ++k)
+    comparer.compare(std::string("obs_") + Kernel::kObsNames[k],
+                     table.numbers(std::string("obs_") + Kernel::kObsNames[k]), obs.data() + k,
+                     Kernel::kObsDim, tolerance.obs_ulp);
+  comparer.compare("reward", table.numbers("reward"), reward.data(), 1, tolerance.reward_ulp);
+  comparer.compare_flags("terminated", table.numbers("terminated"), terminated);
+  // truncated is the time limit, not physics: t + 1 >= max_episode_steps.
+  const std::vector<double> t = table.numbers("t");
+  std::vector<uint8_t> truncated(rows);
+  for (size_t r = 0; r < rows; ++r)
+    truncated[r] = spec.max_episode_steps > 0 && t[r] + 1 >= spec.max_episode_steps;
+  comparer.compare_flags("truncated", table.numbers("truncated"), truncated);
+
+  ReplayReport report{spec.id, rows, 0, std::move(comparer.columns)};
+  for (uint8_t bad : comparer.row_bad) report.mismatched_rows += bad;
+  return report;
+}
+
+// --- the registry ------------------------------------------------------------
+
+template <class Kernel>
+Entry entry(EnvSpec spec, bool fast, bool numpy1) {
+  return {{std::move(spec), fast, numpy1}, &make_env<Kernel>, &replay<Kernel>};
+}
+
+EnvSpec spec(std::string id, Space obs, Space action, int limit, std::optional<double> threshold) {
+  return {std::move(id), std::move(obs), std::move(action), limit, threshold};
+}
+
+const std::vector<Entry>& entries() {
+  static const std::vector<Entry> table = [] {
+    const Space cartpole_obs = Space::box({-4.8, -kInf, -CartPole::theta_threshold_radians * 2, -kInf},
+                                          {4.8, kInf, CartPole::theta_threshold_radians * 2, kInf}, Dtype::Float32);
+    const Space mountain_obs = Space::box({-1.2, -0.07}, {0.6, 0.07}, Dtype::Float32);
+    const Space pendulum_obs = Space::box({-1.0, -1.0, -8.0}, {1.0, 1.0, 8.0}, Dtype::Float32);
+    const Space acrobot_obs = Space::box({-1.0, -1.0, -1.0, -1.0, -4 * kPi, -9 * kPi},
+                                         {1.0, 1.0, 1.0, 1.0, 4 * kPi, 9 * kPi}, Dtype::Float32);
+    const Space torque = Space::box({-2.0}, {2.0}, Dtype::Float32);
+    std::vector<Entry> e;
+    e.push_back(entry<CartPole>(spec("CartPole-v1", cartpole_obs, Space::discrete(2), 500, 475.0), true, false));
+    e.push_back(entry<CartPole>(spec("CartPole-v0", cartpole_obs, Space::discrete(2), 200, 195.0), true, false));
+    e.push_back(entry<MountainCar>(spec("MountainCar-v0", mountain_obs, Space::discrete(3), 200, -110.0), false, false));
+    e.push_back(entry<MountainCarContinuous>(
+        spec("MountainCarContinuous-v0", mountain_obs, Space::box({-1.0}, {1.0}, Dtype::Float32), 999, 90.0), false, true));
+    e.push_back(entry<Pendulum>(spec("Pendulum-v1", pendulum_obs, torque, 200, std::nullopt), true, true));
+    e.push_back(entry<Pendulum>(spec("Pendulum-v0", pendulum_obs, torque, 200, std::nullopt), true, true));
+    e.push_back(entry<Acrobot>(spec("Acrobot-v1", acrobot_obs, Space::discrete(3), 500, -100.0), true, false));
+    return e;
+  }();
+  return table;
+}
+
+const Entry& find_entry(std::string_view id) {
+  for (const Entry& e : entries())
+    if (e.info.spec.id == id) return e;
+  std::string known;
+  for (const Entry& e : entries()) known += (known.empty() ? "" : ", ") + e.info.spec.id;
+  throw InputError("unknown env id '" + std::string(id) + "' (known: " + known + ")");
+}
+
+}  // namespace
+
+const std::vector<EnvInfo>& registered_envs() {
+  static const std::vector<EnvInfo> infos = [] {
+    std::vector<EnvInfo> v;
+    for (const Entry& e : entries()) v.push_back(e.info);
+    return v;
+  }();
+  return infos;
+}
+
+const EnvInfo& find_env(std::string_view id) { return find_entry(id).info; }
+
+std::unique_ptr<VectorEnv> make_vector_env(std::string_view id, const VectorEnvOptions& options, ThreadPool& pool) {
+  const Entry& e = find_entry(id);
+  return e.make(e.info.spec, options, pool);
+}
+
+ReplayTolerance fast_physics_tolerance() { return {64, 1, 64}; }
+
+ReplayReport replay_transitions(std::string_view id, const ColumnTable& table, const VectorEnvOptions& options,
+                                ThreadPool& pool, const ReplayTolerance& tolerance) {
+  const Entry& e = find_entry(id);
+  return e.replay(e.info.spec, table, options, pool, tolerance);
+}
+
+}  // namespace lockstep::envs

@@ -1,0 +1,53 @@
+#pragma once
+// Environments by Gymnasium id.
+#include <memory>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "engine/spaces.h"
+#include "engine/table.h"
+#include "engine/thread_pool.h"
+#include "engine/vector_env.h"
+
+namespace lockstep::envs {
+
+struct EnvInfo {
+  EnvSpec spec;
+  bool has_fast_physics;
+  bool has_numpy1_semantics;  // the step's bits differ under NumPy 1 promotion
+};
+
+const std::vector<EnvInfo>& registered_envs();
+// InputError naming the id (and the known ids) when it is not registered.
+const EnvInfo& find_env(std::string_view id);
+std::unique_ptr<VectorEnv> make_vector_env(std::string_view id, const VectorEnvOptions& options,
+                                           ThreadPool& pool);
+
+// Replaying golden transitions (the columns of tests/data/README.md): every row
+// becomes one instance, set to the row's recorded state and stepped once with
+// its action; the results are compared with the recorded ones.
+struct ReplayTolerance {
+  uint64_t state_ulp = 0;   // float64 ULPs
+  uint64_t obs_ulp = 0;     // float32 ULPs
+  uint64_t reward_ulp = 0;  // float64 ULPs
+};
+// The stated tolerance of the fast physics against Gymnasium.
+ReplayTolerance fast_physics_tolerance();
+
+struct ColumnCheck {
+  std::string name;
+  size_t mismatches = 0;
+  double worst_ulp = 0;  // over all rows, mismatching or within tolerance
+};
+struct ReplayReport {
+  std::string env_id;
+  size_t rows = 0;
+  size_t mismatched_rows = 0;
+  std::vector<ColumnCheck> columns;
+};
+ReplayReport replay_transitions(std::string_view id, const ColumnTable& table,
+                                const VectorEnvOptions& options, ThreadPool& pool,
+                                const ReplayTolerance& tolerance);
+
+}  // namespace lockstep::envs

@@ -1,0 +1,51 @@
+#include "io/csv.h"
+
+#include <fstream>
+
+#include "engine/error.h"
+
+namespace lockstep::io {
+namespace {
+
+std::vector<std::string> split(const std::string& line) {
+  std::vector<std::string> cells;
+  size_t start = 0;
+  while (true) {
+    const size_t comma = line.find(',', start);
+    cells.push_back(line.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  return cells;
+}
+
+}  // namespace
+
+ColumnTable read_csv(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path + ": cannot open file");
+  ColumnTable table;
+  table.source = path;
+  std::string line;
+  size_t line_number = 0;
+  while (std::getline(in, line)) {
+    ++line_number;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty()) continue;
+    std::vector<std::string> cells = split(line);
+    if (table.names.empty()) {
+      table.names = std::move(cells);
+      table.cells.resize(table.names.size());
+      continue;
+    }
+    if (cells.size() != table.names.size())
+      throw InputError(path + ":" + std::to_string(line_number) + ": " + std::to_string(cells.size()) +
+                       " cells, but the header has " + std::to_string(table.names.size()));
+    for (size_t c = 0; c < cells.size(); ++c) table.cells[c].push_back(std::move(cells[c]));
+    table.lines.push_back(line_number);
+  }
+  if (table.names.empty()) throw InputError(path + ": empty file (no header row)");
+  return table;
+}
+
+}  // namespace lockstep::io

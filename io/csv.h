@@ -1,0 +1,13 @@
+#pragma once
+#include <string>
+
+#include "engine/table.h"
+
+namespace lockstep::io {
+
+// Reads a CSV file with a header row (no quoting: golden files have none).
+// InputError naming the file and line for a missing file, an empty file or a
+// row whose cell count differs from the header's.
+ColumnTable read_csv(const std::string& path);
+
+}  // namespace lockstep::io

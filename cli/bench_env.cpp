@@ -22,7 +22,7 @@ BenchEnvResult run_bench_env(const BenchEnvConfig& config) {
   std::vector<float> continuous(action_space.is_discrete() ? 0 : num_actions);
 
   using Clock = std::chrono::steady_clock;  // timing only: never feeds the numbers
-  Clock::duration timed{};
+  Clock::duration step_time{}, action_time{};
   Hasher hasher;
   BenchEnvResult result;
   result.threads = pool.threads();
@@ -31,22 +31,31 @@ BenchEnvResult run_bench_env(const BenchEnvConfig& config) {
   hasher.update(env->observations());
   for (size_t t = 0; t < config.steps; ++t) {
     const auto start = Clock::now();
-    // Step t's actions come from the stream (seed, BenchActions, t), drawn in
-    // instance order: the same actions whatever the thread count.
-    RngStream rng(config.seed, StreamPurpose::BenchActions, static_cast<uint32_t>(t));
+    Clock::time_point drawn;
+    // Step t's actions: slot i of the stream (seed, BenchActions, t) is
+    // instance i's action, so shards draw them in parallel and the values do
+    // not depend on the thread count.
+    const auto index = static_cast<uint32_t>(t);
     if (action_space.is_discrete()) {
       const auto n = static_cast<uint32_t>(action_space.n);
-      for (auto& a : discrete) a = static_cast<int32_t>(rng.uniform_int(n));
+      pool.for_each_shard(num_actions, config.shard_size, [&](size_t, size_t begin, size_t end) {
+        uniform_ints_at(config.seed, StreamPurpose::BenchActions, index, n, begin, end - begin, &discrete[begin]);
+      });
+      drawn = Clock::now();
       env->step(std::span<const int32_t>(discrete));
     } else {
-      for (size_t k = 0; k < num_actions; ++k) {
-        const size_t d = k % env->action_dim();
-        const double low = action_space.low[d], high = action_space.high[d];
-        continuous[k] = static_cast<float>(low + (high - low) * rng.uniform_float());
-      }
+      // Every continuous env here has one action dimension with uniform bounds.
+      const auto low = static_cast<float>(action_space.low[0]), high = static_cast<float>(action_space.high[0]);
+      pool.for_each_shard(num_actions, config.shard_size, [&](size_t, size_t begin, size_t end) {
+        uniform_floats_at(config.seed, StreamPurpose::BenchActions, index, low, high, begin, end - begin,
+                          &continuous[begin]);
+      });
+      drawn = Clock::now();
       env->step(std::span<const float>(continuous));
     }
-    timed += Clock::now() - start;
+    const auto stepped = Clock::now();
+    action_time += drawn - start;
+    step_time += stepped - drawn;
 
     result.episodes += env->finished_episodes().size();
     if (config.digest) {
@@ -63,10 +72,12 @@ BenchEnvResult run_bench_env(const BenchEnvConfig& config) {
       }
     }
   }
-  result.seconds = std::chrono::duration<double>(timed).count();
+  result.seconds = std::chrono::duration<double>(step_time).count();
+  result.action_seconds = std::chrono::duration<double>(action_time).count();
   const double total_steps = static_cast<double>(config.steps) * static_cast<double>(config.num_envs);
   result.steps_per_s = total_steps / result.seconds;
   result.ns_per_step = result.seconds * 1e9 / total_steps;
+  result.steps_per_s_with_actions = total_steps / (result.seconds + result.action_seconds);
   result.digest = hasher.finish();
   return result;
 }

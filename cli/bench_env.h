@@ -20,10 +20,14 @@ struct BenchEnvConfig {
   bool digest = true;  // hashing is excluded from the timing either way
 };
 
+// Timing covers VectorEnv::step (physics, time limit, auto-reset, statistics);
+// drawing the random actions is timed apart, and hashing not at all.
 struct BenchEnvResult {
-  double seconds = 0;   // stepping and action drawing only
-  double steps_per_s = 0;
+  double seconds = 0;         // in VectorEnv::step
+  double action_seconds = 0;  // drawing the actions
+  double steps_per_s = 0;     // instance steps per second of VectorEnv::step
   double ns_per_step = 0;
+  double steps_per_s_with_actions = 0;
   uint64_t episodes = 0;
   Digest128 digest;
   int threads = 0;

@@ -3,7 +3,10 @@
 // error, 2 bad input (one line on stderr naming the file, key, id or index).
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <cstdio>
+#include <stdexcept>
+#include <vector>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -65,36 +68,61 @@ int cmd_envcheck(const std::string& env_id, const std::string& path, const std::
   const envs::ReplayTolerance tolerance =
       options.physics == Physics::Fast ? envs::fast_physics_tolerance() : envs::ReplayTolerance{};
   const envs::ReplayReport report = envs::replay_transitions(env_id, table, options, pool, tolerance);
-  std::printf("%s: %zu rows, %zu mismatching rows (physics %s, numpy %d, tolerance %llu/%llu/%llu ULP state/obs/reward)\n",
-              report.env_id.c_str(), report.rows, report.mismatched_rows, physics.c_str(), numpy,
-              static_cast<unsigned long long>(tolerance.state_ulp), static_cast<unsigned long long>(tolerance.obs_ulp),
-              static_cast<unsigned long long>(tolerance.reward_ulp));
-  std::printf("  %-22s %10s %10s\n", "column", "mismatches", "worst_ulp");
+  std::printf("%s: %zu rows, %zu mismatching rows (physics %s, numpy %d)\n", report.env_id.c_str(), report.rows,
+              report.mismatched_rows, physics.c_str(), numpy);
+  if (options.physics == Physics::Fast)
+    std::printf("  tolerance: state %g ULP or %g, obs %g float32 ULP, reward %g ULP or %g\n", tolerance.state.ulp,
+                tolerance.state.abs, tolerance.obs.ulp, tolerance.reward.ulp, tolerance.reward.abs);
+  std::printf("  %-22s %10s %12s %12s\n", "column", "mismatches", "worst_ulp", "worst_abs");
   for (const auto& c : report.columns)
-    std::printf("  %-22s %10zu %10.0f\n", c.name.c_str(), c.mismatches, c.worst_ulp);
+    std::printf("  %-22s %10zu %12.0f %12.3g\n", c.name.c_str(), c.mismatches, c.worst_ulp, c.worst_abs);
   return report.mismatched_rows == 0 ? 0 : 1;
 }
 
-int cmd_bench_env(const BenchEnvConfig& config, bool json) {
-  const BenchEnvResult r = run_bench_env(config);
+// Runs the benchmark `repeat` times (fresh environment each time) and reports
+// the median, with min and max; every run must give the same digest.
+int cmd_bench_env(const BenchEnvConfig& config, int repeat, bool json) {
+  std::vector<BenchEnvResult> runs;
+  for (int k = 0; k < repeat; ++k) {
+    runs.push_back(run_bench_env(config));
+    if (config.digest && !(runs.back().digest == runs.front().digest))
+      throw std::runtime_error("bench env: repeat " + std::to_string(k) + " gave digest " +
+                               runs.back().digest.hex() + ", the first gave " + runs.front().digest.hex());
+  }
+  std::sort(runs.begin(), runs.end(), [](const auto& a, const auto& b) { return a.steps_per_s < b.steps_per_s; });
+  const BenchEnvResult& r = runs[runs.size() / 2];
+  const double min_sps = runs.front().steps_per_s, max_sps = runs.back().steps_per_s;
   const char* physics = config.physics == Physics::Fast ? "fast" : "exact";
+  const std::string digest = config.digest ? "\"" + r.digest.hex() + "\"" : "null";
   if (json) {
     std::printf("{\"env\": \"%s\", \"physics\": \"%s\", \"num_envs\": %zu, \"threads\": %d, \"steps\": %zu, "
-                "\"shard_size\": %zu, \"seed\": %llu, \"steps_per_s\": %.1f, \"ns_per_step\": %.3f, "
-                "\"episodes\": %llu, \"seconds\": %.4f, \"digest\": \"%s\", \"load_avg\": \"%s\"}\n",
+                "\"shard_size\": %zu, \"seed\": %llu, \"repeat\": %d, \"steps_per_s\": %.1f, "
+                "\"steps_per_s_min\": %.1f, \"steps_per_s_max\": %.1f, \"ns_per_step\": %.3f, "
+                "\"steps_per_s_with_actions\": %.1f, \"episodes\": %llu, \"seconds\": %.4f, \"digest\": %s, "
+                "\"load_avg\": \"%s\"}\n",
                 config.env_id.c_str(), physics, config.num_envs, r.threads, config.steps, config.shard_size,
-                static_cast<unsigned long long>(config.seed), r.steps_per_s, r.ns_per_step,
-                static_cast<unsigned long long>(r.episodes), r.seconds, r.digest.hex().c_str(),
+                static_cast<unsigned long long>(config.seed), repeat, r.steps_per_s, min_sps, max_sps, r.ns_per_step,
+                r.steps_per_s_with_actions, static_cast<unsigned long long>(r.episodes), r.seconds, digest.c_str(),
                 load_average().c_str());
   } else {
-    std::printf("%s (%s physics): %zu instances x %zu steps on %d threads, shard %zu\n", config.env_id.c_str(),
-                physics, config.num_envs, config.steps, r.threads, config.shard_size);
-    std::printf("  %.3g steps/s, %.2f ns/step, %llu episodes, %.3f s\n", r.steps_per_s, r.ns_per_step,
-                static_cast<unsigned long long>(r.episodes), r.seconds);
-    std::printf("  digest %s   (load average %s)\n", r.digest.hex().c_str(), load_average().c_str());
+    std::printf("%s (%s physics): %zu instances x %zu steps on %d threads, shard %zu, median of %d\n",
+                config.env_id.c_str(), physics, config.num_envs, config.steps, r.threads, config.shard_size, repeat);
+    std::printf("  %.3g steps/s (min %.3g, max %.3g), %.2f ns/step in VectorEnv::step; %.3g steps/s with action drawing\n",
+                r.steps_per_s, min_sps, max_sps, r.ns_per_step, r.steps_per_s_with_actions);
+    std::printf("  %llu episodes finished, digest %s   (load average %s)\n",
+                static_cast<unsigned long long>(r.episodes), digest.c_str(), load_average().c_str());
   }
   return 0;
 }
+
+// CLI11's PositiveNumber prints the whole double range; this names the bound.
+const CLI::Validator kAtLeastOne(
+    [](std::string& value) {
+      return value.find_first_not_of("0123456789") == std::string::npos && std::stoull(value) >= 1
+                 ? std::string()
+                 : "must be at least 1, got " + value;
+    },
+    "INT>=1");
 
 int run(int argc, char** argv) {
   CLI::App app{"lockstep: deterministic batched RL simulation and training on CPUs"};
@@ -120,13 +148,17 @@ int run(int argc, char** argv) {
   bool bench_json = false;
   auto* bench_env = bench->add_subcommand("env", "step N instances with random actions; report steps/s and a digest");
   bench_env->add_option("ENV_ID", bench_config.env_id, "environment id")->required();
-  bench_env->add_option("--num-envs", bench_config.num_envs, "instances")->check(CLI::PositiveNumber);
+  bench_env->add_option("--num-envs", bench_config.num_envs, "instances")->check(kAtLeastOne);
   bench_env->add_option("--threads", bench_config.threads, "threads (0: all cores)");
-  bench_env->add_option("--steps", bench_config.steps, "steps per instance")->check(CLI::PositiveNumber);
+  bench_env->add_option("--steps", bench_config.steps, "steps per instance")->check(kAtLeastOne);
   bench_env->add_option("--seed", bench_config.seed, "seed");
-  bench_env->add_option("--shard-size", bench_config.shard_size, "instances per shard")->check(CLI::PositiveNumber);
+  bench_env->add_option("--shard-size", bench_config.shard_size, "instances per shard")->check(kAtLeastOne);
   bench_env->add_option("--physics", bench_physics, "exact or fast");
   bench_env->add_flag("--json", bench_json, "print one JSON object");
+  bool no_digest = false;
+  int bench_repeat = 1;
+  bench_env->add_option("--repeat", bench_repeat, "run R times, report the median")->check(kAtLeastOne);
+  bench_env->add_flag("--no-digest", no_digest, "skip hashing the outputs (digest reported as null)");
 
   try {
     app.parse(argc, argv);
@@ -135,7 +167,7 @@ int run(int argc, char** argv) {
   } catch (const CLI::CallForAllHelp& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    std::fprintf(stderr, "lockstep: %s\n", e.what());
+    std::fprintf(stderr, "lockstep: error: %s\n", e.what());
     return 2;
   }
 
@@ -147,7 +179,8 @@ int run(int argc, char** argv) {
   if (*envcheck) return cmd_envcheck(check_env, check_file, check_physics, check_numpy, check_threads);
   if (*bench_env) {
     bench_config.physics = parse_physics(bench_physics);
-    return cmd_bench_env(bench_config, bench_json);
+    bench_config.digest = !no_digest;
+    return cmd_bench_env(bench_config, bench_repeat, bench_json);
   }
   std::cout << app.help();
   return 0;

@@ -34,19 +34,37 @@ inline std::array<uint32_t, 4> philox_block(uint64_t seed, uint32_t purpose, uin
   return {out[0], out[1], out[2], out[3]};
 }
 
+// Lemire's multiply-shift: the integer in [0, n) that `word` maps to, or
+// false when the word falls in the rejected (biased) zone.
+inline bool lemire_accept(uint32_t word, uint32_t n, uint32_t& value) {
+  const uint64_t product = static_cast<uint64_t>(word) * n;
+  value = static_cast<uint32_t>(product >> 32);
+  const uint32_t low = static_cast<uint32_t>(product);
+  return low >= n || low >= static_cast<uint32_t>(-n) % n;
+}
+
 struct RngStream {
   uint64_t seed = 0;
   uint32_t purpose = 0;
   uint32_t index = 0;
-  uint64_t counter = 0;  // 32-bit words consumed so far
+  uint64_t counter = 0;  // 32-bit words consumed so far: with the three above, the whole state
+
+  // The block the counter is in, kept so four words cost one Philox call. It is
+  // derived from the state above and recomputed whenever it does not match.
+  uint64_t cached_block = ~uint64_t{0};
+  std::array<uint32_t, 4> cache{};
 
   RngStream() = default;
   RngStream(uint64_t seed_, StreamPurpose purpose_, uint32_t index_, uint64_t counter_ = 0)
       : seed(seed_), purpose(static_cast<uint32_t>(purpose_)), index(index_), counter(counter_) {}
 
   uint32_t next_u32() {
-    const auto block = philox_block(seed, purpose, index, counter >> 2);
-    return block[counter++ & 3];
+    const uint64_t block = counter >> 2;
+    if (block != cached_block) {
+      cache = philox_block(seed, purpose, index, block);
+      cached_block = block;
+    }
+    return cache[counter++ & 3];
   }
   uint64_t next_u64() {
     const uint64_t hi = next_u32();
@@ -59,18 +77,7 @@ struct RngStream {
   // NumPy's Generator.uniform formula: low + (high - low) * U[0, 1).
   double uniform(double low, double high) { return low + (high - low) * uniform_double(); }
   // Uniform integer in [0, n) without modulo bias (Lemire's multiply-and-reject).
-  uint32_t uniform_int(uint32_t n) {
-    uint64_t product = static_cast<uint64_t>(next_u32()) * n;
-    uint32_t low = static_cast<uint32_t>(product);
-    if (low < n) {
-      const uint32_t threshold = static_cast<uint32_t>(-n) % n;
-      while (low < threshold) {
-        product = static_cast<uint64_t>(next_u32()) * n;
-        low = static_cast<uint32_t>(product);
-      }
-    }
-    return static_cast<uint32_t>(product >> 32);
-  }
+  uint32_t uniform_int(uint32_t n);
   // Standard normal by Box-Muller (one value per two uniforms; glibc log/cos,
   // so the bits are fixed for a given build).
   double normal() {
@@ -80,5 +87,39 @@ struct RngStream {
   }
   float normal_float() { return static_cast<float>(normal()); }
 };
+
+inline uint32_t RngStream::uniform_int(uint32_t n) {
+  uint32_t value;
+  while (!lemire_accept(next_u32(), n, value)) {
+  }
+  return value;
+}
+
+// Slot-addressed batch draws. Slot s of stream (seed, purpose, index) is the
+// s-th 32-bit word; a value depends only on (seed, purpose, index, slot), so
+// shards may fill disjoint slot ranges in any order. A rejected word (p < n /
+// 2^32) is redrawn from the slot's own sub-stream far beyond the slot words.
+inline constexpr uint64_t kRejectionWords = uint64_t{1} << 48;
+
+inline void uniform_ints_at(uint64_t seed, StreamPurpose purpose, uint32_t index, uint32_t n,
+                            size_t first_slot, size_t count, int32_t* out) {
+  RngStream words(seed, purpose, index, first_slot);
+  for (size_t k = 0; k < count; ++k) {
+    uint32_t value;
+    if (!lemire_accept(words.next_u32(), n, value)) {
+      RngStream retry(seed, purpose, index, kRejectionWords + (first_slot + k) * 64);
+      value = retry.uniform_int(n);
+    }
+    out[k] = static_cast<int32_t>(value);
+  }
+}
+
+// low + (high - low) * U[0, 1) in float32, one word per slot.
+inline void uniform_floats_at(uint64_t seed, StreamPurpose purpose, uint32_t index, float low,
+                              float high, size_t first_slot, size_t count, float* out) {
+  RngStream words(seed, purpose, index, first_slot);
+  for (size_t k = 0; k < count; ++k)
+    out[k] = low + (high - low) * (static_cast<float>(words.next_u32() >> 8) * 0x1p-24f);
+}
 
 }  // namespace lockstep

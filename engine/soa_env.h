@@ -17,6 +17,7 @@
 //   };
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <string>
 #include <type_traits>
 
@@ -41,7 +42,11 @@ class SoaVectorEnv final : public VectorEnv {
         seed_(1, 0),
         reset_counter_(options.num_envs, 0),
         episode_length_(options.num_envs, 0),
-        episode_return_(options.num_envs, 0.0) {
+        episode_return_(options.num_envs, 0.0),
+        done_(options.num_envs, 0),
+        ended_(options.num_envs),
+        shard_ended_(ThreadPool::shard_count(options.num_envs, shard_size_), 0),
+        shard_bad_(shard_ended_.size(), 0) {
     if (num_envs_ == 0) throw InputError("num_envs must be at least 1");
     kernel_.resize(num_envs_);
   }
@@ -94,53 +99,84 @@ class SoaVectorEnv final : public VectorEnv {
     }
   }
 
-  // Reject invalid actions before anything changes, naming the instance.
-  void check_actions(std::span<const Action> actions) const {
-    bool bad = false;  // one branch-free pass (vectorisable); find the index only on failure
-    if constexpr (kDiscrete) {
-      for (Action a : actions) bad |= static_cast<uint32_t>(a) >= static_cast<uint32_t>(Kernel::kNumActions);
-    } else {
-      for (Action a : actions) bad |= a != a;  // NaN; infinities are clipped like any value
-    }
-    if (!bad) return;
+  static bool invalid(Action a) {
+    if constexpr (kDiscrete) return static_cast<uint32_t>(a) >= static_cast<uint32_t>(Kernel::kNumActions);
+    else return a != a;  // NaN; infinities are clipped like any other value
+  }
+
+  // Reject invalid actions before anything changes, naming the instance. Each
+  // shard checks its own actions (they stay in that core's cache); only on
+  // failure is the first bad index looked up.
+  void check_actions(std::span<const Action> actions) {
+    pool_.for_each_shard(num_envs_, shard_size_, [&](size_t shard, size_t begin, size_t end) {
+      bool bad = false;  // branch-free, vectorisable
+      for (size_t k = begin * action_dim_; k < end * action_dim_; ++k) bad |= invalid(actions[k]);
+      shard_bad_[shard] = bad;
+    });
+    bool any = false;
+    for (uint8_t bad : shard_bad_) any |= bad != 0;
+    if (!any) return;
     for (size_t k = 0; k < actions.size(); ++k) {
-      const size_t instance = k / action_dim_;
-      if constexpr (kDiscrete) {
-        if (static_cast<uint32_t>(actions[k]) >= static_cast<uint32_t>(Kernel::kNumActions))
-          throw InputError(spec_.id + ": action " + std::to_string(actions[k]) + " of instance " +
-                           std::to_string(instance) + " is outside Discrete(" +
-                           std::to_string(Kernel::kNumActions) + ")");
-      } else if (std::isnan(actions[k])) {
-        throw InputError(spec_.id + ": action of instance " + std::to_string(instance) + " is NaN");
-      }
+      if (!invalid(actions[k])) continue;
+      const std::string instance = std::to_string(k / action_dim_);
+      if constexpr (kDiscrete)
+        throw InputError(spec_.id + ": action " + std::to_string(actions[k]) + " of instance " + instance +
+                         " is outside Discrete(" + std::to_string(Kernel::kNumActions) + ")");
+      else
+        throw InputError(spec_.id + ": action of instance " + instance + " is NaN");
     }
   }
 
   void step_unchecked(const Action* actions) {
-    const int limit = max_episode_steps_;
-    pool_.for_each_shard(num_envs_, shard_size_, [&](size_t, size_t begin, size_t end) {
+    pool_.for_each_shard(num_envs_, shard_size_, [&](size_t shard, size_t begin, size_t end) {
       kernel_.step(begin, end, actions, observations_.data(), rewards_.data(), terminated_.data());
-      for (size_t i = begin; i < end; ++i) {
-        episode_return_[i] += rewards_[i];
-        ++episode_length_[i];
-        // Gymnasium's TimeLimit: truncated whether or not terminated is also set.
-        truncated_[i] = limit > 0 && episode_length_[i] >= limit;
-        if (terminated_[i] | truncated_[i]) {
-          std::memcpy(&final_obs_[i * obs_dim_], &observations_[i * obs_dim_], obs_dim_ * sizeof(float));
-          reset_instance(i);
-        }
-      }
-    });
-    // Collect ended episodes in instance order (independent of the thread count).
-    finished_.clear();
-    for (size_t i = 0; i < num_envs_; ++i) {
-      if (terminated_[i] | truncated_[i]) {
-        finished_.push_back({static_cast<uint32_t>(i), episode_length_[i], episode_return_[i],
-                             terminated_[i] != 0});
+      count_steps(begin, end);
+      // Ended episodes go to this shard's own slice of `ended_`, so no other
+      // core touches this shard's per-instance data.
+      size_t ended = begin;
+      for_each_flag(done_.data(), begin, end, [&](size_t i) {
+        ended_[ended++] = {static_cast<uint32_t>(i), episode_length_[i], episode_return_[i], terminated_[i] != 0};
         episode_length_[i] = 0;
         episode_return_[i] = 0.0;
-      }
+        std::memcpy(&final_obs_[i * obs_dim_], &observations_[i * obs_dim_], obs_dim_ * sizeof(float));
+        reset_instance(i);
+      });
+      shard_ended_[shard] = static_cast<uint32_t>(ended - begin);
+    });
+    // Concatenate in shard order = instance order, whatever the thread count.
+    finished_.clear();
+    for (size_t shard = 0; shard < shard_ended_.size(); ++shard) {
+      const EpisodeEnd* first = &ended_[shard * shard_size_];
+      finished_.insert(finished_.end(), first, first + shard_ended_[shard]);
     }
+  }
+
+  // Episode statistics and Gymnasium's TimeLimit (truncated whether or not
+  // terminated is also set), one branch-free pass.
+  void count_steps(size_t begin, size_t end) {
+    const int32_t limit = max_episode_steps_ > 0 ? max_episode_steps_ : std::numeric_limits<int32_t>::max();
+    for (size_t i = begin; i < end; ++i) {
+      episode_return_[i] += rewards_[i];
+      const int32_t length = ++episode_length_[i];
+      truncated_[i] = length >= limit;
+      done_[i] = terminated_[i] | truncated_[i];
+    }
+  }
+
+  // Calls fn(i) for every i in [begin, end) with flags[i] != 0, in order,
+  // skipping eight clear flags at a time.
+  template <class Fn>
+  static void for_each_flag(const uint8_t* flags, size_t begin, size_t end, Fn&& fn) {
+    size_t i = begin;
+    for (; i + 8 <= end; i += 8) {
+      uint64_t word;
+      std::memcpy(&word, flags + i, sizeof word);
+      if (word == 0) continue;
+      for (size_t j = i; j < i + 8; ++j)
+        if (flags[j]) fn(j);
+    }
+    for (; i < end; ++i)
+      if (flags[i]) fn(i);
   }
 
   void reset_instance(size_t i) {
@@ -156,6 +192,10 @@ class SoaVectorEnv final : public VectorEnv {
   std::vector<uint64_t> reset_counter_;  // words consumed from each instance's reset stream
   std::vector<int32_t> episode_length_;
   std::vector<double> episode_return_;
+  std::vector<uint8_t> done_;  // terminated | truncated of the last step (derived)
+  std::vector<EpisodeEnd> ended_;     // per shard slice [begin, end): episodes ended this step
+  std::vector<uint32_t> shard_ended_;  // how many of each slice are filled
+  std::vector<uint8_t> shard_bad_;     // per shard: an invalid action was seen
 };
 
 }  // namespace lockstep

@@ -27,8 +27,8 @@ template <> constexpr Dtype dtype_of<uint8_t>() { return Dtype::UInt8; }
 template <> constexpr Dtype dtype_of<uint32_t>() { return Dtype::UInt32; }
 template <> constexpr Dtype dtype_of<uint64_t>() { return Dtype::UInt64; }
 
-template <class T>
-BufferView view_of(std::string name, std::vector<T>& values) {
+template <class T, class Allocator>
+BufferView view_of(std::string name, std::vector<T, Allocator>& values) {
   return {std::move(name), dtype_of<T>(), values.data(), values.size()};
 }
 

@@ -1,5 +1,7 @@
 #pragma once
 // CartPole-v1 / -v0 (gymnasium/envs/classic_control/cartpole.py), euler integrator.
+#include <math.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -68,58 +70,58 @@ struct CartPole {
     }
   }
 
+  // Each chunk: sin/cos of theta first (glibc when exact, a polynomial when fast),
+  // then the rest of the step, a loop without calls that the compiler
+  // vectorises. The arithmetic is the same IEEE operations either way.
   void step(size_t begin, size_t end, const Action* action, float* obs, double* reward,
             uint8_t* terminated) {
-    if (physics == Physics::Fast) {
-      step_fast(begin, end, action, obs, reward, terminated);
-      return;
-    }
-    for (size_t i = begin; i < end; ++i) {
-      const double costheta = std::cos(theta[i]);
-      const double sintheta = std::sin(theta[i]);
-      integrate(i, action[i], costheta, sintheta, obs, reward, terminated);
-    }
-  }
-
-  // Same arithmetic, with sin/cos from Highway for a chunk at a time; the rest
-  // of the loop has no calls and the compiler vectorises it.
-  void step_fast(size_t begin, size_t end, const Action* action, float* obs, double* reward,
-                 uint8_t* terminated) {
     constexpr size_t kChunk = 64;
     double sines[kChunk], cosines[kChunk];
     for (size_t c = begin; c < end; c += kChunk) {
       const size_t n = std::min(kChunk, end - c);
-      vmath::sincos(&theta[c], sines, cosines, n);
-      for (size_t k = 0; k < n; ++k)
-        integrate(c + k, action[c + k], cosines[k], sines[k], obs, reward, terminated);
+      if (physics == Physics::Fast) {
+        // A stepped state has |theta| <= theta_threshold_radians (0.2094):
+        // beyond it the episode terminated and the instance was reset.
+        vmath::sincos_small(&theta[c], sines, cosines, n);
+      } else {
+        // glibc's sincos shares the argument reduction of sin and cos and
+        // returns the same bits as the two calls (tested).
+        for (size_t k = 0; k < n; ++k) ::sincos(theta[c + k], &sines[k], &cosines[k]);
+      }
+      integrate(n, action + c, sines, cosines, &x[c], &x_dot[c], &theta[c], &theta_dot[c], obs + 4 * c,
+                reward + c, terminated + c);
     }
   }
 
-  inline void integrate(size_t i, int32_t a, double costheta, double sintheta, float* obs,
-                        double* reward, uint8_t* terminated) {
-    const double force = a == 1 ? force_mag : -force_mag;
-    // np.square is x*x (unlike `**2`, which is libm pow).
-    const double temp = (force + polemass_length * (theta_dot[i] * theta_dot[i]) * sintheta) / total_mass;
-    const double thetaacc =
-        (gravity * sintheta - costheta * temp) /
-        (length * (4.0 / 3.0 - masspole * (costheta * costheta) / total_mass));
-    const double xacc = temp - polemass_length * thetaacc * costheta / total_mass;
-    // Euler: every update uses the old values.
-    const double new_x = x[i] + tau * x_dot[i];
-    const double new_x_dot = x_dot[i] + tau * xacc;
-    const double new_theta = theta[i] + tau * theta_dot[i];
-    const double new_theta_dot = theta_dot[i] + tau * thetaacc;
-    x[i] = new_x;
-    x_dot[i] = new_x_dot;
-    theta[i] = new_theta;
-    theta_dot[i] = new_theta_dot;
-    terminated[i] = (new_x < -x_threshold) | (new_x > x_threshold) |
-                    (new_theta < -theta_threshold_radians) | (new_theta > theta_threshold_radians);
-    reward[i] = 1.0;  // also on the terminating step
-    obs[4 * i + 0] = static_cast<float>(new_x);
-    obs[4 * i + 1] = static_cast<float>(new_x_dot);
-    obs[4 * i + 2] = static_cast<float>(new_theta);
-    obs[4 * i + 3] = static_cast<float>(new_theta_dot);
+  static void integrate(size_t n, const int32_t* __restrict action, const double* __restrict sines,
+                        const double* __restrict cosines, double* __restrict x, double* __restrict x_dot,
+                        double* __restrict theta, double* __restrict theta_dot, float* __restrict obs,
+                        double* __restrict reward, uint8_t* __restrict terminated) {
+    for (size_t k = 0; k < n; ++k) {
+      const double costheta = cosines[k], sintheta = sines[k];
+      const double force = action[k] == 1 ? force_mag : -force_mag;
+      // np.square is x*x (unlike `**2`, which is libm pow).
+      const double temp = (force + polemass_length * (theta_dot[k] * theta_dot[k]) * sintheta) / total_mass;
+      const double thetaacc = (gravity * sintheta - costheta * temp) /
+                              (length * (4.0 / 3.0 - masspole * (costheta * costheta) / total_mass));
+      const double xacc = temp - polemass_length * thetaacc * costheta / total_mass;
+      // Euler: every update uses the old values.
+      const double new_x = x[k] + tau * x_dot[k];
+      const double new_x_dot = x_dot[k] + tau * xacc;
+      const double new_theta = theta[k] + tau * theta_dot[k];
+      const double new_theta_dot = theta_dot[k] + tau * thetaacc;
+      x[k] = new_x;
+      x_dot[k] = new_x_dot;
+      theta[k] = new_theta;
+      theta_dot[k] = new_theta_dot;
+      terminated[k] = (new_x < -x_threshold) | (new_x > x_threshold) | (new_theta < -theta_threshold_radians) |
+                      (new_theta > theta_threshold_radians);
+      reward[k] = 1.0;  // also on the terminating step
+      obs[4 * k + 0] = static_cast<float>(new_x);
+      obs[4 * k + 1] = static_cast<float>(new_x_dot);
+      obs[4 * k + 2] = static_cast<float>(new_theta);
+      obs[4 * k + 3] = static_cast<float>(new_theta_dot);
+    }
   }
 };
 

@@ -96,25 +96,33 @@ struct Pendulum {
     }
   }
 
-  // Fast: Highway sin/cos, x*x for `**2`, floor for the floor-mod, float64
-  // torque terms. theta stays within Highway's valid range because the time
-  // limit bounds it: |theta| <= pi + 200 * 8 * 0.05 = 83.2 < 39000.
+  // Fast: Highway sin/cos, x*x for `**2`, an fma floor-mod; the float32
+  // torque terms keep NumPy's rounding (they cost nothing). theta stays within
+  // Highway's valid range because the time limit bounds it:
+  // |theta| <= pi + 200 * 8 * 0.05 = 83.2 < 39000.
   void step_fast(size_t begin, size_t end, const Action* action, float* obs, double* reward,
                  uint8_t* terminated) {
     constexpr size_t kChunk = 64;
     double sines[kChunk], cosines[kChunk];
     constexpr double two_pi = 2 * pi;
+    const bool numpy2 = numpy == NumpySemantics::V2;
     for (size_t c = begin; c < end; c += kChunk) {
       const size_t n = std::min(kChunk, end - c);
       vmath::sin(&theta[c], sines, n);
       for (size_t k = 0; k < n; ++k) {
         const size_t i = c + k;
         const double th = theta[i], thdot = theta_dot[i];
-        const double u = std::min(std::max(action[i], -max_torque), max_torque);
+        const float u = std::min(std::max(action[i], -max_torque), max_torque);
+        const double ud = u;
+        const double torque_cost = numpy2 ? static_cast<double>(0.001f * (u * u)) : 0.001 * (ud * ud);
+        const double torque_term = numpy2 ? static_cast<double>(3.0f * u) : 3.0 * ud;
+        // floor-mod by 2*pi: x - k * 2pi with one rounding is the exact remainder.
         const double shifted = th + pi;
-        const double normalized = shifted - two_pi * std::floor(shifted / two_pi) - pi;
-        reward[i] = -(normalized * normalized + 0.1 * (thdot * thdot) + 0.001 * (u * u));
-        double newthdot = thdot + (3 * g / (2 * l) * sines[k] + 3.0 * u) * dt;
+        double mod = std::fma(-std::floor(shifted / two_pi), two_pi, shifted);
+        mod = mod < 0 ? mod + two_pi : mod;
+        const double normalized = mod - pi;
+        reward[i] = -(normalized * normalized + 0.1 * (thdot * thdot) + torque_cost);
+        double newthdot = thdot + (3 * g / (2 * l) * sines[k] + torque_term) * dt;
         newthdot = std::min(std::max(newthdot, -max_speed), max_speed);
         theta[i] = th + newthdot * dt;
         theta_dot[i] = newthdot;

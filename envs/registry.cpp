@@ -47,6 +47,15 @@ int32_t ordered_bits(float v) {
   std::memcpy(&b, &v, sizeof b);
   return b >= 0 ? b : -(b & std::numeric_limits<int32_t>::max());
 }
+// Units in the last place between a and b, subtracting in integers (a double
+// cannot hold the difference of two 64-bit orderings exactly).
+template <class T>
+double ulp_distance(T a, T b) {
+  const int64_t x = ordered_bits(a), y = ordered_bits(b);
+  const uint64_t d = x > y ? static_cast<uint64_t>(x) - static_cast<uint64_t>(y)
+                           : static_cast<uint64_t>(y) - static_cast<uint64_t>(x);
+  return static_cast<double>(d);
+}
 template <class T>
 bool same_bits(T a, T b) {
   return std::memcmp(&a, &b, sizeof(T)) == 0;
@@ -58,14 +67,17 @@ struct Comparer {
 
   template <class T>
   void compare(const std::string& name, const std::vector<double>& expected, const T* actual,
-               size_t stride, uint64_t tolerance_ulp) {
+               size_t stride, const Tolerance& tolerance) {
     ColumnCheck check{name};
     for (size_t r = 0; r < expected.size(); ++r) {
       const T want = static_cast<T>(expected[r]);
       const T got = actual[r * stride];
-      const double ulp = std::fabs(static_cast<double>(ordered_bits(want)) - static_cast<double>(ordered_bits(got)));
+      const double ulp = ulp_distance(want, got);
+      const double abs = std::fabs(static_cast<double>(want) - static_cast<double>(got));
       check.worst_ulp = std::max(check.worst_ulp, ulp);
-      if (!same_bits(want, got) && !(ulp <= static_cast<double>(tolerance_ulp))) {
+      check.worst_abs = std::max(check.worst_abs, abs);
+      const bool within = ulp <= tolerance.ulp || abs <= tolerance.abs;
+      if (!same_bits(want, got) && !within) {
         ++check.mismatches;
         row_bad[r] = 1;
       }
@@ -99,7 +111,8 @@ ReplayReport replay(const EnvSpec& spec, const ColumnTable& table, const VectorE
   kernel.visit_state([&](const char* name, auto& values) {
     using T = typename std::decay_t<decltype(values)>::value_type;
     if constexpr (std::is_same_v<T, double>) {
-      values = table.numbers(name);
+      const std::vector<double> column = table.numbers(name);
+      values.assign(column.begin(), column.end());
     } else if constexpr (std::is_same_v<T, uint8_t>) {  // state_is_float32
       const auto& dtype = table.text("state_dtype");
       for (size_t r = 0; r < rows; ++r) values[r] = dtype[r] == "float32";
@@ -137,13 +150,13 @@ ReplayReport replay(const EnvSpec& spec, const ColumnTable& table, const VectorE
     using T = typename std::decay_t<decltype(values)>::value_type;
     if constexpr (std::is_same_v<T, double>)
       comparer.compare(std::string("next_") + name, table.numbers(std::string("next_") + name),
-                       values.data(), 1, tolerance.state_ulp);
+                       values.data(), 1, tolerance.state);
   });
   for (size_t k = 0; k < Kernel::kObsDim; ++k)
     comparer.compare(std::string("obs_") + Kernel::kObsNames[k],
                      table.numbers(std::string("obs_") + Kernel::kObsNames[k]), obs.data() + k,
-                     Kernel::kObsDim, tolerance.obs_ulp);
-  comparer.compare("reward", table.numbers("reward"), reward.data(), 1, tolerance.reward_ulp);
+                     Kernel::kObsDim, tolerance.obs);
+  comparer.compare("reward", table.numbers("reward"), reward.data(), 1, tolerance.reward);
   comparer.compare_flags("terminated", table.numbers("terminated"), terminated);
   // truncated is the time limit, not physics: t + 1 >= max_episode_steps.
   const std::vector<double> t = table.numbers("t");
@@ -217,7 +230,9 @@ std::unique_ptr<VectorEnv> make_vector_env(std::string_view id, const VectorEnvO
   return e.make(e.info.spec, options, pool);
 }
 
-ReplayTolerance fast_physics_tolerance() { return {64, 1, 64}; }
+// Measured on the golden files (see bench/RESULTS.md) with margin: Highway's
+// sin/cos are within 3 ULP, the rest of the arithmetic is unchanged.
+ReplayTolerance fast_physics_tolerance() { return {{16, 1e-14}, {1, 0}, {16, 1e-14}}; }
 
 ReplayReport replay_transitions(std::string_view id, const ColumnTable& table, const VectorEnvOptions& options,
                                 ThreadPool& pool, const ReplayTolerance& tolerance) {

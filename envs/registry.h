@@ -27,10 +27,17 @@ std::unique_ptr<VectorEnv> make_vector_env(std::string_view id, const VectorEnvO
 // Replaying golden transitions (the columns of tests/data/README.md): every row
 // becomes one instance, set to the row's recorded state and stepped once with
 // its action; the results are compared with the recorded ones.
+// A value passes if its bits equal the recorded ones, or it is within `ulp`
+// units in the last place, or within `abs` of it (ULPs mean nothing for
+// results near zero after cancellation). Exact physics uses all zeros.
+struct Tolerance {
+  double ulp = 0;
+  double abs = 0;
+};
 struct ReplayTolerance {
-  uint64_t state_ulp = 0;   // float64 ULPs
-  uint64_t obs_ulp = 0;     // float32 ULPs
-  uint64_t reward_ulp = 0;  // float64 ULPs
+  Tolerance state;   // float64
+  Tolerance obs;     // float32 ULPs
+  Tolerance reward;  // float64
 };
 // The stated tolerance of the fast physics against Gymnasium.
 ReplayTolerance fast_physics_tolerance();
@@ -39,6 +46,7 @@ struct ColumnCheck {
   std::string name;
   size_t mismatches = 0;
   double worst_ulp = 0;  // over all rows, mismatching or within tolerance
+  double worst_abs = 0;
 };
 struct ReplayReport {
   std::string env_id;

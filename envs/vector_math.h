@@ -14,6 +14,15 @@ namespace lockstep::vmath {
 void sin(const double* x, double* out, size_t n);
 void cos(const double* x, double* out, size_t n);
 void sincos(const double* x, double* sin_out, double* cos_out, size_t n);
+// sin and cos for angles known to be small: Taylor polynomials through x^13
+// and x^14 (truncation error < 1e-21 for |x| <= kSmallAngle, so the result is
+// within a few ULP of the correctly rounded value; tests measure the bound
+// against glibc). Elements outside [-kSmallAngle, kSmallAngle] are computed by
+// sincos() above, decided per element, so a value never depends on its
+// neighbours.
+inline constexpr double kSmallAngle = 0.25;
+void sincos_small(const double* x, double* sin_out, double* cos_out, size_t n);
+
 // Smallest and largest argument for which the 3-ULP bound holds.
 inline constexpr double kValidRange = 39000.0;
 

@@ -1,1 +1,60 @@
-# tests come next
+include(GoogleTest)
+
+add_executable(lockstep_tests test_golden.cpp test_math.cpp test_rng.cpp test_vector_env.cpp)
+target_link_libraries(lockstep_tests PRIVATE lockstep_cli GTest::gtest_main)
+target_compile_definitions(lockstep_tests PRIVATE LOCKSTEP_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
+gtest_discover_tests(lockstep_tests PROPERTIES LABELS unit TIMEOUT 300)
+
+# Its own binary: it replaces malloc for the whole process.
+add_executable(lockstep_alloc_tests test_alloc.cpp)
+target_link_libraries(lockstep_alloc_tests PRIVATE lockstep_envs GTest::gtest_main)
+gtest_discover_tests(lockstep_alloc_tests PROPERTIES LABELS unit TIMEOUT 300)
+
+# The command line, as a user runs it.
+set(LOCKSTEP $<TARGET_FILE:lockstep>)
+set(DATA ${CMAKE_CURRENT_SOURCE_DIR}/data)
+set(EXPECT ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.sh)
+function(cli_test name status pattern)
+  add_test(NAME cli.${name} COMMAND ${EXPECT} ${status} ${pattern} ${LOCKSTEP} ${ARGN})
+  set_tests_properties(cli.${name} PROPERTIES LABELS cli TIMEOUT 120)
+endfunction()
+
+foreach(pair "CartPole-v1:cartpole" "MountainCar-v0:mountaincar" "MountainCarContinuous-v0:mountaincarcontinuous"
+             "Pendulum-v1:pendulum" "Acrobot-v1:acrobot")
+  string(REPLACE ":" ";" parts ${pair})
+  list(GET parts 0 id)
+  list(GET parts 1 file)
+  cli_test(envcheck.${file} 0 " 0 mismatching rows" envcheck ${id} ${DATA}/${file}_transitions.csv --threads 2)
+endforeach()
+cli_test(envcheck.pendulum_np1 0 " 0 mismatching rows" envcheck Pendulum-v1 ${DATA}/pendulum_np1_transitions.csv --numpy 1)
+cli_test(envcheck.mountaincarcontinuous_np1 0 " 0 mismatching rows"
+         envcheck MountainCarContinuous-v0 ${DATA}/mountaincarcontinuous_np1_transitions.csv --numpy 1)
+foreach(pair "CartPole-v1:cartpole" "Pendulum-v1:pendulum" "Acrobot-v1:acrobot")
+  string(REPLACE ":" ";" parts ${pair})
+  list(GET parts 0 id)
+  list(GET parts 1 file)
+  cli_test(envcheck_fast.${file} 0 " 0 mismatching rows" envcheck ${id} ${DATA}/${file}_transitions.csv --physics fast)
+endforeach()
+# A check that can fail: one perturbed next_x is reported, exit 1.
+cli_test(envcheck.detects_mismatch 1 "1 mismatching rows" envcheck CartPole-v1 ${DATA}/bad/perturbed.csv)
+
+cli_test(version 0 "isa: x86-64" --version)
+cli_test(envs 0 "Acrobot-v1 +Box" envs)
+cli_test(bench_env_json 0 "\"digest\": \"[0-9a-f]{32}\"" bench env CartPole-v1 --num-envs 512 --steps 50 --threads 2 --json)
+
+# Bad input: one clear line, exit status 2.
+cli_test(bad.unknown_env 2 "unknown env id 'CartPole-v7'" envcheck CartPole-v7 ${DATA}/cartpole_transitions.csv)
+cli_test(bad.unknown_env_bench 2 "unknown env id 'Nope-v0'" bench env Nope-v0 --steps 1)
+cli_test(bad.missing_file 2 "no_such.csv: cannot open" envcheck CartPole-v1 ${DATA}/no_such.csv)
+cli_test(bad.empty_file 2 "empty file" envcheck CartPole-v1 ${DATA}/bad/empty.csv)
+cli_test(bad.missing_column 2 "missing column 'theta_dot'" envcheck CartPole-v1 ${DATA}/bad/missing_column.csv)
+cli_test(bad.unparsable_number 2 "bad_number.csv:3: column 'x_dot': '0.0x1' is not a number"
+         envcheck CartPole-v1 ${DATA}/bad/bad_number.csv)
+cli_test(bad.ragged_row 2 "ragged.csv:3: 10 cells, but the header has 19" envcheck CartPole-v1 ${DATA}/bad/ragged.csv)
+cli_test(bad.action_out_of_range 2 "action 5 is outside Discrete\\(2\\)" envcheck CartPole-v1 ${DATA}/bad/action_out_of_range.csv)
+cli_test(bad.float_action_for_discrete 2 "action 0.5 is outside Discrete\\(2\\)" envcheck CartPole-v1 ${DATA}/bad/float_action.csv)
+cli_test(bad.wrong_env_for_file 2 "missing column 'position'" envcheck MountainCar-v0 ${DATA}/cartpole_transitions.csv)
+cli_test(bad.physics 2 "--physics must be 'exact' or 'fast'" bench env CartPole-v1 --physics turbo)
+cli_test(bad.no_fast_physics 2 "has no fast physics" envcheck MountainCar-v0 ${DATA}/mountaincar_transitions.csv --physics fast)
+cli_test(bad.zero_envs 2 "--num-envs: must be at least 1, got 0" bench env CartPole-v1 --num-envs 0)
+cli_test(bad.unknown_command 2 "frobnicate" frobnicate)

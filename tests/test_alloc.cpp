@@ -1,0 +1,92 @@
+// The step loop allocates nothing. This binary interposes glibc's malloc
+// family, so every allocation is counted: operator new, TBB's task
+// allocations and anything else that reaches the C allocator.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <vector>
+
+#include "engine/thread_pool.h"
+#include "envs/registry.h"
+
+extern "C" {
+void* __libc_malloc(size_t);
+void* __libc_calloc(size_t, size_t);
+void* __libc_realloc(void*, size_t);
+void* __libc_memalign(size_t, size_t);
+void __libc_free(void*);
+}
+
+namespace {
+std::atomic<long> g_allocations{0};
+}
+
+extern "C" {
+void* malloc(size_t n) {
+  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  return __libc_malloc(n);
+}
+void* calloc(size_t n, size_t size) {
+  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  return __libc_calloc(n, size);
+}
+void* realloc(void* p, size_t n) {
+  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  return __libc_realloc(p, n);
+}
+void* memalign(size_t alignment, size_t n) {
+  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  return __libc_memalign(alignment, n);
+}
+void* aligned_alloc(size_t alignment, size_t n) { return memalign(alignment, n); }
+int posix_memalign(void** out, size_t alignment, size_t n) {
+  *out = memalign(alignment, n);
+  return *out ? 0 : 12;
+}
+void free(void* p) { __libc_free(p); }
+}
+
+using namespace lockstep;
+
+TEST(Allocation, CountingWorks) {
+  // Through volatile pointers, so the compiler cannot elide the pairs.
+  void* (*volatile allocate)(size_t) = std::malloc;
+  void (*volatile release)(void*) = std::free;
+  const long before = g_allocations.load();
+  release(allocate(64));
+  std::vector<int> v(100);
+  EXPECT_GE(g_allocations.load() - before, 2);
+}
+
+TEST(Allocation, StepLoopAllocatesNothing) {
+  for (const envs::EnvInfo& info : envs::registered_envs()) {
+    for (Physics physics : {Physics::Exact, Physics::Fast}) {
+      if (physics == Physics::Fast && !info.has_fast_physics) continue;
+      for (int threads : {1, 2}) {
+        ThreadPool pool(threads);
+        VectorEnvOptions options;
+        options.num_envs = 2048;
+        options.shard_size = 128;
+        options.physics = physics;
+        auto env = envs::make_vector_env(info.spec.id, options, pool);
+        env->reset(1);
+        std::vector<int32_t> discrete(2048, 1);
+        std::vector<float> continuous(2048, 0.7f);
+        auto step = [&] {
+          if (info.spec.action_space.is_discrete()) env->step(std::span<const int32_t>(discrete));
+          else env->step(std::span<const float>(continuous));
+        };
+        for (int k = 0; k < 50; ++k) step();  // warm-up: TBB creates its workers and pools
+        const long before = g_allocations.load();
+        size_t episodes = 0;
+        for (int k = 0; k < 1200; ++k) {  // long enough for time limits and resets
+          step();
+          episodes += env->finished_episodes().size();
+        }
+        EXPECT_EQ(g_allocations.load() - before, 0) << info.spec.id << " threads " << threads;
+        EXPECT_GT(episodes, 0u) << info.spec.id;
+      }
+    }
+  }
+}

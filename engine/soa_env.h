@@ -155,11 +155,19 @@ class SoaVectorEnv final : public VectorEnv {
   // terminated is also set), one branch-free pass.
   void count_steps(size_t begin, size_t end) {
     const int32_t limit = max_episode_steps_ > 0 ? max_episode_steps_ : std::numeric_limits<int32_t>::max();
+    // Local restrict pointers: the uint8 stores could otherwise alias the
+    // vectors' own pointers, and the loop would not vectorise.
+    double* __restrict returns = episode_return_.data();
+    int32_t* __restrict lengths = episode_length_.data();
+    const double* __restrict rewards = rewards_.data();
+    const uint8_t* __restrict terminated = terminated_.data();
+    uint8_t* __restrict truncated = truncated_.data();
+    uint8_t* __restrict done = done_.data();
     for (size_t i = begin; i < end; ++i) {
-      episode_return_[i] += rewards_[i];
-      const int32_t length = ++episode_length_[i];
-      truncated_[i] = length >= limit;
-      done_[i] = terminated_[i] | truncated_[i];
+      returns[i] += rewards[i];
+      const int32_t length = ++lengths[i];
+      truncated[i] = length >= limit;
+      done[i] = terminated[i] | truncated[i];
     }
   }
 

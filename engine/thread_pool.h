@@ -41,7 +41,7 @@ class ThreadPool {
           [&](const tbb::blocked_range<size_t>& r) {
             for (size_t s = r.begin(); s != r.end(); ++s) run(s);
           },
-          tbb::auto_partitioner());
+          tbb::simple_partitioner());
     });
   }
 

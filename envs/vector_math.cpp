@@ -1,5 +1,7 @@
 #include "envs/vector_math.h"
 
+#include <cmath>
+
 #include <hwy/highway.h>
 #include <hwy/contrib/math/math-inl.h>
 
@@ -43,16 +45,16 @@ void sincos_small(const double* x, double* sin_out, double* cos_out, size_t n) {
                    s11 = -1.0 / 39916800, s13 = 1.0 / 6227020800;
   constexpr double c2 = -1.0 / 2, c4 = 1.0 / 24, c6 = -1.0 / 720, c8 = 1.0 / 40320,
                    c10 = -1.0 / 3628800, c12 = 1.0 / 479001600, c14 = -1.0 / 87178291200;
-  bool outside = false;
+  int outside = 0;  // an int OR, not &&: no control flow, so the loop vectorises
   for (size_t k = 0; k < n; ++k) {
     const double v = x[k], v2 = v * v;
     sin_out[k] = v + v * v2 * (s3 + v2 * (s5 + v2 * (s7 + v2 * (s9 + v2 * (s11 + v2 * s13)))));
     cos_out[k] = 1.0 + v2 * (c2 + v2 * (c4 + v2 * (c6 + v2 * (c8 + v2 * (c10 + v2 * (c12 + v2 * c14))))));
-    outside |= !(v >= -kSmallAngle && v <= kSmallAngle);
+    outside |= static_cast<int>(std::fabs(v) > kSmallAngle);
   }
   if (!outside) return;
   for (size_t k = 0; k < n; ++k) {
-    if (x[k] >= -kSmallAngle && x[k] <= kSmallAngle) continue;
+    if (!(std::fabs(x[k]) > kSmallAngle)) continue;
     double s, c;
     sincos(&x[k], &s, &c, 1);
     sin_out[k] = s;

@@ -22,20 +22,27 @@ static void step_env(benchmark::State& state, const char* id, Physics physics) {
   const Space& space = env->spec().action_space;
   std::vector<int32_t> discrete(n);
   std::vector<float> continuous(n * env->action_dim());
-  for (auto& a : discrete) a = static_cast<int32_t>(rng.uniform_int(static_cast<uint32_t>(std::max<int64_t>(space.n, 1))));
-  for (auto& a : continuous) a = static_cast<float>(space.is_discrete() ? 0.0 : space.low[0] + (space.high[0] - space.low[0]) * rng.uniform_double());
+  for (auto& a : discrete)
+    a = static_cast<int32_t>(rng.uniform_int(static_cast<uint32_t>(std::max<int64_t>(space.n, 1))));
+  for (auto& a : continuous)
+    a = static_cast<float>(space.is_discrete() ? 0.0
+                                               : space.low[0] + (space.high[0] - space.low[0]) *
+                                                                    rng.uniform_double());
   for (auto _ : state) {
-    if (space.is_discrete()) env->step(std::span<const int32_t>(discrete));
-    else env->step(std::span<const float>(continuous));
+    if (space.is_discrete())
+      env->step(std::span<const int32_t>(discrete));
+    else
+      env->step(std::span<const float>(continuous));
     benchmark::DoNotOptimize(env->observations().data());
   }
   state.SetItemsProcessed(static_cast<int64_t>(state.iterations()) * static_cast<int64_t>(n));
 }
 
-#define LOCKSTEP_ENV_BENCH(name, id, physics)                                       \
-  static void name(benchmark::State& s) { step_env(s, id, physics); }              \
-  BENCHMARK(name)->ArgNames({"envs", "threads"})->Args({4096, 1})->Args({4096, 2}) \
-      ->UseRealTime()
+#define LOCKSTEP_ENV_BENCH(name, id, physics) \
+  static void name(benchmark::State& s) {     \
+    step_env(s, id, physics);                 \
+  }                                           \
+  BENCHMARK(name)->ArgNames({"envs", "threads"})->Args({4096, 1})->Args({4096, 2})->UseRealTime()
 
 LOCKSTEP_ENV_BENCH(CartPole_exact, "CartPole-v1", Physics::Exact);
 LOCKSTEP_ENV_BENCH(CartPole_fast, "CartPole-v1", Physics::Fast);

@@ -39,16 +39,18 @@ BenchEnvResult run_bench_env(const BenchEnvConfig& config) {
     if (action_space.is_discrete()) {
       const auto n = static_cast<uint32_t>(action_space.n);
       pool.for_each_shard(num_actions, config.shard_size, [&](size_t, size_t begin, size_t end) {
-        uniform_ints_at(config.seed, StreamPurpose::BenchActions, index, n, begin, end - begin, &discrete[begin]);
+        uniform_ints_at(config.seed, StreamPurpose::BenchActions, index, n, begin, end - begin,
+                        &discrete[begin]);
       });
       drawn = Clock::now();
       env->step(std::span<const int32_t>(discrete));
     } else {
       // Every continuous env here has one action dimension with uniform bounds.
-      const auto low = static_cast<float>(action_space.low[0]), high = static_cast<float>(action_space.high[0]);
+      const auto low = static_cast<float>(action_space.low[0]),
+                 high = static_cast<float>(action_space.high[0]);
       pool.for_each_shard(num_actions, config.shard_size, [&](size_t, size_t begin, size_t end) {
-        uniform_floats_at(config.seed, StreamPurpose::BenchActions, index, low, high, begin, end - begin,
-                          &continuous[begin]);
+        uniform_floats_at(config.seed, StreamPurpose::BenchActions, index, low, high, begin,
+                          end - begin, &continuous[begin]);
       });
       drawn = Clock::now();
       env->step(std::span<const float>(continuous));
@@ -74,7 +76,8 @@ BenchEnvResult run_bench_env(const BenchEnvConfig& config) {
   }
   result.seconds = std::chrono::duration<double>(step_time).count();
   result.action_seconds = std::chrono::duration<double>(action_time).count();
-  const double total_steps = static_cast<double>(config.steps) * static_cast<double>(config.num_envs);
+  const double total_steps =
+      static_cast<double>(config.steps) * static_cast<double>(config.num_envs);
   result.steps_per_s = total_steps / result.seconds;
   result.ns_per_step = result.seconds * 1e9 / total_steps;
   result.steps_per_s_with_actions = total_steps / (result.seconds + result.action_seconds);

@@ -5,12 +5,12 @@
 
 #include <algorithm>
 #include <cstdio>
-#include <stdexcept>
-#include <vector>
 #include <fstream>
 #include <iostream>
 #include <sstream>
+#include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "cli/bench_env.h"
 #include "engine/build_info.h"
@@ -46,9 +46,11 @@ int cmd_envs() {
               "threshold", "physics");
   for (const auto& info : envs::registered_envs()) {
     const EnvSpec& s = info.spec;
-    std::string threshold = s.reward_threshold ? std::to_string(static_cast<int>(*s.reward_threshold)) : "-";
-    std::printf("%-26s %-58s %-30s %6d %9s %s\n", s.id.c_str(), s.observation_space.describe().c_str(),
-                s.action_space.describe().c_str(), s.max_episode_steps, threshold.c_str(),
+    std::string threshold =
+        s.reward_threshold ? std::to_string(static_cast<int>(*s.reward_threshold)) : "-";
+    std::printf("%-26s %-58s %-30s %6d %9s %s\n", s.id.c_str(),
+                s.observation_space.describe().c_str(), s.action_space.describe().c_str(),
+                s.max_episode_steps, threshold.c_str(),
                 info.has_fast_physics ? "exact, fast" : "exact");
   }
   return 0;
@@ -67,15 +69,18 @@ int cmd_envcheck(const std::string& env_id, const std::string& path, const std::
   ThreadPool pool(threads);
   const envs::ReplayTolerance tolerance =
       options.physics == Physics::Fast ? envs::fast_physics_tolerance() : envs::ReplayTolerance{};
-  const envs::ReplayReport report = envs::replay_transitions(env_id, table, options, pool, tolerance);
-  std::printf("%s: %zu rows, %zu mismatching rows (physics %s, numpy %d)\n", report.env_id.c_str(), report.rows,
-              report.mismatched_rows, physics.c_str(), numpy);
+  const envs::ReplayReport report =
+      envs::replay_transitions(env_id, table, options, pool, tolerance);
+  std::printf("%s: %zu rows, %zu mismatching rows (physics %s, numpy %d)\n", report.env_id.c_str(),
+              report.rows, report.mismatched_rows, physics.c_str(), numpy);
   if (options.physics == Physics::Fast)
-    std::printf("  tolerance: state %g ULP or %g, obs %g float32 ULP, reward %g ULP or %g\n", tolerance.state.ulp,
-                tolerance.state.abs, tolerance.obs.ulp, tolerance.reward.ulp, tolerance.reward.abs);
+    std::printf("  tolerance: state %g ULP or %g, obs %g float32 ULP, reward %g ULP or %g\n",
+                tolerance.state.ulp, tolerance.state.abs, tolerance.obs.ulp, tolerance.reward.ulp,
+                tolerance.reward.abs);
   std::printf("  %-22s %10s %12s %12s\n", "column", "mismatches", "worst_ulp", "worst_abs");
   for (const auto& c : report.columns)
-    std::printf("  %-22s %10zu %12.0f %12.3g\n", c.name.c_str(), c.mismatches, c.worst_ulp, c.worst_abs);
+    std::printf("  %-22s %10zu %12.0f %12.3g\n", c.name.c_str(), c.mismatches, c.worst_ulp,
+                c.worst_abs);
   return report.mismatched_rows == 0 ? 0 : 1;
 }
 
@@ -87,30 +92,40 @@ int cmd_bench_env(const BenchEnvConfig& config, int repeat, bool json) {
     runs.push_back(run_bench_env(config));
     if (config.digest && !(runs.back().digest == runs.front().digest))
       throw std::runtime_error("bench env: repeat " + std::to_string(k) + " gave digest " +
-                               runs.back().digest.hex() + ", the first gave " + runs.front().digest.hex());
+                               runs.back().digest.hex() + ", the first gave " +
+                               runs.front().digest.hex());
   }
-  std::sort(runs.begin(), runs.end(), [](const auto& a, const auto& b) { return a.steps_per_s < b.steps_per_s; });
+  std::sort(runs.begin(), runs.end(),
+            [](const auto& a, const auto& b) { return a.steps_per_s < b.steps_per_s; });
   const BenchEnvResult& r = runs[runs.size() / 2];
   const double min_sps = runs.front().steps_per_s, max_sps = runs.back().steps_per_s;
   const char* physics = config.physics == Physics::Fast ? "fast" : "exact";
   const std::string digest = config.digest ? "\"" + r.digest.hex() + "\"" : "null";
   if (json) {
-    std::printf("{\"env\": \"%s\", \"physics\": \"%s\", \"num_envs\": %zu, \"threads\": %d, \"steps\": %zu, "
-                "\"shard_size\": %zu, \"seed\": %llu, \"repeat\": %d, \"steps_per_s\": %.1f, "
-                "\"steps_per_s_min\": %.1f, \"steps_per_s_max\": %.1f, \"ns_per_step\": %.3f, "
-                "\"steps_per_s_with_actions\": %.1f, \"episodes\": %llu, \"seconds\": %.4f, \"digest\": %s, "
-                "\"load_avg\": \"%s\"}\n",
-                config.env_id.c_str(), physics, config.num_envs, r.threads, config.steps, config.shard_size,
-                static_cast<unsigned long long>(config.seed), repeat, r.steps_per_s, min_sps, max_sps, r.ns_per_step,
-                r.steps_per_s_with_actions, static_cast<unsigned long long>(r.episodes), r.seconds, digest.c_str(),
-                load_average().c_str());
+    std::printf(
+        "{\"env\": \"%s\", \"physics\": \"%s\", \"num_envs\": %zu, \"threads\": %d, \"steps\": "
+        "%zu, "
+        "\"shard_size\": %zu, \"seed\": %llu, \"repeat\": %d, \"steps_per_s\": %.1f, "
+        "\"steps_per_s_min\": %.1f, \"steps_per_s_max\": %.1f, \"ns_per_step\": %.3f, "
+        "\"steps_per_s_with_actions\": %.1f, \"episodes\": %llu, \"seconds\": %.4f, \"digest\": "
+        "%s, "
+        "\"load_avg\": \"%s\"}\n",
+        config.env_id.c_str(), physics, config.num_envs, r.threads, config.steps, config.shard_size,
+        static_cast<unsigned long long>(config.seed), repeat, r.steps_per_s, min_sps, max_sps,
+        r.ns_per_step, r.steps_per_s_with_actions, static_cast<unsigned long long>(r.episodes),
+        r.seconds, digest.c_str(), load_average().c_str());
   } else {
-    std::printf("%s (%s physics): %zu instances x %zu steps on %d threads, shard %zu, median of %d\n",
-                config.env_id.c_str(), physics, config.num_envs, config.steps, r.threads, config.shard_size, repeat);
-    std::printf("  %.3g steps/s (min %.3g, max %.3g), %.2f ns/step in VectorEnv::step; %.3g steps/s with action drawing\n",
-                r.steps_per_s, min_sps, max_sps, r.ns_per_step, r.steps_per_s_with_actions);
+    std::printf(
+        "%s (%s physics): %zu instances x %zu steps on %d threads, shard %zu, median of %d\n",
+        config.env_id.c_str(), physics, config.num_envs, config.steps, r.threads, config.shard_size,
+        repeat);
+    std::printf(
+        "  %.3g steps/s (min %.3g, max %.3g), %.2f ns/step in VectorEnv::step; %.3g steps/s with "
+        "action drawing\n",
+        r.steps_per_s, min_sps, max_sps, r.ns_per_step, r.steps_per_s_with_actions);
     std::printf("  %llu episodes finished, digest %s   (load average %s)\n",
-                static_cast<unsigned long long>(r.episodes), digest.c_str(), load_average().c_str());
+                static_cast<unsigned long long>(r.episodes), digest.c_str(),
+                load_average().c_str());
   }
   return 0;
 }
@@ -134,11 +149,13 @@ int run(int argc, char** argv) {
 
   std::string check_env, check_file, check_physics = "exact";
   int check_numpy = 2, check_threads = 1;
-  auto* envcheck = app.add_subcommand("envcheck", "replay Gymnasium transitions (golden CSV) and compare");
+  auto* envcheck =
+      app.add_subcommand("envcheck", "replay Gymnasium transitions (golden CSV) and compare");
   envcheck->add_option("ENV_ID", check_env, "environment id")->required();
   envcheck->add_option("FILE", check_file, "golden-format CSV")->required();
   envcheck->add_option("--physics", check_physics, "exact or fast");
-  envcheck->add_option("--numpy", check_numpy, "NumPy promotion semantics the file was recorded with (1 or 2)");
+  envcheck->add_option("--numpy", check_numpy,
+                       "NumPy promotion semantics the file was recorded with (1 or 2)");
   envcheck->add_option("--threads", check_threads, "threads (0: all cores)");
 
   auto* bench = app.add_subcommand("bench", "benchmarks");
@@ -146,19 +163,23 @@ int run(int argc, char** argv) {
   BenchEnvConfig bench_config;
   std::string bench_physics = "exact";
   bool bench_json = false;
-  auto* bench_env = bench->add_subcommand("env", "step N instances with random actions; report steps/s and a digest");
+  auto* bench_env = bench->add_subcommand(
+      "env", "step N instances with random actions; report steps/s and a digest");
   bench_env->add_option("ENV_ID", bench_config.env_id, "environment id")->required();
   bench_env->add_option("--num-envs", bench_config.num_envs, "instances")->check(kAtLeastOne);
   bench_env->add_option("--threads", bench_config.threads, "threads (0: all cores)");
   bench_env->add_option("--steps", bench_config.steps, "steps per instance")->check(kAtLeastOne);
   bench_env->add_option("--seed", bench_config.seed, "seed");
-  bench_env->add_option("--shard-size", bench_config.shard_size, "instances per shard")->check(kAtLeastOne);
+  bench_env->add_option("--shard-size", bench_config.shard_size, "instances per shard")
+      ->check(kAtLeastOne);
   bench_env->add_option("--physics", bench_physics, "exact or fast");
   bench_env->add_flag("--json", bench_json, "print one JSON object");
   bool no_digest = false;
   int bench_repeat = 1;
-  bench_env->add_option("--repeat", bench_repeat, "run R times, report the median")->check(kAtLeastOne);
-  bench_env->add_flag("--no-digest", no_digest, "skip hashing the outputs (digest reported as null)");
+  bench_env->add_option("--repeat", bench_repeat, "run R times, report the median")
+      ->check(kAtLeastOne);
+  bench_env->add_flag("--no-digest", no_digest,
+                      "skip hashing the outputs (digest reported as null)");
 
   try {
     app.parse(argc, argv);
@@ -176,7 +197,8 @@ int run(int argc, char** argv) {
     return 0;
   }
   if (*envs_cmd) return cmd_envs();
-  if (*envcheck) return cmd_envcheck(check_env, check_file, check_physics, check_numpy, check_threads);
+  if (*envcheck)
+    return cmd_envcheck(check_env, check_file, check_physics, check_numpy, check_threads);
   if (*bench_env) {
     bench_config.physics = parse_physics(bench_physics);
     bench_config.digest = !no_digest;

@@ -11,9 +11,13 @@ std::string Digest128::hex() const {
   return buf;
 }
 
-Hasher::Hasher() { XXH3_128bits_reset(&state_); }
+Hasher::Hasher() {
+  XXH3_128bits_reset(&state_);
+}
 
-void Hasher::update(const void* data, size_t bytes) { XXH3_128bits_update(&state_, data, bytes); }
+void Hasher::update(const void* data, size_t bytes) {
+  XXH3_128bits_update(&state_, data, bytes);
+}
 
 Digest128 Hasher::finish() const {
   const XXH128_hash_t h = XXH3_128bits_digest(&state_);

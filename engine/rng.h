@@ -27,8 +27,8 @@ enum class StreamPurpose : uint32_t {
 inline std::array<uint32_t, 4> philox_block(uint64_t seed, uint32_t purpose, uint32_t index,
                                             uint64_t block) {
   using Philox = r123::Philox4x32;
-  Philox::ctr_type ctr = {{static_cast<uint32_t>(block), static_cast<uint32_t>(block >> 32), index,
-                           purpose}};
+  Philox::ctr_type ctr = {
+      {static_cast<uint32_t>(block), static_cast<uint32_t>(block >> 32), index, purpose}};
   Philox::key_type key = {{static_cast<uint32_t>(seed), static_cast<uint32_t>(seed >> 32)}};
   Philox::ctr_type out = Philox()(ctr, key);
   return {out[0], out[1], out[2], out[3]};

@@ -73,7 +73,8 @@ class SoaVectorEnv final : public VectorEnv {
 
   std::vector<BufferView> state_buffers() override {
     std::vector<BufferView> views;
-    kernel_.visit_state([&](const char* name, auto& values) { views.push_back(view_of(name, values)); });
+    kernel_.visit_state(
+        [&](const char* name, auto& values) { views.push_back(view_of(name, values)); });
     views.push_back(view_of("episode_length", episode_length_));
     views.push_back(view_of("episode_return", episode_return_));
     views.push_back(view_of("reset_seed", seed_));
@@ -86,7 +87,8 @@ class SoaVectorEnv final : public VectorEnv {
   template <class A>
   void step_checked(std::span<const A> actions) {
     if constexpr (!std::is_same_v<A, Action>) {
-      throw InputError(spec_.id + " takes " + (kDiscrete ? "discrete (integer)" : "continuous (float)") +
+      throw InputError(spec_.id + " takes " +
+                       (kDiscrete ? "discrete (integer)" : "continuous (float)") +
                        " actions, got " + (kDiscrete ? "float" : "integer") + " actions");
     } else {
       const size_t expected = num_envs_ * action_dim_;
@@ -100,8 +102,10 @@ class SoaVectorEnv final : public VectorEnv {
   }
 
   static bool invalid(Action a) {
-    if constexpr (kDiscrete) return static_cast<uint32_t>(a) >= static_cast<uint32_t>(Kernel::kNumActions);
-    else return a != a;  // NaN; infinities are clipped like any other value
+    if constexpr (kDiscrete)
+      return static_cast<uint32_t>(a) >= static_cast<uint32_t>(Kernel::kNumActions);
+    else
+      return a != a;  // NaN; infinities are clipped like any other value
   }
 
   // Reject invalid actions before anything changes, naming the instance. Each
@@ -120,8 +124,9 @@ class SoaVectorEnv final : public VectorEnv {
       if (!invalid(actions[k])) continue;
       const std::string instance = std::to_string(k / action_dim_);
       if constexpr (kDiscrete)
-        throw InputError(spec_.id + ": action " + std::to_string(actions[k]) + " of instance " + instance +
-                         " is outside Discrete(" + std::to_string(Kernel::kNumActions) + ")");
+        throw InputError(spec_.id + ": action " + std::to_string(actions[k]) + " of instance " +
+                         instance + " is outside Discrete(" + std::to_string(Kernel::kNumActions) +
+                         ")");
       else
         throw InputError(spec_.id + ": action of instance " + instance + " is NaN");
     }
@@ -135,10 +140,12 @@ class SoaVectorEnv final : public VectorEnv {
       // core touches this shard's per-instance data.
       size_t ended = begin;
       for_each_flag(done_.data(), begin, end, [&](size_t i) {
-        ended_[ended++] = {static_cast<uint32_t>(i), episode_length_[i], episode_return_[i], terminated_[i] != 0};
+        ended_[ended++] = {static_cast<uint32_t>(i), episode_length_[i], episode_return_[i],
+                           terminated_[i] != 0};
         episode_length_[i] = 0;
         episode_return_[i] = 0.0;
-        std::memcpy(&final_obs_[i * obs_dim_], &observations_[i * obs_dim_], obs_dim_ * sizeof(float));
+        std::memcpy(&final_obs_[i * obs_dim_], &observations_[i * obs_dim_],
+                    obs_dim_ * sizeof(float));
         reset_instance(i);
       });
       shard_ended_[shard] = static_cast<uint32_t>(ended - begin);
@@ -154,7 +161,8 @@ class SoaVectorEnv final : public VectorEnv {
   // Episode statistics and Gymnasium's TimeLimit (truncated whether or not
   // terminated is also set), one branch-free pass.
   void count_steps(size_t begin, size_t end) {
-    const int32_t limit = max_episode_steps_ > 0 ? max_episode_steps_ : std::numeric_limits<int32_t>::max();
+    const int32_t limit =
+        max_episode_steps_ > 0 ? max_episode_steps_ : std::numeric_limits<int32_t>::max();
     // Local restrict pointers: the uint8 stores could otherwise alias the
     // vectors' own pointers, and the loop would not vectorise.
     double* __restrict returns = episode_return_.data();
@@ -200,8 +208,8 @@ class SoaVectorEnv final : public VectorEnv {
   std::vector<uint64_t> reset_counter_;  // words consumed from each instance's reset stream
   std::vector<int32_t> episode_length_;
   std::vector<double> episode_return_;
-  std::vector<uint8_t> done_;  // terminated | truncated of the last step (derived)
-  std::vector<EpisodeEnd> ended_;     // per shard slice [begin, end): episodes ended this step
+  std::vector<uint8_t> done_;          // terminated | truncated of the last step (derived)
+  std::vector<EpisodeEnd> ended_;      // per shard slice [begin, end): episodes ended this step
   std::vector<uint32_t> shard_ended_;  // how many of each slice are filled
   std::vector<uint8_t> shard_bad_;     // per shard: an invalid action was seen
 };

@@ -10,22 +10,36 @@ namespace lockstep {
 
 const char* dtype_name(Dtype dtype) {
   switch (dtype) {
-    case Dtype::Float32: return "float32";
-    case Dtype::Float64: return "float64";
-    case Dtype::Int32: return "int32";
-    case Dtype::Int64: return "int64";
-    case Dtype::UInt8: return "uint8";
-    case Dtype::UInt32: return "uint32";
-    case Dtype::UInt64: return "uint64";
+    case Dtype::Float32:
+      return "float32";
+    case Dtype::Float64:
+      return "float64";
+    case Dtype::Int32:
+      return "int32";
+    case Dtype::Int64:
+      return "int64";
+    case Dtype::UInt8:
+      return "uint8";
+    case Dtype::UInt32:
+      return "uint32";
+    case Dtype::UInt64:
+      return "uint64";
   }
   return "?";
 }
 
 size_t dtype_size(Dtype dtype) {
   switch (dtype) {
-    case Dtype::Float32: case Dtype::Int32: case Dtype::UInt32: return 4;
-    case Dtype::Float64: case Dtype::Int64: case Dtype::UInt64: return 8;
-    case Dtype::UInt8: return 1;
+    case Dtype::Float32:
+    case Dtype::Int32:
+    case Dtype::UInt32:
+      return 4;
+    case Dtype::Float64:
+    case Dtype::Int64:
+    case Dtype::UInt64:
+      return 8;
+    case Dtype::UInt8:
+      return 1;
   }
   return 0;
 }
@@ -61,7 +75,8 @@ static void number(std::ostringstream& out, double v, Dtype dtype) {
   }
   char buf[32];
   const bool f32 = dtype == Dtype::Float32;
-  std::snprintf(buf, sizeof buf, f32 ? "%.8g" : "%.17g", f32 ? static_cast<double>(static_cast<float>(v)) : v);
+  std::snprintf(buf, sizeof buf, f32 ? "%.8g" : "%.17g",
+                f32 ? static_cast<double>(static_cast<float>(v)) : v);
   out << buf;
   if (!std::strpbrk(buf, ".e")) out << ".0";
 }

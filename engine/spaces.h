@@ -15,17 +15,17 @@ size_t dtype_size(Dtype dtype);
 struct Space {
   enum class Kind : uint8_t { Discrete, Box };
   Kind kind = Kind::Discrete;
-  int64_t n = 0;               // Discrete(n)
-  std::vector<size_t> shape;   // Box
-  std::vector<double> low;     // Box, one per element
+  int64_t n = 0;              // Discrete(n)
+  std::vector<size_t> shape;  // Box
+  std::vector<double> low;    // Box, one per element
   std::vector<double> high;
   Dtype dtype = Dtype::Int64;  // Gymnasium's Discrete is int64
 
   static Space discrete(int64_t n);
   static Space box(std::vector<double> low, std::vector<double> high, Dtype dtype);
   bool is_discrete() const { return kind == Kind::Discrete; }
-  size_t flat_size() const;           // 1 for Discrete
-  std::string describe() const;       // as Gymnasium prints it
+  size_t flat_size() const;      // 1 for Discrete
+  std::string describe() const;  // as Gymnasium prints it
 };
 
 struct EnvSpec {

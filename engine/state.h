@@ -19,13 +19,34 @@ struct BufferView {
 
 template <class T>
 constexpr Dtype dtype_of();
-template <> constexpr Dtype dtype_of<float>() { return Dtype::Float32; }
-template <> constexpr Dtype dtype_of<double>() { return Dtype::Float64; }
-template <> constexpr Dtype dtype_of<int32_t>() { return Dtype::Int32; }
-template <> constexpr Dtype dtype_of<int64_t>() { return Dtype::Int64; }
-template <> constexpr Dtype dtype_of<uint8_t>() { return Dtype::UInt8; }
-template <> constexpr Dtype dtype_of<uint32_t>() { return Dtype::UInt32; }
-template <> constexpr Dtype dtype_of<uint64_t>() { return Dtype::UInt64; }
+template <>
+constexpr Dtype dtype_of<float>() {
+  return Dtype::Float32;
+}
+template <>
+constexpr Dtype dtype_of<double>() {
+  return Dtype::Float64;
+}
+template <>
+constexpr Dtype dtype_of<int32_t>() {
+  return Dtype::Int32;
+}
+template <>
+constexpr Dtype dtype_of<int64_t>() {
+  return Dtype::Int64;
+}
+template <>
+constexpr Dtype dtype_of<uint8_t>() {
+  return Dtype::UInt8;
+}
+template <>
+constexpr Dtype dtype_of<uint32_t>() {
+  return Dtype::UInt32;
+}
+template <>
+constexpr Dtype dtype_of<uint64_t>() {
+  return Dtype::UInt64;
+}
 
 template <class T, class Allocator>
 BufferView view_of(std::string name, std::vector<T, Allocator>& values) {

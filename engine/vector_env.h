@@ -63,10 +63,10 @@ class VectorEnv {
   virtual std::vector<BufferView> state_buffers() = 0;
 
   std::span<const float> observations() const { return observations_; }        // [N][obs_dim]
-  std::span<const float> final_observations() const { return final_obs_; }      // rows where done
-  std::span<const double> rewards() const { return rewards_; }                  // [N]
-  std::span<const uint8_t> terminated() const { return terminated_; }           // [N]
-  std::span<const uint8_t> truncated() const { return truncated_; }             // [N]
+  std::span<const float> final_observations() const { return final_obs_; }     // rows where done
+  std::span<const double> rewards() const { return rewards_; }                 // [N]
+  std::span<const uint8_t> terminated() const { return terminated_; }          // [N]
+  std::span<const uint8_t> truncated() const { return truncated_; }            // [N]
   std::span<const EpisodeEnd> finished_episodes() const { return finished_; }  // this step
 
  protected:

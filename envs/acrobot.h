@@ -59,7 +59,8 @@ struct Acrobot {
       (*v)[i] = static_cast<float>(rng.uniform(-0.1, 0.1));
     // The reset observation takes cos/sin of float32 values; for angles this
     // small float32(cos(double(x))) equals NumPy's float32 cos.
-    write_obs(i, std::cos(theta1[i]), std::sin(theta1[i]), std::cos(theta2[i]), std::sin(theta2[i]), obs);
+    write_obs(i, std::cos(theta1[i]), std::sin(theta1[i]), std::cos(theta2[i]), std::sin(theta2[i]),
+              obs);
   }
 
   void write_obs(size_t i, double c1, double s1, double c2, double s2, float* obs) const {
@@ -83,8 +84,9 @@ struct Acrobot {
     const double d1 = m1 * lc1_sq + m2 * (l1_sq + lc2_sq + 2 * l1 * lc2 * cos_t2) + I1 + I2;
     const double d2 = m2 * (lc2_sq + l1 * lc2 * cos_t2) + I2;
     const double phi2 = m2 * lc2 * g * cos_phi2;
-    const double phi1 = -m2 * l1 * lc2 * square(w2) * sin_t2 - 2 * m2 * l1 * lc2 * w2 * w1 * sin_t2 +
-                        (m1 * lc1 + m2 * l1) * g * cos_phi1 + phi2;
+    const double phi1 = -m2 * l1 * lc2 * square(w2) * sin_t2 -
+                        2 * m2 * l1 * lc2 * w2 * w1 * sin_t2 + (m1 * lc1 + m2 * l1) * g * cos_phi1 +
+                        phi2;
     const double ddtheta2 = (torque + d2 / d1 * phi1 - m2 * l1 * lc2 * square(w1) * sin_t2 - phi2) /
                             (m2 * lc2_sq + I2 - square(d2) / d1);
     const double ddtheta1 = -(d2 * ddtheta2 + phi1) / d1;
@@ -116,8 +118,8 @@ struct Acrobot {
       double k[4][4];
       double y[4] = {y0[0], y0[1], y0[2], y0[3]};
       for (int stage = 0; stage < 4; ++stage) {
-        derivatives(torque, y[2], y[3], std::cos(y[1]), std::sin(y[1]), std::cos(y[0] + y[1] - pi / 2.0),
-                    std::cos(y[0] - pi / 2), square, k[stage]);
+        derivatives(torque, y[2], y[3], std::cos(y[1]), std::sin(y[1]),
+                    std::cos(y[0] + y[1] - pi / 2.0), std::cos(y[0] - pi / 2), square, k[stage]);
         const double h = stage == 2 ? dt : dt2;  // k2, k3 at dt/2; k4 at dt
         for (int j = 0; j < 4; ++j) y[j] = y0[j] + h * k[stage][j];
       }
@@ -176,7 +178,8 @@ struct Acrobot {
         const size_t i = c + q;
         double next[4];
         for (int j = 0; j < 4; ++j)
-          next[j] = y0[j][q] + dt / 6.0 * (k[0][j][q] + 2 * k[1][j][q] + 2 * k[2][j][q] + k[3][j][q]);
+          next[j] =
+              y0[j][q] + dt / 6.0 * (k[0][j][q] + 2 * k[1][j][q] + 2 * k[2][j][q] + k[3][j][q]);
         theta1[i] = wrap(next[0]);
         theta2[i] = wrap(next[1]);
         dtheta1[i] = bound(next[2], -MAX_VEL_1, MAX_VEL_1);

@@ -88,22 +88,25 @@ struct CartPole {
         // returns the same bits as the two calls (tested).
         for (size_t k = 0; k < n; ++k) ::sincos(theta[c + k], &sines[k], &cosines[k]);
       }
-      integrate(n, action + c, sines, cosines, &x[c], &x_dot[c], &theta[c], &theta_dot[c], obs + 4 * c,
-                reward + c, terminated + c);
+      integrate(n, action + c, sines, cosines, &x[c], &x_dot[c], &theta[c], &theta_dot[c],
+                obs + 4 * c, reward + c, terminated + c);
     }
   }
 
   static void integrate(size_t n, const int32_t* __restrict action, const double* __restrict sines,
-                        const double* __restrict cosines, double* __restrict x, double* __restrict x_dot,
-                        double* __restrict theta, double* __restrict theta_dot, float* __restrict obs,
+                        const double* __restrict cosines, double* __restrict x,
+                        double* __restrict x_dot, double* __restrict theta,
+                        double* __restrict theta_dot, float* __restrict obs,
                         double* __restrict reward, uint8_t* __restrict terminated) {
     for (size_t k = 0; k < n; ++k) {
       const double costheta = cosines[k], sintheta = sines[k];
       const double force = action[k] == 1 ? force_mag : -force_mag;
       // np.square is x*x (unlike `**2`, which is libm pow).
-      const double temp = (force + polemass_length * (theta_dot[k] * theta_dot[k]) * sintheta) / total_mass;
-      const double thetaacc = (gravity * sintheta - costheta * temp) /
-                              (length * (4.0 / 3.0 - masspole * (costheta * costheta) / total_mass));
+      const double temp =
+          (force + polemass_length * (theta_dot[k] * theta_dot[k]) * sintheta) / total_mass;
+      const double thetaacc =
+          (gravity * sintheta - costheta * temp) /
+          (length * (4.0 / 3.0 - masspole * (costheta * costheta) / total_mass));
       const double xacc = temp - polemass_length * thetaacc * costheta / total_mass;
       // Euler: every update uses the old values.
       const double new_x = x[k] + tau * x_dot[k];
@@ -114,7 +117,8 @@ struct CartPole {
       x_dot[k] = new_x_dot;
       theta[k] = new_theta;
       theta_dot[k] = new_theta_dot;
-      terminated[k] = (new_x < -x_threshold) | (new_x > x_threshold) | (new_theta < -theta_threshold_radians) |
+      terminated[k] = (new_x < -x_threshold) | (new_x > x_threshold) |
+                      (new_theta < -theta_threshold_radians) |
                       (new_theta > theta_threshold_radians);
       reward[k] = 1.0;  // also on the terminating step
       obs[4 * k + 0] = static_cast<float>(new_x);

@@ -10,7 +10,11 @@ namespace lockstep::libm {
 inline double (*volatile const pow_ptr)(double, double) = ::pow;
 inline float (*volatile const powf_ptr)(float, float) = ::powf;
 
-inline double pow(double x, double y) { return pow_ptr(x, y); }
-inline float powf(float x, float y) { return powf_ptr(x, y); }
+inline double pow(double x, double y) {
+  return pow_ptr(x, y);
+}
+inline float powf(float x, float y) {
+  return powf_ptr(x, y);
+}
 
 }  // namespace lockstep::libm

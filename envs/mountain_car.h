@@ -31,7 +31,8 @@ struct MountainCar {
 
   explicit MountainCar(const VectorEnvOptions& options) {
     if (options.physics == Physics::Fast)
-      throw InputError("MountainCar-v0 has no fast physics (it has no sin/cos to vectorise); use exact");
+      throw InputError(
+          "MountainCar-v0 has no fast physics (it has no sin/cos to vectorise); use exact");
   }
 
   void resize(size_t n) {

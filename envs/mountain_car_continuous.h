@@ -34,7 +34,7 @@ struct MountainCarContinuous {
 
   NumpyRules numpy;
   std::vector<double> position, velocity;  // float32 values except right after reset
-  std::vector<uint8_t> state_is_float32;    // 0 after reset (np.float64 state), 1 after a step
+  std::vector<uint8_t> state_is_float32;   // 0 after reset (np.float64 state), 1 after a step
 
   explicit MountainCarContinuous(const VectorEnvOptions& options) : numpy{options.numpy} {
     if (options.physics == Physics::Fast)

@@ -61,6 +61,8 @@ struct NumpyRules {
   }
 };
 
-inline Scalar py(double v) { return {v, PyType::PyFloat}; }
+inline Scalar py(double v) {
+  return {v, PyType::PyFloat};
+}
 
 }  // namespace lockstep::envs

@@ -21,7 +21,7 @@ struct Pendulum {
   static constexpr double m = 1.0;
   static constexpr double l = 1.0;
   static constexpr double pi = std::numbers::pi;
-  static constexpr double DEFAULT_X = pi;  // reset: theta in [-pi, pi]
+  static constexpr double DEFAULT_X = pi;   // reset: theta in [-pi, pi]
   static constexpr double DEFAULT_Y = 1.0;  //        theta_dot in [-1, 1]
 
   using Action = float;
@@ -34,7 +34,8 @@ struct Pendulum {
   NumpySemantics numpy;
   std::vector<double> theta, theta_dot;  // theta is never wrapped, as in Gymnasium
 
-  explicit Pendulum(const VectorEnvOptions& options) : physics(options.physics), numpy(options.numpy) {}
+  explicit Pendulum(const VectorEnvOptions& options)
+      : physics(options.physics), numpy(options.numpy) {}
 
   void resize(size_t n) {
     theta.assign(n, 0.0);
@@ -80,7 +81,8 @@ struct Pendulum {
       // NumPy 2 keeps `u**2`, `0.001*u**2` and `3.0*u` in float32; NumPy 1 promotes to float64.
       const double torque_cost = numpy2 ? static_cast<double>(0.001f * libm::powf(u, 2.0f))
                                         : 0.001 * libm::pow(static_cast<double>(u), 2.0);
-      const double torque_term = numpy2 ? static_cast<double>(3.0f * u) : 3.0 * static_cast<double>(u);
+      const double torque_term =
+          numpy2 ? static_cast<double>(3.0f * u) : 3.0 * static_cast<double>(u);
       const double costs =
           libm::pow(angle_normalize(th), 2.0) + 0.1 * libm::pow(thdot, 2.0) + torque_cost;
       double newthdot = thdot + (3 * g / (2 * l) * std::sin(th) + torque_term) * dt;
@@ -114,7 +116,8 @@ struct Pendulum {
         const double th = theta[i], thdot = theta_dot[i];
         const float u = std::min(std::max(action[i], -max_torque), max_torque);
         const double ud = u;
-        const double torque_cost = numpy2 ? static_cast<double>(0.001f * (u * u)) : 0.001 * (ud * ud);
+        const double torque_cost =
+            numpy2 ? static_cast<double>(0.001f * (u * u)) : 0.001 * (ud * ud);
         const double torque_term = numpy2 ? static_cast<double>(3.0f * u) : 3.0 * ud;
         // floor-mod by 2*pi: x - k * 2pi with one rounding is the exact remainder.
         const double shifted = th + pi;

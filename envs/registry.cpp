@@ -20,7 +20,8 @@ namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kPi = std::numbers::pi;
 
-using Factory = std::unique_ptr<VectorEnv> (*)(const EnvSpec&, const VectorEnvOptions&, ThreadPool&);
+using Factory = std::unique_ptr<VectorEnv> (*)(const EnvSpec&, const VectorEnvOptions&,
+                                               ThreadPool&);
 using Replayer = ReplayReport (*)(const EnvSpec&, const ColumnTable&, const VectorEnvOptions&,
                                   ThreadPool&, const ReplayTolerance&);
 
@@ -31,7 +32,8 @@ struct Entry {
 };
 
 template <class Kernel>
-std::unique_ptr<VectorEnv> make_env(const EnvSpec& spec, const VectorEnvOptions& options, ThreadPool& pool) {
+std::unique_ptr<VectorEnv> make_env(const EnvSpec& spec, const VectorEnvOptions& options,
+                                    ThreadPool& pool) {
   return std::make_unique<SoaVectorEnv<Kernel>>(spec, options, pool);
 }
 
@@ -84,7 +86,8 @@ struct Comparer {
     }
     columns.push_back(check);
   }
-  void compare_flags(const std::string& name, const std::vector<double>& expected, const std::vector<uint8_t>& actual) {
+  void compare_flags(const std::string& name, const std::vector<double>& expected,
+                     const std::vector<uint8_t>& actual) {
     ColumnCheck check{name};
     for (size_t r = 0; r < expected.size(); ++r) {
       if ((expected[r] != 0) != (actual[r] != 0)) {
@@ -97,8 +100,9 @@ struct Comparer {
 };
 
 template <class Kernel>
-ReplayReport replay(const EnvSpec& spec, const ColumnTable& table, const VectorEnvOptions& base_options,
-                    ThreadPool& pool, const ReplayTolerance& tolerance) {
+ReplayReport replay(const EnvSpec& spec, const ColumnTable& table,
+                    const VectorEnvOptions& base_options, ThreadPool& pool,
+                    const ReplayTolerance& tolerance) {
   using Action = typename Kernel::Action;
   const size_t rows = table.rows();
   if (rows == 0) throw InputError(table.source + ": no rows");
@@ -125,7 +129,8 @@ ReplayReport replay(const EnvSpec& spec, const ColumnTable& table, const VectorE
   std::vector<Action> actions(rows);
   for (size_t r = 0; r < rows; ++r) {
     if constexpr (kDiscrete) {
-      if (!(recorded[r] >= 0 && recorded[r] < Kernel::kNumActions) || recorded[r] != std::floor(recorded[r]))
+      if (!(recorded[r] >= 0 && recorded[r] < Kernel::kNumActions) ||
+          recorded[r] != std::floor(recorded[r]))
         throw InputError(table.source + ":" + std::to_string(table.lines[r]) + ": action " +
                          table.text(Kernel::kActionColumn)[r] + " is outside Discrete(" +
                          std::to_string(Kernel::kNumActions) + ")");
@@ -183,22 +188,31 @@ EnvSpec spec(std::string id, Space obs, Space action, int limit, std::optional<d
 
 const std::vector<Entry>& entries() {
   static const std::vector<Entry> table = [] {
-    const Space cartpole_obs = Space::box({-4.8, -kInf, -CartPole::theta_threshold_radians * 2, -kInf},
-                                          {4.8, kInf, CartPole::theta_threshold_radians * 2, kInf}, Dtype::Float32);
+    const Space cartpole_obs =
+        Space::box({-4.8, -kInf, -CartPole::theta_threshold_radians * 2, -kInf},
+                   {4.8, kInf, CartPole::theta_threshold_radians * 2, kInf}, Dtype::Float32);
     const Space mountain_obs = Space::box({-1.2, -0.07}, {0.6, 0.07}, Dtype::Float32);
     const Space pendulum_obs = Space::box({-1.0, -1.0, -8.0}, {1.0, 1.0, 8.0}, Dtype::Float32);
     const Space acrobot_obs = Space::box({-1.0, -1.0, -1.0, -1.0, -4 * kPi, -9 * kPi},
                                          {1.0, 1.0, 1.0, 1.0, 4 * kPi, 9 * kPi}, Dtype::Float32);
     const Space torque = Space::box({-2.0}, {2.0}, Dtype::Float32);
     std::vector<Entry> e;
-    e.push_back(entry<CartPole>(spec("CartPole-v1", cartpole_obs, Space::discrete(2), 500, 475.0), true, false));
-    e.push_back(entry<CartPole>(spec("CartPole-v0", cartpole_obs, Space::discrete(2), 200, 195.0), true, false));
-    e.push_back(entry<MountainCar>(spec("MountainCar-v0", mountain_obs, Space::discrete(3), 200, -110.0), false, false));
-    e.push_back(entry<MountainCarContinuous>(
-        spec("MountainCarContinuous-v0", mountain_obs, Space::box({-1.0}, {1.0}, Dtype::Float32), 999, 90.0), false, true));
-    e.push_back(entry<Pendulum>(spec("Pendulum-v1", pendulum_obs, torque, 200, std::nullopt), true, true));
-    e.push_back(entry<Pendulum>(spec("Pendulum-v0", pendulum_obs, torque, 200, std::nullopt), true, true));
-    e.push_back(entry<Acrobot>(spec("Acrobot-v1", acrobot_obs, Space::discrete(3), 500, -100.0), true, false));
+    e.push_back(entry<CartPole>(spec("CartPole-v1", cartpole_obs, Space::discrete(2), 500, 475.0),
+                                true, false));
+    e.push_back(entry<CartPole>(spec("CartPole-v0", cartpole_obs, Space::discrete(2), 200, 195.0),
+                                true, false));
+    e.push_back(entry<MountainCar>(
+        spec("MountainCar-v0", mountain_obs, Space::discrete(3), 200, -110.0), false, false));
+    e.push_back(
+        entry<MountainCarContinuous>(spec("MountainCarContinuous-v0", mountain_obs,
+                                          Space::box({-1.0}, {1.0}, Dtype::Float32), 999, 90.0),
+                                     false, true));
+    e.push_back(
+        entry<Pendulum>(spec("Pendulum-v1", pendulum_obs, torque, 200, std::nullopt), true, true));
+    e.push_back(
+        entry<Pendulum>(spec("Pendulum-v0", pendulum_obs, torque, 200, std::nullopt), true, true));
+    e.push_back(entry<Acrobot>(spec("Acrobot-v1", acrobot_obs, Space::discrete(3), 500, -100.0),
+                               true, false));
     return e;
   }();
   return table;
@@ -223,19 +237,25 @@ const std::vector<EnvInfo>& registered_envs() {
   return infos;
 }
 
-const EnvInfo& find_env(std::string_view id) { return find_entry(id).info; }
+const EnvInfo& find_env(std::string_view id) {
+  return find_entry(id).info;
+}
 
-std::unique_ptr<VectorEnv> make_vector_env(std::string_view id, const VectorEnvOptions& options, ThreadPool& pool) {
+std::unique_ptr<VectorEnv> make_vector_env(std::string_view id, const VectorEnvOptions& options,
+                                           ThreadPool& pool) {
   const Entry& e = find_entry(id);
   return e.make(e.info.spec, options, pool);
 }
 
 // Measured on the golden files (see bench/RESULTS.md) with margin: Highway's
 // sin/cos are within 3 ULP, the rest of the arithmetic is unchanged.
-ReplayTolerance fast_physics_tolerance() { return {{16, 1e-14}, {1, 0}, {16, 1e-14}}; }
+ReplayTolerance fast_physics_tolerance() {
+  return {{16, 1e-14}, {1, 0}, {16, 1e-14}};
+}
 
-ReplayReport replay_transitions(std::string_view id, const ColumnTable& table, const VectorEnvOptions& options,
-                                ThreadPool& pool, const ReplayTolerance& tolerance) {
+ReplayReport replay_transitions(std::string_view id, const ColumnTable& table,
+                                const VectorEnvOptions& options, ThreadPool& pool,
+                                const ReplayTolerance& tolerance) {
   const Entry& e = find_entry(id);
   return e.replay(e.info.spec, table, options, pool, tolerance);
 }

@@ -2,8 +2,8 @@
 
 #include <cmath>
 
-#include <hwy/highway.h>
 #include <hwy/contrib/math/math-inl.h>
+#include <hwy/highway.h>
 
 namespace lockstep::vmath {
 namespace hn = hwy::HWY_NAMESPACE;
@@ -49,7 +49,8 @@ void sincos_small(const double* x, double* sin_out, double* cos_out, size_t n) {
   for (size_t k = 0; k < n; ++k) {
     const double v = x[k], v2 = v * v;
     sin_out[k] = v + v * v2 * (s3 + v2 * (s5 + v2 * (s7 + v2 * (s9 + v2 * (s11 + v2 * s13)))));
-    cos_out[k] = 1.0 + v2 * (c2 + v2 * (c4 + v2 * (c6 + v2 * (c8 + v2 * (c10 + v2 * (c12 + v2 * c14))))));
+    cos_out[k] =
+        1.0 + v2 * (c2 + v2 * (c4 + v2 * (c6 + v2 * (c8 + v2 * (c10 + v2 * (c12 + v2 * c14))))));
     outside |= static_cast<int>(std::fabs(v) > kSmallAngle);
   }
   if (!outside) return;

@@ -12,7 +12,8 @@ std::vector<std::string> split(const std::string& line) {
   size_t start = 0;
   while (true) {
     const size_t comma = line.find(',', start);
-    cells.push_back(line.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
+    cells.push_back(
+        line.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
     if (comma == std::string::npos) break;
     start = comma + 1;
   }
@@ -39,8 +40,9 @@ ColumnTable read_csv(const std::string& path) {
       continue;
     }
     if (cells.size() != table.names.size())
-      throw InputError(path + ":" + std::to_string(line_number) + ": " + std::to_string(cells.size()) +
-                       " cells, but the header has " + std::to_string(table.names.size()));
+      throw InputError(path + ":" + std::to_string(line_number) + ": " +
+                       std::to_string(cells.size()) + " cells, but the header has " +
+                       std::to_string(table.names.size()));
     for (size_t c = 0; c < cells.size(); ++c) table.cells[c].push_back(std::move(cells[c]));
     table.lines.push_back(line_number);
   }

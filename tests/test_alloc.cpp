@@ -39,12 +39,16 @@ void* memalign(size_t alignment, size_t n) {
   g_allocations.fetch_add(1, std::memory_order_relaxed);
   return __libc_memalign(alignment, n);
 }
-void* aligned_alloc(size_t alignment, size_t n) { return memalign(alignment, n); }
+void* aligned_alloc(size_t alignment, size_t n) {
+  return memalign(alignment, n);
+}
 int posix_memalign(void** out, size_t alignment, size_t n) {
   *out = memalign(alignment, n);
   return *out ? 0 : 12;
 }
-void free(void* p) { __libc_free(p); }
+void free(void* p) {
+  __libc_free(p);
+}
 }
 
 using namespace lockstep;
@@ -74,8 +78,10 @@ TEST(Allocation, StepLoopAllocatesNothing) {
         std::vector<int32_t> discrete(2048, 1);
         std::vector<float> continuous(2048, 0.7f);
         auto step = [&] {
-          if (info.spec.action_space.is_discrete()) env->step(std::span<const int32_t>(discrete));
-          else env->step(std::span<const float>(continuous));
+          if (info.spec.action_space.is_discrete())
+            env->step(std::span<const int32_t>(discrete));
+          else
+            env->step(std::span<const float>(continuous));
         };
         for (int k = 0; k < 50; ++k) step();  // warm-up: TBB creates its workers and pools
         const long before = g_allocations.load();

@@ -28,7 +28,9 @@ const GoldenFile kFiles[] = {
     {"Acrobot-v1", "acrobot_transitions.csv", NumpySemantics::V2},
 };
 
-std::string data(const char* file) { return std::string(LOCKSTEP_TEST_DATA) + "/" + file; }
+std::string data(const char* file) {
+  return std::string(LOCKSTEP_TEST_DATA) + "/" + file;
+}
 
 envs::ReplayReport replay(const GoldenFile& g, Physics physics, int threads, size_t shard) {
   ThreadPool pool(threads);
@@ -71,7 +73,8 @@ TEST(Golden, FastPhysicsWithinStatedTolerance) {
     const envs::ReplayReport report = replay(g, Physics::Fast, 2, 64);
     EXPECT_EQ(report.mismatched_rows, 0u) << g.file;
     for (const auto& column : report.columns) {
-      EXPECT_EQ(column.mismatches, 0u) << g.file << " " << column.name << " worst " << column.worst_ulp;
+      EXPECT_EQ(column.mismatches, 0u)
+          << g.file << " " << column.name << " worst " << column.worst_ulp;
     }
   }
 }

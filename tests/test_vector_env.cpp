@@ -43,7 +43,8 @@ TEST(VectorEnv, BenchDigestIdenticalForAnyThreadsAndShardSize) {
           const cli::BenchEnvResult r = cli::run_bench_env(config);
           if (first) reference = r.digest;
           first = false;
-          EXPECT_EQ(r.digest, reference) << info.spec.id << " threads " << threads << " shard " << shard;
+          EXPECT_EQ(r.digest, reference)
+              << info.spec.id << " threads " << threads << " shard " << shard;
         }
       }
       // And the digest does depend on the seed (it is not a constant).
@@ -83,7 +84,8 @@ TEST(VectorEnv, TimeLimitTruncatesAndAutoResetKeepsFinalObservation) {
   std::vector<float> before_last(8 * 3);
   double returns[8] = {};
   for (int t = 1; t <= 200; ++t) {
-    if (t == 200) std::copy(env->observations().begin(), env->observations().end(), before_last.begin());
+    if (t == 200)
+      std::copy(env->observations().begin(), env->observations().end(), before_last.begin());
     env->step(std::span<const float>(zero));
     for (size_t i = 0; i < 8; ++i) {
       returns[i] += env->rewards()[i];
@@ -159,8 +161,9 @@ TEST(VectorEnv, ResetDistributionsMatchGymnasium) {
       const double lo = expect.low[c], hi = expect.high[c];
       double sum = 0, sum_sq = 0, seen_lo = 1e9, seen_hi = -1e9;
       for (size_t i = 0; i < n; ++i) {
-        const double v = b.dtype == Dtype::Float64 ? static_cast<double*>(b.data)[i]
-                                                   : static_cast<double>(static_cast<uint8_t*>(b.data)[i]);
+        const double v = b.dtype == Dtype::Float64
+                             ? static_cast<double*>(b.data)[i]
+                             : static_cast<double>(static_cast<uint8_t*>(b.data)[i]);
         sum += v;
         sum_sq += v * v;
         seen_lo = std::min(seen_lo, v);
@@ -178,7 +181,8 @@ TEST(VectorEnv, ResetDistributionsMatchGymnasium) {
       EXPECT_LE(seen_hi, hi + 1e-8) << expect.id << " " << b.name;
       EXPECT_LT(seen_lo, lo + width * 1e-3) << expect.id << " " << b.name;
       EXPECT_GT(seen_hi, hi - width * 1e-3) << expect.id << " " << b.name;
-      EXPECT_NEAR(mean, (lo + hi) / 2, 5 * width / std::sqrt(12.0 * n)) << expect.id << " " << b.name;
+      EXPECT_NEAR(mean, (lo + hi) / 2, 5 * width / std::sqrt(12.0 * n))
+          << expect.id << " " << b.name;
       EXPECT_NEAR(var, width * width / 12, width * width / 12 * 0.02) << expect.id << " " << b.name;
     }
   }
@@ -258,7 +262,8 @@ TEST(VectorEnv, SpecsAsGymnasium) {
   EXPECT_EQ(envs::find_env("MountainCarContinuous-v0").spec.max_episode_steps, 999);
   EXPECT_EQ(envs::find_env("Pendulum-v0").spec.max_episode_steps, 200);
   EXPECT_EQ(envs::find_env("Acrobot-v1").spec.action_space.describe(), "Discrete(3)");
-  EXPECT_EQ(envs::find_env("Pendulum-v1").spec.action_space.describe(), "Box(-2.0, 2.0, (1,), float32)");
+  EXPECT_EQ(envs::find_env("Pendulum-v1").spec.action_space.describe(),
+            "Box(-2.0, 2.0, (1,), float32)");
   EXPECT_EQ(*envs::find_env("MountainCar-v0").spec.reward_threshold, -110.0);
   EXPECT_FALSE(envs::find_env("Pendulum-v1").spec.reward_threshold.has_value());
 }

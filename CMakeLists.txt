@@ -22,6 +22,10 @@ endif()
 # Eigen must never spawn its own threads: all parallelism goes through the
 # engine's shard loop, whose reductions are ordered.
 add_compile_definitions(EIGEN_DONT_PARALLELIZE)
+# Eigen's GEMM takes its blocking workspace from the stack below this size and
+# from the heap above it; 2 MiB covers every product here, so the training hot
+# path never allocates (TBB workers have 4 MiB stacks). Global, for the ODR.
+add_compile_definitions(EIGEN_STACK_ALLOCATION_LIMIT=2097152)
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
@@ -29,6 +33,7 @@ set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
 # --- Dependencies: Debian packages only, all through find_package. ---
 find_package(TBB REQUIRED)
+find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(Random123 REQUIRED)
 find_package(xxhash REQUIRED)
 find_package(hwy REQUIRED)
@@ -49,6 +54,7 @@ configure_file(engine/build_info.h.in ${CMAKE_BINARY_DIR}/generated/engine/build
 # Folders are the architecture; each is one library, dependencies point down:
 # engine <- envs <- (algos) <- cli, and io <- cli.
 add_subdirectory(engine)
+add_subdirectory(kernels)
 add_subdirectory(envs)
 add_subdirectory(io)
 add_subdirectory(cli)

@@ -21,6 +21,8 @@ namespace lockstep {
 enum class StreamPurpose : uint32_t {
   EnvReset = 1,      // initial states, index = env instance
   BenchActions = 2,  // random actions of `lockstep bench env`, index = step
+  Init = 3,          // network initialisers, index = hash(network, layer, part)
+  Sample = 4,        // action sampling from a policy, index = sample
   Test = 0xFFFF,     // unit tests
 };
 

@@ -5,10 +5,14 @@ target_link_libraries(lockstep_tests PRIVATE lockstep_cli GTest::gtest_main)
 target_compile_definitions(lockstep_tests PRIVATE LOCKSTEP_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
 gtest_discover_tests(lockstep_tests PROPERTIES LABELS unit TIMEOUT 300)
 
-# Its own binary: it replaces malloc for the whole process.
-add_executable(lockstep_alloc_tests test_alloc.cpp)
-target_link_libraries(lockstep_alloc_tests PRIVATE lockstep_envs GTest::gtest_main)
-gtest_discover_tests(lockstep_alloc_tests PROPERTIES LABELS unit TIMEOUT 300)
+# Its own binary: it replaces malloc for the whole process, which sanitizers
+# do too, so it is built only without one.
+option(LOCKSTEP_SANITIZER "Built with a sanitizer (skips the malloc-counting test)" OFF)
+if(NOT LOCKSTEP_SANITIZER)
+  add_executable(lockstep_alloc_tests test_alloc.cpp)
+  target_link_libraries(lockstep_alloc_tests PRIVATE lockstep_envs GTest::gtest_main)
+  gtest_discover_tests(lockstep_alloc_tests PROPERTIES LABELS unit TIMEOUT 300)
+endif()
 
 # The command line, as a user runs it.
 set(LOCKSTEP $<TARGET_FILE:lockstep>)

@@ -1,0 +1,2 @@
+add_library(lockstep_kernels init.cpp network.cpp)
+target_link_libraries(lockstep_kernels PUBLIC lockstep_engine Eigen3::Eigen PRIVATE xxhash::xxhash)

@@ -1,0 +1,284 @@
+#include "kernels/network.h"
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cstring>
+
+#include "engine/error.h"
+
+namespace lockstep::kernels {
+namespace {
+
+using RowMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using Map = Eigen::Map<RowMatrix>;
+using ConstMap = Eigen::Map<const RowMatrix>;
+
+// The fused epilogue: one pass adding the bias and applying the activation.
+void bias_activate(float* y, size_t rows, size_t cols, const float* bias, Activation act, float offset) {
+  for (size_t r = 0; r < rows; ++r) {
+    float* row = y + r * cols;
+    for (size_t c = 0; c < cols; ++c) row[c] = activate(act, row[c] + bias[c], offset);
+  }
+}
+
+// dZ = dY * f'(y), in place; db += column sums of dZ.
+void activation_backward(float* d, const float* y, size_t rows, size_t cols, Activation act, float offset,
+                         float* d_bias) {
+  for (size_t r = 0; r < rows; ++r) {
+    float* dr = d + r * cols;
+    const float* yr = y + r * cols;
+    for (size_t c = 0; c < cols; ++c) {
+      dr[c] *= derivative(act, yr[c], offset);
+      d_bias[c] += dr[c];
+    }
+  }
+}
+
+}  // namespace
+
+Network::Network(NetSpec spec, size_t max_batch, size_t shard_size, uint64_t seed)
+    : spec_(std::move(spec)), max_batch_(max_batch), shard_size_(std::max<size_t>(shard_size, 1)) {
+  if (spec_.input_shape.empty()) throw InputError(spec_.name + ": empty input shape");
+  if (spec_.layers.empty()) throw InputError(spec_.name + ": no layers");
+  if (max_batch_ == 0) throw InputError(spec_.name + ": max_batch must be at least 1");
+  bool image = spec_.input_shape.size() == 3;
+  if (!image && spec_.input_shape.size() != 1)
+    throw InputError(spec_.name + ": input shape must be {features} or {height, width, channels}");
+  size_t h = image ? spec_.input_shape[0] : 1, w = image ? spec_.input_shape[1] : 1;
+  size_t c = image ? spec_.input_shape[2] : spec_.input_shape[0];
+  input_size_ = h * w * c;
+  size_t offset = 0;
+  for (size_t l = 0; l < spec_.layers.size(); ++l) {
+    const LayerSpec& ls = spec_.layers[l];
+    const std::string where = spec_.name + " layer " + std::to_string(l);
+    if (ls.units == 0) throw InputError(where + ": units must be at least 1");
+    Layer layer;
+    layer.spec = ls;
+    layer.in_h = h;
+    layer.in_w = w;
+    layer.in_c = c;
+    layer.in_width = h * w * c;
+    if (ls.kind == LayerSpec::Kind::Conv2d) {
+      if (!image) throw InputError(where + ": a convolution needs an image input (after a linear layer there is none)");
+      if (ls.kernel == 0 || ls.stride == 0) throw InputError(where + ": kernel and stride must be at least 1");
+      if (ls.kernel > h || ls.kernel > w)
+        throw InputError(where + ": kernel " + std::to_string(ls.kernel) + " is larger than its " +
+                         std::to_string(h) + "x" + std::to_string(w) + " input");
+      layer.out_h = (h - ls.kernel) / ls.stride + 1;
+      layer.out_w = (w - ls.kernel) / ls.stride + 1;
+      layer.patch = ls.kernel * ls.kernel * c;
+      h = layer.out_h;
+      w = layer.out_w;
+      c = ls.units;
+    } else {
+      layer.patch = layer.in_width;  // flatten
+      image = false;
+      h = w = 1;
+      c = ls.units;
+    }
+    layer.positions = layer.out_h * layer.out_w;
+    layer.out_width = layer.positions * ls.units;
+    layer.w_offset = offset;
+    offset += layer.patch * ls.units;
+    layer.b_offset = offset;
+    offset += ls.units;
+    layers_.push_back(layer);
+  }
+  params_.assign(offset, 0.0f);
+  grads_.assign(offset, 0.0f);
+  for (size_t l = 0; l < layers_.size(); ++l) {
+    const Layer& layer = layers_[l];
+    RngStream weights = init_stream(seed, spec_.name, static_cast<uint32_t>(l), 0);
+    RngStream biases = init_stream(seed, spec_.name, static_cast<uint32_t>(l), 1);
+    initialise({&params_[layer.w_offset], layer.patch * layer.spec.units}, layer.patch, layer.spec.units,
+               layer.spec.weight_init, weights);
+    initialise({&params_[layer.b_offset], layer.spec.units}, layer.patch, layer.spec.units, layer.spec.bias_init,
+               biases);
+  }
+  // Every buffer, for the largest batch, now: nothing is allocated later.
+  const size_t shards = ThreadPool::shard_count(max_batch_, shard_size_);
+  size_t scratch = 0;
+  for (const Layer& layer : layers_) {
+    outputs_.emplace_back(max_batch_ * layer.out_width);
+    d_.emplace_back(max_batch_ * layer.out_width);
+    tangents_.emplace_back(max_batch_ * layer.out_width);
+    const bool conv = layer.spec.kind == LayerSpec::Kind::Conv2d;
+    cols_.emplace_back(conv ? max_batch_ * layer.positions * layer.patch : 0);
+    if (conv) scratch = std::max(scratch, std::min(shard_size_, max_batch_) * layer.positions * layer.patch);
+  }
+  d_input_.assign(max_batch_ * input_size_, 0.0f);
+  input_copy_.assign(max_batch_ * input_size_, 0.0f);
+  partial_.assign(shards, std::vector<float>(params_.size()));
+  scratch_.assign(shards, std::vector<float>(scratch));
+}
+
+std::span<const float> Network::output() const {
+  return {outputs_.back().data(), batch_ * output_size()};
+}
+
+std::span<const float> Network::input_grad() const { return {d_input_.data(), batch_ * input_size_}; }
+
+void Network::forward(ThreadPool& pool, const float* input, size_t batch) { forward_impl(pool, input, batch); }
+void Network::forward(ThreadPool& pool, const uint8_t* input, size_t batch) { forward_impl(pool, input, batch); }
+
+template <class In>
+void Network::forward_impl(ThreadPool& pool, const In* input, size_t batch) {
+  if (batch == 0 || batch > max_batch_)
+    throw InputError(spec_.name + ": batch " + std::to_string(batch) + " is outside [1, " +
+                     std::to_string(max_batch_) + "]");
+  batch_ = batch;
+  input_is_uint8_ = std::is_same_v<In, uint8_t>;
+  pool.for_each_shard(batch, shard_size_, [&](size_t, size_t begin, size_t end) { forward_shard(input, begin, end); });
+}
+
+// im2col of samples [begin, end) of an NHWC image batch into `cols`, which
+// points at sample `begin`'s first row (row = (sample - begin) * positions +
+// oy * out_w + ox; column = (ky * k + kx) * C + c).
+template <class In>
+static void im2col(const In* images, size_t image_width, size_t in_w, size_t channels, size_t out_h, size_t out_w,
+                   size_t kernel, size_t stride, size_t begin, size_t end, float scale, float* cols) {
+  const size_t patch = kernel * kernel * channels;
+  for (size_t b = begin; b < end; ++b) {
+    const In* image = images + b * image_width;
+    for (size_t oy = 0; oy < out_h; ++oy)
+      for (size_t ox = 0; ox < out_w; ++ox) {
+        float* row = cols + (((b - begin) * out_h + oy) * out_w + ox) * patch;
+        for (size_t ky = 0; ky < kernel; ++ky) {
+          const In* src = image + ((oy * stride + ky) * in_w + ox * stride) * channels;
+          float* dst = row + ky * kernel * channels;
+          for (size_t k = 0; k < kernel * channels; ++k) dst[k] = static_cast<float>(src[k]) * scale;
+        }
+      }
+  }
+}
+
+template <class In>
+void Network::forward_shard(const In* input, size_t begin, size_t end) {
+  const size_t n = end - begin;
+  const float scale = std::is_same_v<In, uint8_t> ? 1.0f / 255.0f : 1.0f;
+  for (size_t l = 0; l < layers_.size(); ++l) {
+    const Layer& L = layers_[l];
+    const size_t units = L.spec.units, rows = n * L.positions;
+    const float* x;
+    if (L.spec.kind == LayerSpec::Kind::Conv2d) {
+      float* cols = cols_[l].data() + begin * L.positions * L.patch;
+      if (l == 0)
+        im2col(input, L.in_width, L.in_w, L.in_c, L.out_h, L.out_w, L.spec.kernel, L.spec.stride, begin, end, scale, cols);
+      else
+        im2col(outputs_[l - 1].data(), L.in_width, L.in_w, L.in_c, L.out_h, L.out_w, L.spec.kernel, L.spec.stride,
+               begin, end, 1.0f, cols);
+      x = cols;
+    } else if (l == 0) {
+      float* copy = input_copy_.data() + begin * input_size_;
+      for (size_t k = 0; k < n * input_size_; ++k) copy[k] = static_cast<float>(input[begin * input_size_ + k]) * scale;
+      x = copy;
+    } else {
+      x = outputs_[l - 1].data() + begin * L.in_width;
+    }
+    float* y = outputs_[l].data() + begin * L.out_width;
+    Map(y, rows, units).noalias() = ConstMap(x, rows, L.patch) * ConstMap(&params_[L.w_offset], L.patch, units);
+    bias_activate(y, rows, units, &params_[L.b_offset], L.spec.activation, L.spec.offset);
+  }
+}
+
+void Network::backward(ThreadPool& pool, const float* d_output, bool want_input_grad) {
+  if (batch_ == 0) throw InputError(spec_.name + ": backward before forward");
+  if (want_input_grad && input_is_uint8_) throw InputError(spec_.name + ": no input gradient for uint8 input");
+  std::memcpy(d_.back().data(), d_output, batch_ * output_size() * sizeof(float));
+  const size_t shards = ThreadPool::shard_count(batch_, shard_size_);
+  pool.for_each_shard(batch_, shard_size_, [&](size_t shard, size_t begin, size_t end) {
+    backward_shard(shard, begin, end, want_input_grad);
+  });
+  // grads = sum of the shards' partials, in shard order for every parameter;
+  // parallel over parameter ranges, so the order never depends on threads.
+  pool.for_each_shard(params_.size(), 4096, [&](size_t, size_t begin, size_t end) {
+    for (size_t i = begin; i < end; ++i) grads_[i] = partial_[0][i];
+    for (size_t s = 1; s < shards; ++s)
+      for (size_t i = begin; i < end; ++i) grads_[i] += partial_[s][i];
+  });
+}
+
+void Network::backward_shard(size_t shard, size_t begin, size_t end, bool want_input_grad) {
+  const size_t n = end - begin;
+  std::vector<float>& partial = partial_[shard];
+  std::fill(partial.begin(), partial.end(), 0.0f);
+  for (size_t l = layers_.size(); l-- > 0;) {
+    const Layer& L = layers_[l];
+    const size_t units = L.spec.units, rows = n * L.positions;
+    float* d = d_[l].data() + begin * L.out_width;
+    const float* y = outputs_[l].data() + begin * L.out_width;
+    activation_backward(d, y, rows, units, L.spec.activation, L.spec.offset, &partial[L.b_offset]);
+    const bool conv = L.spec.kind == LayerSpec::Kind::Conv2d;
+    const float* x = conv ? cols_[l].data() + begin * L.positions * L.patch
+                          : (l == 0 ? input_copy_.data() + begin * input_size_
+                                    : outputs_[l - 1].data() + begin * L.in_width);
+    const ConstMap dz(d, rows, units);
+    Map(&partial[L.w_offset], L.patch, units).noalias() += ConstMap(x, rows, L.patch).transpose() * dz;
+    if (l == 0 && !want_input_grad) break;
+    float* dx = l == 0 ? d_input_.data() + begin * input_size_ : d_[l - 1].data() + begin * L.in_width;
+    const ConstMap w(&params_[L.w_offset], L.patch, units);
+    if (!conv) {
+      Map(dx, n, L.patch).noalias() = dz * w.transpose();
+      continue;
+    }
+    // Convolution: dcols = dZ W^T, then scatter-add the patches back (col2im).
+    float* dcols = scratch_[shard].data();
+    Map(dcols, rows, L.patch).noalias() = dz * w.transpose();
+    std::fill(dx, dx + n * L.in_width, 0.0f);
+    const size_t k = L.spec.kernel, s = L.spec.stride, c = L.in_c;
+    for (size_t b = 0; b < n; ++b)
+      for (size_t oy = 0; oy < L.out_h; ++oy)
+        for (size_t ox = 0; ox < L.out_w; ++ox) {
+          const float* row = dcols + ((b * L.out_h + oy) * L.out_w + ox) * L.patch;
+          for (size_t ky = 0; ky < k; ++ky) {
+            float* dst = dx + b * L.in_width + ((oy * s + ky) * L.in_w + ox * s) * c;
+            const float* src = row + ky * k * c;
+            for (size_t q = 0; q < k * c; ++q) dst[q] += src[q];
+          }
+        }
+  }
+}
+
+void Network::jvp(ThreadPool& pool, std::span<const float> direction, std::span<float> tangent) {
+  if (batch_ == 0) throw InputError(spec_.name + ": jvp before forward");
+  if (direction.size() != params_.size() || tangent.size() != batch_ * output_size())
+    throw InputError(spec_.name + ": jvp takes a direction of " + std::to_string(params_.size()) +
+                     " and a tangent of " + std::to_string(batch_ * output_size()) + " floats");
+  pool.for_each_shard(batch_, shard_size_, [&](size_t, size_t begin, size_t end) {
+    jvp_shard(direction.data(), tangent.data(), begin, end);
+  });
+}
+
+// Tangent of z = x W + b along (V_W, V_b): dz = dx W + x V_W + V_b; of y = f(z): f'(z) dz.
+void Network::jvp_shard(const float* direction, float* tangent, size_t begin, size_t end) {
+  const size_t n = end - begin;
+  for (size_t l = 0; l < layers_.size(); ++l) {
+    const Layer& L = layers_[l];
+    const size_t units = L.spec.units, rows = n * L.positions;
+    const bool conv = L.spec.kind == LayerSpec::Kind::Conv2d;
+    const float* x = conv ? cols_[l].data() + begin * L.positions * L.patch
+                          : (l == 0 ? input_copy_.data() + begin * input_size_
+                                    : outputs_[l - 1].data() + begin * L.in_width);
+    float* t = (l + 1 == layers_.size() ? tangent : tangents_[l].data()) + begin * L.out_width;
+    Map tz(t, rows, units);
+    tz.noalias() = ConstMap(x, rows, L.patch) * ConstMap(direction + L.w_offset, L.patch, units);
+    if (l > 0) {
+      const float* t_in = tangents_[l - 1].data() + begin * L.in_width;
+      if (conv) {
+        float* tcols = scratch_[shard_slot(begin)].data();
+        im2col(tangents_[l - 1].data(), L.in_width, L.in_w, L.in_c, L.out_h, L.out_w, L.spec.kernel, L.spec.stride,
+               begin, end, 1.0f, tcols);
+        tz.noalias() += ConstMap(tcols, rows, L.patch) * ConstMap(&params_[L.w_offset], L.patch, units);
+      } else {
+        tz.noalias() += ConstMap(t_in, n, L.patch) * ConstMap(&params_[L.w_offset], L.patch, units);
+      }
+    }
+    const float* vb = direction + L.b_offset;
+    const float* y = outputs_[l].data() + begin * L.out_width;
+    for (size_t r = 0; r < rows; ++r)
+      for (size_t c = 0; c < units; ++c)
+        t[r * units + c] = (t[r * units + c] + vb[c]) * derivative(L.spec.activation, y[r * units + c], L.spec.offset);
+  }
+}
+
+}  // namespace lockstep::kernels

@@ -1,0 +1,115 @@
+#pragma once
+// An MLP / ConvNet built from a small description, with fused layers:
+//   forward:  GEMM, then one pass over the output adding the bias and applying
+//             the activation;
+//   backward: the activation derivative (from the stored output) fused into
+//             the incoming gradient, then dW = X^T dZ, db = colsum(dZ),
+//             dX = dZ W^T.
+// Rows are samples (batch-major). Convolutions are NHWC, VALID, via im2col +
+// GEMM: NHWC keeps a sample's channels contiguous, so an im2col row is a run of
+// contiguous patch pixels and the GEMM output is already the next layer's NHWC
+// input (and the flatten before a linear layer is free).
+//
+// Determinism: the batch is cut into shards of `shard_size` samples (config,
+// never the thread count). Each shard computes its rows and its own partial
+// gradient; the gradient is the sum of the partials in shard order.
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "engine/thread_pool.h"
+#include "kernels/activation.h"
+#include "kernels/init.h"
+
+namespace lockstep::kernels {
+
+struct LayerSpec {
+  enum class Kind { Linear, Conv2d };
+  Kind kind = Kind::Linear;
+  size_t units = 0;   // Linear: outputs; Conv2d: filters
+  size_t kernel = 0;  // Conv2d: square kernel size
+  size_t stride = 1;  // Conv2d
+  Activation activation = Activation::Identity;
+  float offset = 0.0f;  // added after the activation (softplus + 0.1)
+  InitSpec weight_init{Init::Orthogonal, 1.0f, 0.0f, 0.0f};
+  InitSpec bias_init{Init::Constant, 1.0f, 0.0f, 0.0f};
+};
+
+struct NetSpec {
+  std::string name = "net";         // keys the initialiser streams
+  std::vector<size_t> input_shape;  // {features} or {height, width, channels}
+  bool uint8_input = false;         // pixels: scaled by 1/255 in the first read
+  std::vector<LayerSpec> layers;
+};
+
+class Network {
+ public:
+  // Preallocates everything for batches of up to max_batch samples.
+  Network(NetSpec spec, size_t max_batch, size_t shard_size, uint64_t seed);
+
+  const NetSpec& spec() const { return spec_; }
+  size_t num_params() const { return params_.size(); }
+  size_t input_size() const { return input_size_; }
+  size_t output_size() const { return layers_.back().out_width; }
+  size_t max_batch() const { return max_batch_; }
+  std::span<float> params() { return params_; }
+  std::span<const float> params() const { return params_; }
+  std::span<float> grads() { return grads_; }
+  // Offsets of layer l's weights and bias in params() (for tests and tools).
+  size_t weight_offset(size_t l) const { return layers_[l].w_offset; }
+  size_t bias_offset(size_t l) const { return layers_[l].b_offset; }
+
+  // input: batch x input_size(), row-major.
+  void forward(ThreadPool& pool, const float* input, size_t batch);
+  void forward(ThreadPool& pool, const uint8_t* input, size_t batch);
+  std::span<const float> output() const;  // batch x output_size() of the last forward
+
+  // grads() = d(loss)/d(params) for d_output = d(loss)/d(output) of the last
+  // forward (batch x output_size()). With want_input_grad, input_grad() holds
+  // d(loss)/d(input) (DDPG's dQ/da); not for uint8 input.
+  void backward(ThreadPool& pool, const float* d_output, bool want_input_grad = false);
+  std::span<const float> input_grad() const;
+
+  // Forward-mode product: tangent = J v, the derivative of the last forward's
+  // output along the parameter direction v (num_params()). batch x output_size().
+  void jvp(ThreadPool& pool, std::span<const float> direction, std::span<float> tangent);
+
+ private:
+  struct Layer {
+    LayerSpec spec;
+    size_t in_h = 1, in_w = 1, in_c = 0;    // input image (Linear: in_c = features)
+    size_t out_h = 1, out_w = 1;            // output image (Linear: 1 x 1)
+    size_t positions = 1;                   // out_h * out_w
+    size_t patch = 0;                       // GEMM depth: kernel^2 * in_c, or in features
+    size_t in_width = 0, out_width = 0;     // per-sample floats in and out
+    size_t w_offset = 0, b_offset = 0;
+  };
+  template <class In>
+  void forward_impl(ThreadPool& pool, const In* input, size_t batch);
+  template <class In>
+  void forward_shard(const In* input, size_t begin, size_t end);
+  void backward_shard(size_t shard, size_t begin, size_t end, bool want_input_grad);
+  void jvp_shard(const float* direction, float* tangent, size_t begin, size_t end);
+  template <class In>
+  const float* layer_input(size_t l, const In* input, size_t begin, size_t end, std::vector<float>& scratch,
+                           float scale);
+  size_t shard_slot(size_t begin) const { return begin / shard_size_; }
+
+  NetSpec spec_;
+  size_t max_batch_, shard_size_, input_size_ = 0;
+  std::vector<Layer> layers_;
+  std::vector<float> params_, grads_;
+  std::vector<std::vector<float>> outputs_;   // per layer: max_batch x out_width
+  std::vector<std::vector<float>> d_;         // per layer: gradient of its output
+  std::vector<std::vector<float>> tangents_;  // per layer: J v of its output
+  std::vector<std::vector<float>> cols_;      // per conv layer: im2col rows, max_batch * positions x patch
+  std::vector<float> d_input_;                // max_batch x input_size
+  std::vector<float> input_copy_;             // float copy of the input (uint8 or for backward)
+  std::vector<std::vector<float>> partial_;   // per shard: partial gradient
+  std::vector<std::vector<float>> scratch_;   // per shard: dcols / tangent cols
+  size_t batch_ = 0;
+  bool input_is_uint8_ = false;
+};
+
+}  // namespace lockstep::kernels

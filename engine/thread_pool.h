@@ -6,12 +6,14 @@
 // writes only its own outputs, and any reduction over shards is done afterwards
 // in shard order. That is the whole determinism argument for parallel work.
 #include <oneapi/tbb/blocked_range.h>
+#include <oneapi/tbb/global_control.h>
 #include <oneapi/tbb/parallel_for.h>
 #include <oneapi/tbb/partitioner.h>
 #include <oneapi/tbb/task_arena.h>
 
 #include <algorithm>
 #include <cstddef>
+#include <memory>
 
 namespace lockstep {
 
@@ -47,6 +49,9 @@ class ThreadPool {
 
  private:
   int threads_;
+  // More threads than cores (e.g. --threads 4 on 2 cores, to test that the bits
+  // do not depend on it) needs TBB's worker limit raised.
+  std::unique_ptr<tbb::global_control> allow_more_threads_;
   tbb::task_arena arena_;
 };
 

@@ -25,11 +25,16 @@ inline Activation parse_activation(const std::string& name) {
 // sigma head); the derivative subtracts it again.
 inline float activate(Activation a, float z, float offset) {
   switch (a) {
-    case Activation::Identity: return z + offset;
-    case Activation::ReLU: return (z > 0.0f ? z : 0.0f) + offset;
-    case Activation::Tanh: return std::tanh(z) + offset;
-    case Activation::ELU: return (z > 0.0f ? z : std::expm1(z)) + offset;  // alpha = 1
-    case Activation::Sigmoid: return 1.0f / (1.0f + std::exp(-z)) + offset;
+    case Activation::Identity:
+      return z + offset;
+    case Activation::ReLU:
+      return (z > 0.0f ? z : 0.0f) + offset;
+    case Activation::Tanh:
+      return std::tanh(z) + offset;
+    case Activation::ELU:
+      return (z > 0.0f ? z : std::expm1(z)) + offset;  // alpha = 1
+    case Activation::Sigmoid:
+      return 1.0f / (1.0f + std::exp(-z)) + offset;
     case Activation::Softplus:  // log(1 + e^z), stable for large |z|
       return (z > 0.0f ? z + std::log1p(std::exp(-z)) : std::log1p(std::exp(z))) + offset;
   }
@@ -40,12 +45,18 @@ inline float activate(Activation a, float z, float offset) {
 inline float derivative(Activation a, float y, float offset) {
   const float f = y - offset;
   switch (a) {
-    case Activation::Identity: return 1.0f;
-    case Activation::ReLU: return f > 0.0f ? 1.0f : 0.0f;
-    case Activation::Tanh: return 1.0f - f * f;
-    case Activation::ELU: return f > 0.0f ? 1.0f : f + 1.0f;
-    case Activation::Sigmoid: return f * (1.0f - f);
-    case Activation::Softplus: return -std::expm1(-f);  // sigmoid(z) = 1 - e^-f
+    case Activation::Identity:
+      return 1.0f;
+    case Activation::ReLU:
+      return f > 0.0f ? 1.0f : 0.0f;
+    case Activation::Tanh:
+      return 1.0f - f * f;
+    case Activation::ELU:
+      return f > 0.0f ? 1.0f : f + 1.0f;
+    case Activation::Sigmoid:
+      return f * (1.0f - f);
+    case Activation::Softplus:
+      return -std::expm1(-f);  // sigmoid(z) = 1 - e^-f
   }
   return 1.0f;
 }

@@ -23,7 +23,8 @@ Init parse_init(const std::string& name) {
 
 RngStream init_stream(uint64_t seed, const std::string& network, uint32_t layer, uint32_t part) {
   const uint64_t name_hash = XXH3_64bits(network.data(), network.size());
-  const auto index = static_cast<uint32_t>(name_hash ^ (name_hash >> 32)) ^ (layer * 2654435761u) ^ part;
+  const auto index =
+      static_cast<uint32_t>(name_hash ^ (name_hash >> 32)) ^ (layer * 2654435761u) ^ part;
   return RngStream(seed, StreamPurpose::Init, index);
 }
 

@@ -14,7 +14,8 @@ using Map = Eigen::Map<RowMatrix>;
 using ConstMap = Eigen::Map<const RowMatrix>;
 
 // The fused epilogue: one pass adding the bias and applying the activation.
-void bias_activate(float* y, size_t rows, size_t cols, const float* bias, Activation act, float offset) {
+void bias_activate(float* y, size_t rows, size_t cols, const float* bias, Activation act,
+                   float offset) {
   for (size_t r = 0; r < rows; ++r) {
     float* row = y + r * cols;
     for (size_t c = 0; c < cols; ++c) row[c] = activate(act, row[c] + bias[c], offset);
@@ -22,8 +23,8 @@ void bias_activate(float* y, size_t rows, size_t cols, const float* bias, Activa
 }
 
 // dZ = dY * f'(y), in place; db += column sums of dZ.
-void activation_backward(float* d, const float* y, size_t rows, size_t cols, Activation act, float offset,
-                         float* d_bias) {
+void activation_backward(float* d, const float* y, size_t rows, size_t cols, Activation act,
+                         float offset, float* d_bias) {
   for (size_t r = 0; r < rows; ++r) {
     float* dr = d + r * cols;
     const float* yr = y + r * cols;
@@ -59,8 +60,11 @@ Network::Network(NetSpec spec, size_t max_batch, size_t shard_size, uint64_t see
     layer.in_c = c;
     layer.in_width = h * w * c;
     if (ls.kind == LayerSpec::Kind::Conv2d) {
-      if (!image) throw InputError(where + ": a convolution needs an image input (after a linear layer there is none)");
-      if (ls.kernel == 0 || ls.stride == 0) throw InputError(where + ": kernel and stride must be at least 1");
+      if (!image)
+        throw InputError(
+            where + ": a convolution needs an image input (after a linear layer there is none)");
+      if (ls.kernel == 0 || ls.stride == 0)
+        throw InputError(where + ": kernel and stride must be at least 1");
       if (ls.kernel > h || ls.kernel > w)
         throw InputError(where + ": kernel " + std::to_string(ls.kernel) + " is larger than its " +
                          std::to_string(h) + "x" + std::to_string(w) + " input");
@@ -90,10 +94,10 @@ Network::Network(NetSpec spec, size_t max_batch, size_t shard_size, uint64_t see
     const Layer& layer = layers_[l];
     RngStream weights = init_stream(seed, spec_.name, static_cast<uint32_t>(l), 0);
     RngStream biases = init_stream(seed, spec_.name, static_cast<uint32_t>(l), 1);
-    initialise({&params_[layer.w_offset], layer.patch * layer.spec.units}, layer.patch, layer.spec.units,
-               layer.spec.weight_init, weights);
-    initialise({&params_[layer.b_offset], layer.spec.units}, layer.patch, layer.spec.units, layer.spec.bias_init,
-               biases);
+    initialise({&params_[layer.w_offset], layer.patch * layer.spec.units}, layer.patch,
+               layer.spec.units, layer.spec.weight_init, weights);
+    initialise({&params_[layer.b_offset], layer.spec.units}, layer.patch, layer.spec.units,
+               layer.spec.bias_init, biases);
   }
   // Every buffer, for the largest batch, now: nothing is allocated later.
   const size_t shards = ThreadPool::shard_count(max_batch_, shard_size_);
@@ -104,7 +108,9 @@ Network::Network(NetSpec spec, size_t max_batch, size_t shard_size, uint64_t see
     tangents_.emplace_back(max_batch_ * layer.out_width);
     const bool conv = layer.spec.kind == LayerSpec::Kind::Conv2d;
     cols_.emplace_back(conv ? max_batch_ * layer.positions * layer.patch : 0);
-    if (conv) scratch = std::max(scratch, std::min(shard_size_, max_batch_) * layer.positions * layer.patch);
+    if (conv)
+      scratch =
+          std::max(scratch, std::min(shard_size_, max_batch_) * layer.positions * layer.patch);
   }
   d_input_.assign(max_batch_ * input_size_, 0.0f);
   input_copy_.assign(max_batch_ * input_size_, 0.0f);
@@ -116,10 +122,16 @@ std::span<const float> Network::output() const {
   return {outputs_.back().data(), batch_ * output_size()};
 }
 
-std::span<const float> Network::input_grad() const { return {d_input_.data(), batch_ * input_size_}; }
+std::span<const float> Network::input_grad() const {
+  return {d_input_.data(), batch_ * input_size_};
+}
 
-void Network::forward(ThreadPool& pool, const float* input, size_t batch) { forward_impl(pool, input, batch); }
-void Network::forward(ThreadPool& pool, const uint8_t* input, size_t batch) { forward_impl(pool, input, batch); }
+void Network::forward(ThreadPool& pool, const float* input, size_t batch) {
+  forward_impl(pool, input, batch);
+}
+void Network::forward(ThreadPool& pool, const uint8_t* input, size_t batch) {
+  forward_impl(pool, input, batch);
+}
 
 template <class In>
 void Network::forward_impl(ThreadPool& pool, const In* input, size_t batch) {
@@ -128,15 +140,17 @@ void Network::forward_impl(ThreadPool& pool, const In* input, size_t batch) {
                      std::to_string(max_batch_) + "]");
   batch_ = batch;
   input_is_uint8_ = std::is_same_v<In, uint8_t>;
-  pool.for_each_shard(batch, shard_size_, [&](size_t, size_t begin, size_t end) { forward_shard(input, begin, end); });
+  pool.for_each_shard(batch, shard_size_,
+                      [&](size_t, size_t begin, size_t end) { forward_shard(input, begin, end); });
 }
 
 // im2col of samples [begin, end) of an NHWC image batch into `cols`, which
 // points at sample `begin`'s first row (row = (sample - begin) * positions +
 // oy * out_w + ox; column = (ky * k + kx) * C + c).
 template <class In>
-static void im2col(const In* images, size_t image_width, size_t in_w, size_t channels, size_t out_h, size_t out_w,
-                   size_t kernel, size_t stride, size_t begin, size_t end, float scale, float* cols) {
+static void im2col(const In* images, size_t image_width, size_t in_w, size_t channels, size_t out_h,
+                   size_t out_w, size_t kernel, size_t stride, size_t begin, size_t end,
+                   float scale, float* cols) {
   const size_t patch = kernel * kernel * channels;
   for (size_t b = begin; b < end; ++b) {
     const In* image = images + b * image_width;
@@ -146,7 +160,8 @@ static void im2col(const In* images, size_t image_width, size_t in_w, size_t cha
         for (size_t ky = 0; ky < kernel; ++ky) {
           const In* src = image + ((oy * stride + ky) * in_w + ox * stride) * channels;
           float* dst = row + ky * kernel * channels;
-          for (size_t k = 0; k < kernel * channels; ++k) dst[k] = static_cast<float>(src[k]) * scale;
+          for (size_t k = 0; k < kernel * channels; ++k)
+            dst[k] = static_cast<float>(src[k]) * scale;
         }
       }
   }
@@ -163,27 +178,31 @@ void Network::forward_shard(const In* input, size_t begin, size_t end) {
     if (L.spec.kind == LayerSpec::Kind::Conv2d) {
       float* cols = cols_[l].data() + begin * L.positions * L.patch;
       if (l == 0)
-        im2col(input, L.in_width, L.in_w, L.in_c, L.out_h, L.out_w, L.spec.kernel, L.spec.stride, begin, end, scale, cols);
+        im2col(input, L.in_width, L.in_w, L.in_c, L.out_h, L.out_w, L.spec.kernel, L.spec.stride,
+               begin, end, scale, cols);
       else
-        im2col(outputs_[l - 1].data(), L.in_width, L.in_w, L.in_c, L.out_h, L.out_w, L.spec.kernel, L.spec.stride,
-               begin, end, 1.0f, cols);
+        im2col(outputs_[l - 1].data(), L.in_width, L.in_w, L.in_c, L.out_h, L.out_w, L.spec.kernel,
+               L.spec.stride, begin, end, 1.0f, cols);
       x = cols;
     } else if (l == 0) {
       float* copy = input_copy_.data() + begin * input_size_;
-      for (size_t k = 0; k < n * input_size_; ++k) copy[k] = static_cast<float>(input[begin * input_size_ + k]) * scale;
+      for (size_t k = 0; k < n * input_size_; ++k)
+        copy[k] = static_cast<float>(input[begin * input_size_ + k]) * scale;
       x = copy;
     } else {
       x = outputs_[l - 1].data() + begin * L.in_width;
     }
     float* y = outputs_[l].data() + begin * L.out_width;
-    Map(y, rows, units).noalias() = ConstMap(x, rows, L.patch) * ConstMap(&params_[L.w_offset], L.patch, units);
+    Map(y, rows, units).noalias() =
+        ConstMap(x, rows, L.patch) * ConstMap(&params_[L.w_offset], L.patch, units);
     bias_activate(y, rows, units, &params_[L.b_offset], L.spec.activation, L.spec.offset);
   }
 }
 
 void Network::backward(ThreadPool& pool, const float* d_output, bool want_input_grad) {
   if (batch_ == 0) throw InputError(spec_.name + ": backward before forward");
-  if (want_input_grad && input_is_uint8_) throw InputError(spec_.name + ": no input gradient for uint8 input");
+  if (want_input_grad && input_is_uint8_)
+    throw InputError(spec_.name + ": no input gradient for uint8 input");
   std::memcpy(d_.back().data(), d_output, batch_ * output_size() * sizeof(float));
   const size_t shards = ThreadPool::shard_count(batch_, shard_size_);
   pool.for_each_shard(batch_, shard_size_, [&](size_t shard, size_t begin, size_t end) {
@@ -213,9 +232,11 @@ void Network::backward_shard(size_t shard, size_t begin, size_t end, bool want_i
                           : (l == 0 ? input_copy_.data() + begin * input_size_
                                     : outputs_[l - 1].data() + begin * L.in_width);
     const ConstMap dz(d, rows, units);
-    Map(&partial[L.w_offset], L.patch, units).noalias() += ConstMap(x, rows, L.patch).transpose() * dz;
+    Map(&partial[L.w_offset], L.patch, units).noalias() +=
+        ConstMap(x, rows, L.patch).transpose() * dz;
     if (l == 0 && !want_input_grad) break;
-    float* dx = l == 0 ? d_input_.data() + begin * input_size_ : d_[l - 1].data() + begin * L.in_width;
+    float* dx =
+        l == 0 ? d_input_.data() + begin * input_size_ : d_[l - 1].data() + begin * L.in_width;
     const ConstMap w(&params_[L.w_offset], L.patch, units);
     if (!conv) {
       Map(dx, n, L.patch).noalias() = dz * w.transpose();
@@ -266,9 +287,10 @@ void Network::jvp_shard(const float* direction, float* tangent, size_t begin, si
       const float* t_in = tangents_[l - 1].data() + begin * L.in_width;
       if (conv) {
         float* tcols = scratch_[shard_slot(begin)].data();
-        im2col(tangents_[l - 1].data(), L.in_width, L.in_w, L.in_c, L.out_h, L.out_w, L.spec.kernel, L.spec.stride,
-               begin, end, 1.0f, tcols);
-        tz.noalias() += ConstMap(tcols, rows, L.patch) * ConstMap(&params_[L.w_offset], L.patch, units);
+        im2col(tangents_[l - 1].data(), L.in_width, L.in_w, L.in_c, L.out_h, L.out_w, L.spec.kernel,
+               L.spec.stride, begin, end, 1.0f, tcols);
+        tz.noalias() +=
+            ConstMap(tcols, rows, L.patch) * ConstMap(&params_[L.w_offset], L.patch, units);
       } else {
         tz.noalias() += ConstMap(t_in, n, L.patch) * ConstMap(&params_[L.w_offset], L.patch, units);
       }
@@ -277,7 +299,8 @@ void Network::jvp_shard(const float* direction, float* tangent, size_t begin, si
     const float* y = outputs_[l].data() + begin * L.out_width;
     for (size_t r = 0; r < rows; ++r)
       for (size_t c = 0; c < units; ++c)
-        t[r * units + c] = (t[r * units + c] + vb[c]) * derivative(L.spec.activation, y[r * units + c], L.spec.offset);
+        t[r * units + c] = (t[r * units + c] + vb[c]) *
+                           derivative(L.spec.activation, y[r * units + c], L.spec.offset);
   }
 }
 

@@ -78,11 +78,11 @@ class Network {
  private:
   struct Layer {
     LayerSpec spec;
-    size_t in_h = 1, in_w = 1, in_c = 0;    // input image (Linear: in_c = features)
-    size_t out_h = 1, out_w = 1;            // output image (Linear: 1 x 1)
-    size_t positions = 1;                   // out_h * out_w
-    size_t patch = 0;                       // GEMM depth: kernel^2 * in_c, or in features
-    size_t in_width = 0, out_width = 0;     // per-sample floats in and out
+    size_t in_h = 1, in_w = 1, in_c = 0;  // input image (Linear: in_c = features)
+    size_t out_h = 1, out_w = 1;          // output image (Linear: 1 x 1)
+    size_t positions = 1;                 // out_h * out_w
+    size_t patch = 0;                     // GEMM depth: kernel^2 * in_c, or in features
+    size_t in_width = 0, out_width = 0;   // per-sample floats in and out
     size_t w_offset = 0, b_offset = 0;
   };
   template <class In>
@@ -92,8 +92,8 @@ class Network {
   void backward_shard(size_t shard, size_t begin, size_t end, bool want_input_grad);
   void jvp_shard(const float* direction, float* tangent, size_t begin, size_t end);
   template <class In>
-  const float* layer_input(size_t l, const In* input, size_t begin, size_t end, std::vector<float>& scratch,
-                           float scale);
+  const float* layer_input(size_t l, const In* input, size_t begin, size_t end,
+                           std::vector<float>& scratch, float scale);
   size_t shard_slot(size_t begin) const { return begin / shard_size_; }
 
   NetSpec spec_;
@@ -103,11 +103,12 @@ class Network {
   std::vector<std::vector<float>> outputs_;   // per layer: max_batch x out_width
   std::vector<std::vector<float>> d_;         // per layer: gradient of its output
   std::vector<std::vector<float>> tangents_;  // per layer: J v of its output
-  std::vector<std::vector<float>> cols_;      // per conv layer: im2col rows, max_batch * positions x patch
-  std::vector<float> d_input_;                // max_batch x input_size
-  std::vector<float> input_copy_;             // float copy of the input (uint8 or for backward)
-  std::vector<std::vector<float>> partial_;   // per shard: partial gradient
-  std::vector<std::vector<float>> scratch_;   // per shard: dcols / tangent cols
+  std::vector<std::vector<float>>
+      cols_;                       // per conv layer: im2col rows, max_batch * positions x patch
+  std::vector<float> d_input_;     // max_batch x input_size
+  std::vector<float> input_copy_;  // float copy of the input (uint8 or for backward)
+  std::vector<std::vector<float>> partial_;  // per shard: partial gradient
+  std::vector<std::vector<float>> scratch_;  // per shard: dcols / tangent cols
   size_t batch_ = 0;
   bool input_is_uint8_ = false;
 };

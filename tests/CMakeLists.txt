@@ -1,7 +1,7 @@
 include(GoogleTest)
 
-add_executable(lockstep_tests test_golden.cpp test_math.cpp test_rng.cpp test_vector_env.cpp)
-target_link_libraries(lockstep_tests PRIVATE lockstep_cli GTest::gtest_main)
+add_executable(lockstep_tests test_golden.cpp test_kernels.cpp test_math.cpp test_rng.cpp test_vector_env.cpp)
+target_link_libraries(lockstep_tests PRIVATE lockstep_cli lockstep_kernels GTest::gtest_main)
 target_compile_definitions(lockstep_tests PRIVATE LOCKSTEP_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
 gtest_discover_tests(lockstep_tests PROPERTIES LABELS unit TIMEOUT 300)
 
@@ -10,7 +10,7 @@ gtest_discover_tests(lockstep_tests PROPERTIES LABELS unit TIMEOUT 300)
 option(LOCKSTEP_SANITIZER "Built with a sanitizer (skips the malloc-counting test)" OFF)
 if(NOT LOCKSTEP_SANITIZER)
   add_executable(lockstep_alloc_tests test_alloc.cpp)
-  target_link_libraries(lockstep_alloc_tests PRIVATE lockstep_envs GTest::gtest_main)
+  target_link_libraries(lockstep_alloc_tests PRIVATE lockstep_envs lockstep_kernels GTest::gtest_main)
   gtest_discover_tests(lockstep_alloc_tests PROPERTIES LABELS unit TIMEOUT 300)
 endif()
 

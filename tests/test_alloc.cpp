@@ -9,6 +9,8 @@
 
 #include "engine/thread_pool.h"
 #include "envs/registry.h"
+#include "kernels/network.h"
+#include "kernels/optim.h"
 
 extern "C" {
 void* __libc_malloc(size_t);
@@ -93,6 +95,50 @@ TEST(Allocation, StepLoopAllocatesNothing) {
         EXPECT_EQ(g_allocations.load() - before, 0) << info.spec.id << " threads " << threads;
         EXPECT_GT(episodes, 0u) << info.spec.id;
       }
+    }
+  }
+}
+
+TEST(Allocation, ForwardBackwardAndOptimiserStepsAllocateNothing) {
+  using namespace lockstep::kernels;
+  auto layer = [](size_t units, Activation act) {
+    LayerSpec l;
+    l.units = units;
+    l.activation = act;
+    return l;
+  };
+  NetSpec mlp;
+  mlp.name = "mlp";
+  mlp.input_shape = {64};
+  mlp.layers = {layer(256, Activation::ELU), layer(128, Activation::Tanh),
+                layer(4, Activation::Identity)};
+  NetSpec minatar;
+  minatar.name = "minatar";
+  minatar.input_shape = {10, 10, 4};
+  LayerSpec conv = layer(16, Activation::ReLU);
+  conv.kind = LayerSpec::Kind::Conv2d;
+  conv.kernel = 3;
+  minatar.layers = {conv, layer(128, Activation::ReLU), layer(3, Activation::Identity)};
+  for (const NetSpec* spec : {&mlp, &minatar}) {
+    for (int threads : {1, 2}) {
+      ThreadPool pool(threads);
+      const size_t batch = 512;
+      Network net(*spec, batch, 64, 1);
+      Adam adam(net.num_params(), {});
+      RmsProp rmsprop(net.num_params(), {});
+      std::vector<float> x(batch * net.input_size(), 0.5f), d(batch * net.output_size(), 0.01f),
+          v(net.num_params(), 0.1f), jv(batch * net.output_size());
+      auto update = [&] {
+        net.forward(pool, x.data(), batch);
+        net.backward(pool, d.data(), spec == &mlp);
+        adam.step(net.params(), net.grads(), 1e-4);
+        rmsprop.step(net.params(), net.grads(), 1e-4);
+        net.jvp(pool, v, jv);
+      };
+      for (int k = 0; k < 5; ++k) update();
+      const long before = g_allocations.load();
+      for (int k = 0; k < 50; ++k) update();
+      EXPECT_EQ(g_allocations.load() - before, 0) << spec->name << " threads " << threads;
     }
   }
 }

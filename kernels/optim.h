@@ -1,0 +1,161 @@
+#pragma once
+// Optimisers over a flat parameter buffer, their state in flat buffers beside
+// it, each step one loop. The update equations are PyTorch's (torch.optim,
+// single-tensor path) unless said otherwise; scalars that PyTorch computes as
+// Python floats are computed in double and rounded to float once.
+#include <cmath>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "engine/state.h"
+
+namespace lockstep::kernels {
+
+// Learning-rate schedule: constant, or linear from `initial` to `final` over
+// `steps` optimiser steps (CleanRL's annealing is final = 0).
+struct LrSchedule {
+  enum class Kind { Constant, Linear };
+  Kind kind = Kind::Constant;
+  double initial = 3e-4;
+  double final = 0.0;
+  uint64_t steps = 1;
+  double at(uint64_t step) const {
+    if (kind == Kind::Constant) return initial;
+    const double frac = std::min(1.0, static_cast<double>(step) / static_cast<double>(steps));
+    return initial + (final - initial) * frac;
+  }
+};
+
+struct AdamConfig {
+  double beta1 = 0.9, beta2 = 0.999, eps = 1e-8;
+  double weight_decay = 0.0;  // L2 added to the gradient (torch.optim.Adam)
+  bool decoupled = false;     // AdamW: decay the parameters instead
+};
+
+class Adam {
+ public:
+  Adam(size_t n, AdamConfig config) : config_(config), m_(n, 0.0f), v_(n, 0.0f), t_(1, 0) {}
+  void step(std::span<float> params, std::span<const float> grads, double lr) {
+    const uint64_t t = ++t_[0];
+    const double bias1 = 1.0 - std::pow(config_.beta1, static_cast<double>(t));
+    const double bias2 = 1.0 - std::pow(config_.beta2, static_cast<double>(t));
+    const auto step_size = static_cast<float>(lr / bias1);
+    const auto bias2_sqrt = static_cast<float>(std::sqrt(bias2));
+    const auto b1 = static_cast<float>(1.0 - config_.beta1), b2 = static_cast<float>(config_.beta2),
+               one_minus_b2 = static_cast<float>(1.0 - config_.beta2),
+               eps = static_cast<float>(config_.eps), wd = static_cast<float>(config_.weight_decay),
+               decay = static_cast<float>(1.0 - lr * config_.weight_decay);
+    for (size_t i = 0; i < params.size(); ++i) {
+      float g = grads[i];
+      if (config_.decoupled)
+        params[i] *= decay;
+      else if (wd != 0.0f)
+        g += wd * params[i];
+      m_[i] += b1 * (g - m_[i]);  // exp_avg.lerp_(grad, 1 - beta1)
+      v_[i] =
+          v_[i] * b2 + one_minus_b2 * g * g;  // exp_avg_sq.mul_(beta2).addcmul_(g, g, 1 - beta2)
+      const float denom = std::sqrt(v_[i]) / bias2_sqrt + eps;
+      params[i] += -step_size * (m_[i] / denom);  // addcdiv_(exp_avg, denom, -step_size)
+    }
+  }
+  uint64_t steps() const { return t_[0]; }
+  std::vector<BufferView> state_buffers() {
+    return {view_of("adam_m", m_), view_of("adam_v", v_), view_of("adam_t", t_)};
+  }
+
+ private:
+  AdamConfig config_;
+  std::vector<float> m_, v_;
+  std::vector<uint64_t> t_;
+};
+
+struct RmsPropConfig {
+  enum class Style {
+    TF1,       // tf.train.RMSPropOptimizer: ms = rho ms + (1-rho) g^2;
+               // mom = momentum mom + lr g / sqrt(ms + eps); p -= mom (the book's DQN)
+    Centered,  // torch.optim.RMSprop(centered=True): eps outside the sqrt (MinAtar's DQN)
+    Torch,     // torch.optim.RMSprop(centered=False)
+  };
+  Style style = Style::TF1;
+  double decay = 0.95;  // rho / alpha
+  double momentum = 0.95;
+  double eps = 0.01;
+};
+
+class RmsProp {
+ public:
+  RmsProp(size_t n, RmsPropConfig config)
+      : config_(config), square_(n, 0.0f), mean_(n, 0.0f), mom_(n, 0.0f) {}
+  void step(std::span<float> params, std::span<const float> grads, double lr) {
+    const auto rho = static_cast<float>(config_.decay),
+               one_minus_rho = static_cast<float>(1.0 - config_.decay),
+               momentum = static_cast<float>(config_.momentum),
+               eps = static_cast<float>(config_.eps), flr = static_cast<float>(lr);
+    for (size_t i = 0; i < params.size(); ++i) {
+      const float g = grads[i];
+      square_[i] = square_[i] * rho + one_minus_rho * g * g;
+      if (config_.style == RmsPropConfig::Style::TF1) {
+        mom_[i] = momentum * mom_[i] + flr * g / std::sqrt(square_[i] + eps);
+        params[i] -= mom_[i];
+        continue;
+      }
+      float avg;
+      if (config_.style == RmsPropConfig::Style::Centered) {
+        mean_[i] += one_minus_rho * (g - mean_[i]);  // grad_avg.lerp_(grad, 1 - alpha)
+        avg = std::sqrt(square_[i] - mean_[i] * mean_[i]) + eps;
+      } else {
+        avg = std::sqrt(square_[i]) + eps;
+      }
+      if (momentum > 0.0f) {
+        mom_[i] = mom_[i] * momentum + g / avg;
+        params[i] -= flr * mom_[i];
+      } else {
+        params[i] += -flr * (g / avg);
+      }
+    }
+  }
+  std::vector<BufferView> state_buffers() {
+    return {view_of("rmsprop_square", square_), view_of("rmsprop_mean", mean_),
+            view_of("rmsprop_momentum", mom_)};
+  }
+
+ private:
+  RmsPropConfig config_;
+  std::vector<float> square_, mean_, mom_;
+};
+
+// torch.optim.SGD with momentum (dampening 0): buf = momentum buf + g (buf = g
+// on the first step); p -= lr buf, or lr (g + momentum buf) with Nesterov.
+class Sgd {
+ public:
+  Sgd(size_t n, double momentum, bool nesterov = false)
+      : momentum_(static_cast<float>(momentum)),
+        nesterov_(nesterov),
+        buf_(n, 0.0f),
+        started_(1, 0) {}
+  void step(std::span<float> params, std::span<const float> grads, double lr) {
+    const auto flr = static_cast<float>(lr);
+    const bool first = started_[0] == 0;
+    started_[0] = 1;
+    for (size_t i = 0; i < params.size(); ++i) {
+      float g = grads[i];
+      if (momentum_ != 0.0f) {
+        buf_[i] = first ? g : momentum_ * buf_[i] + g;
+        g = nesterov_ ? g + momentum_ * buf_[i] : buf_[i];
+      }
+      params[i] += -flr * g;
+    }
+  }
+  std::vector<BufferView> state_buffers() {
+    return {view_of("sgd_momentum", buf_), view_of("sgd_started", started_)};
+  }
+
+ private:
+  float momentum_;
+  bool nesterov_;
+  std::vector<float> buf_;
+  std::vector<uint8_t> started_;
+};
+
+}  // namespace lockstep::kernels

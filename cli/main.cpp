@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "cli/bench_env.h"
+#include "cli/bench_kernels.h"
 #include "engine/build_info.h"
 #include "engine/error.h"
 #include "engine/thread_pool.h"
@@ -130,6 +131,44 @@ int cmd_bench_env(const BenchEnvConfig& config, int repeat, bool json) {
   return 0;
 }
 
+int cmd_bench_kernels(int threads, double seconds, bool json) {
+  ThreadPool probe(threads);
+  const int used = probe.threads();
+  const auto results = run_bench_kernels(used, seconds);
+  const double peak = peak_gflops(used), measured = measured_fma_gflops(used);
+  if (json) {
+    std::printf(
+        "{\"threads\": %d, \"peak_gflops_nominal\": %.1f, \"peak_gflops_measured\": %.1f, "
+        "\"load_avg\": \"%s\", \"cases\": [",
+        used, peak, measured, load_average().c_str());
+    for (size_t k = 0; k < results.size(); ++k) {
+      const auto& r = results[k];
+      std::printf("%s{\"name\": \"%s\", \"batch\": %zu, \"samples_per_s\": %.1f, \"gflops\": %.3f",
+                  k ? ", " : "", r.name.c_str(), r.batch, r.samples_per_s, r.gflops);
+      if (r.baseline_samples_per_s > 0)
+        std::printf(", \"unfused_samples_per_s\": %.1f, \"fused_over_unfused\": %.3f",
+                    r.baseline_samples_per_s, r.samples_per_s / r.baseline_samples_per_s);
+      std::printf("}");
+    }
+    std::printf("]}\n");
+    return 0;
+  }
+  std::printf(
+      "kernels (networks: forward + backward), %d threads; float32 FMA peak %.0f GFLOP/s nominal "
+      "(cpu MHz x 32 FLOP/cycle), %.0f GFLOP/s measured (load average %s)\n",
+      used, peak, measured, load_average().c_str());
+  std::printf("  %-42s %6s %14s %9s %16s %7s\n", "case", "batch", "samples/s", "GFLOP/s",
+              "unfused samples/s", "ratio");
+  for (const auto& r : results) {
+    std::printf("  %-42s %6zu %14.0f %9.2f", r.name.c_str(), r.batch, r.samples_per_s, r.gflops);
+    if (r.baseline_samples_per_s > 0)
+      std::printf(" %16.0f %7.2f", r.baseline_samples_per_s,
+                  r.samples_per_s / r.baseline_samples_per_s);
+    std::printf("\n");
+  }
+  return 0;
+}
+
 // CLI11's PositiveNumber prints the whole double range; this names the bound.
 const CLI::Validator kAtLeastOne(
     [](std::string& value) {
@@ -181,6 +220,15 @@ int run(int argc, char** argv) {
   bench_env->add_flag("--no-digest", no_digest,
                       "skip hashing the outputs (digest reported as null)");
 
+  int kernel_threads = 0;
+  double kernel_seconds = 0.5;
+  bool kernel_json = false;
+  auto* bench_kernels =
+      bench->add_subcommand("kernels", "network forward+backward throughput, fused vs unfused");
+  bench_kernels->add_option("--threads", kernel_threads, "threads (0: all cores)");
+  bench_kernels->add_option("--seconds", kernel_seconds, "minimum time per case");
+  bench_kernels->add_flag("--json", kernel_json, "print one JSON object");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -199,6 +247,7 @@ int run(int argc, char** argv) {
   if (*envs_cmd) return cmd_envs();
   if (*envcheck)
     return cmd_envcheck(check_env, check_file, check_physics, check_numpy, check_threads);
+  if (*bench_kernels) return cmd_bench_kernels(kernel_threads, kernel_seconds, kernel_json);
   if (*bench_env) {
     bench_config.physics = parse_physics(bench_physics);
     bench_config.digest = !no_digest;

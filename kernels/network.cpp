@@ -13,25 +13,108 @@ using RowMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::Ro
 using Map = Eigen::Map<RowMatrix>;
 using ConstMap = Eigen::Map<const RowMatrix>;
 
-// The fused epilogue: one pass adding the bias and applying the activation.
-void bias_activate(float* y, size_t rows, size_t cols, const float* bias, Activation act,
-                   float offset) {
+using Row = Eigen::Map<Eigen::Array<float, 1, Eigen::Dynamic>>;
+using ConstRow = Eigen::Map<const Eigen::Array<float, 1, Eigen::Dynamic>>;
+
+// The fused epilogue: one pass over the GEMM output adding the bias and
+// applying the activation, a packet (8 floats with AVX) at a time with Eigen's
+// packet math. A row's tail goes through the same packet code on a padded
+// copy, so every element gets the same bits wherever it sits.
+// GCC warns that a vector type's alignment attribute is dropped when it is a
+// template argument; Eigen's own headers silence this too. Harmless here.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wignored-attributes"
+namespace pk = Eigen::internal;
+using Packet = pk::packet_traits<float>::type;
+constexpr size_t kLanes = sizeof(Packet) / sizeof(float);
+
+template <Activation A>
+Packet activate_packet(Packet z) {
+  const Packet zero = pk::pzero(z), one = pk::pset1<Packet>(1.0f);
+  if constexpr (A == Activation::Identity) return z;
+  if constexpr (A == Activation::ReLU) return pk::pmax(z, zero);
+  if constexpr (A == Activation::Tanh) return pk::ptanh(z);
+  if constexpr (A == Activation::ELU) return pk::pselect(pk::pcmp_lt(zero, z), z, pk::pexpm1(z));
+  if constexpr (A == Activation::Sigmoid)
+    return pk::pdiv(one, pk::padd(one, pk::pexp(pk::pnegate(z))));
+  if constexpr (A == Activation::Softplus)  // max(z, 0) + log1p(exp(-|z|)): stable for any z
+    return pk::padd(pk::pmax(z, zero), pk::plog1p(pk::pexp(pk::pnegate(pk::pabs(z)))));
+  return z;
+}
+
+template <Activation A>
+void bias_activate_as(float* y, size_t rows, size_t cols, const float* bias, float offset) {
+  const Packet shift = pk::pset1<Packet>(offset);
   for (size_t r = 0; r < rows; ++r) {
     float* row = y + r * cols;
-    for (size_t c = 0; c < cols; ++c) row[c] = activate(act, row[c] + bias[c], offset);
+    size_t c = 0;
+    for (; c + kLanes <= cols; c += kLanes) {
+      const Packet z = pk::padd(pk::ploadu<Packet>(row + c), pk::ploadu<Packet>(bias + c));
+      pk::pstoreu(row + c, pk::padd(activate_packet<A>(z), shift));
+    }
+    if (c < cols) {
+      alignas(64) float z[kLanes] = {}, b[kLanes] = {};
+      std::copy(row + c, row + cols, z);
+      std::copy(bias + c, bias + cols, b);
+      pk::pstore(z,
+                 pk::padd(activate_packet<A>(pk::padd(pk::pload<Packet>(z), pk::pload<Packet>(b))),
+                          shift));
+      std::copy(z, z + (cols - c), row + c);
+    }
   }
 }
 
-// dZ = dY * f'(y), in place; db += column sums of dZ.
-void activation_backward(float* d, const float* y, size_t rows, size_t cols, Activation act,
-                         float offset, float* d_bias) {
+void bias_activate(float* y, size_t rows, size_t cols, const float* bias, Activation act,
+                   float offset) {
+  switch (act) {
+    case Activation::Identity:
+      return bias_activate_as<Activation::Identity>(y, rows, cols, bias, offset);
+    case Activation::ReLU:
+      return bias_activate_as<Activation::ReLU>(y, rows, cols, bias, offset);
+    case Activation::Tanh:
+      return bias_activate_as<Activation::Tanh>(y, rows, cols, bias, offset);
+    case Activation::ELU:
+      return bias_activate_as<Activation::ELU>(y, rows, cols, bias, offset);
+    case Activation::Sigmoid:
+      return bias_activate_as<Activation::Sigmoid>(y, rows, cols, bias, offset);
+    case Activation::Softplus:
+      return bias_activate_as<Activation::Softplus>(y, rows, cols, bias, offset);
+  }
+}
+#pragma GCC diagnostic pop
+
+// dZ = dY * f'(y) in the same row pass that sums db; f' from the output (see
+// activation.h).
+// d_in and d_out may be the same buffer.
+void activation_backward(const float* d_in, float* d_out, const float* y, size_t rows, size_t cols,
+                         Activation act, float offset, float* d_bias) {
+  const auto n = static_cast<Eigen::Index>(cols);
+  Row db(d_bias, n);
   for (size_t r = 0; r < rows; ++r) {
-    float* dr = d + r * cols;
-    const float* yr = y + r * cols;
-    for (size_t c = 0; c < cols; ++c) {
-      dr[c] *= derivative(act, yr[c], offset);
-      d_bias[c] += dr[c];
+    const ConstRow dy(d_in + r * cols, n);
+    Row dz(d_out + r * cols, n);
+    const auto f = ConstRow(y + r * cols, n) - offset;
+    switch (act) {
+      case Activation::Identity:
+        dz = dy;
+        break;
+      case Activation::ReLU:
+        dz = (f > 0.0f).select(dy, 0.0f);
+        break;
+      case Activation::Tanh:
+        dz = dy * (1.0f - f.square());
+        break;
+      case Activation::ELU:
+        dz = dy * (f > 0.0f).select(1.0f, f + 1.0f);
+        break;
+      case Activation::Sigmoid:
+        dz = dy * (f * (1.0f - f));
+        break;
+      case Activation::Softplus:
+        dz = dy * -(-f).expm1();
+        break;
     }
+    db += dz;
   }
 }
 
@@ -116,6 +199,21 @@ Network::Network(NetSpec spec, size_t max_batch, size_t shard_size, uint64_t see
   input_copy_.assign(max_batch_ * input_size_, 0.0f);
   partial_.assign(shards, std::vector<float>(params_.size()));
   scratch_.assign(shards, std::vector<float>(scratch));
+  size_t widest = 0;
+  for (const Layer& layer : layers_) widest = std::max(widest, layer.spec.units);
+  scratch_bias_.assign(shards, std::vector<float>(widest));
+}
+
+double Network::flops_per_sample(bool with_backward, bool input_grad) const {
+  double forward = 0, backward = 0;
+  for (size_t l = 0; l < layers_.size(); ++l) {
+    const Layer& L = layers_[l];
+    const double gemm = 2.0 * static_cast<double>(L.positions * L.patch * L.spec.units);
+    forward += gemm;
+    backward += gemm;                           // dW
+    if (l > 0 || input_grad) backward += gemm;  // dX
+  }
+  return with_backward ? forward + backward : forward;
 }
 
 std::span<const float> Network::output() const {
@@ -140,6 +238,7 @@ void Network::forward_impl(ThreadPool& pool, const In* input, size_t batch) {
                      std::to_string(max_batch_) + "]");
   batch_ = batch;
   input_is_uint8_ = std::is_same_v<In, uint8_t>;
+  if constexpr (std::is_same_v<In, float>) input_ = input;
   pool.for_each_shard(batch, shard_size_,
                       [&](size_t, size_t begin, size_t end) { forward_shard(input, begin, end); });
 }
@@ -203,7 +302,7 @@ void Network::backward(ThreadPool& pool, const float* d_output, bool want_input_
   if (batch_ == 0) throw InputError(spec_.name + ": backward before forward");
   if (want_input_grad && input_is_uint8_)
     throw InputError(spec_.name + ": no input gradient for uint8 input");
-  std::memcpy(d_.back().data(), d_output, batch_ * output_size() * sizeof(float));
+  d_output_ = d_output;
   const size_t shards = ThreadPool::shard_count(batch_, shard_size_);
   pool.for_each_shard(batch_, shard_size_, [&](size_t shard, size_t begin, size_t end) {
     backward_shard(shard, begin, end, want_input_grad);
@@ -226,10 +325,13 @@ void Network::backward_shard(size_t shard, size_t begin, size_t end, bool want_i
     const size_t units = L.spec.units, rows = n * L.positions;
     float* d = d_[l].data() + begin * L.out_width;
     const float* y = outputs_[l].data() + begin * L.out_width;
-    activation_backward(d, y, rows, units, L.spec.activation, L.spec.offset, &partial[L.b_offset]);
+    // The last layer reads the caller's d_output directly (no copy).
+    const float* d_in = l + 1 == layers_.size() ? d_output_ + begin * L.out_width : d;
+    activation_backward(d_in, d, y, rows, units, L.spec.activation, L.spec.offset,
+                        &partial[L.b_offset]);
     const bool conv = L.spec.kind == LayerSpec::Kind::Conv2d;
     const float* x = conv ? cols_[l].data() + begin * L.positions * L.patch
-                          : (l == 0 ? input_copy_.data() + begin * input_size_
+                          : (l == 0 ? first_input() + begin * input_size_
                                     : outputs_[l - 1].data() + begin * L.in_width);
     const ConstMap dz(d, rows, units);
     Map(&partial[L.w_offset], L.patch, units).noalias() +=
@@ -278,7 +380,7 @@ void Network::jvp_shard(const float* direction, float* tangent, size_t begin, si
     const size_t units = L.spec.units, rows = n * L.positions;
     const bool conv = L.spec.kind == LayerSpec::Kind::Conv2d;
     const float* x = conv ? cols_[l].data() + begin * L.positions * L.patch
-                          : (l == 0 ? input_copy_.data() + begin * input_size_
+                          : (l == 0 ? first_input() + begin * input_size_
                                     : outputs_[l - 1].data() + begin * L.in_width);
     float* t = (l + 1 == layers_.size() ? tangent : tangents_[l].data()) + begin * L.out_width;
     Map tz(t, rows, units);

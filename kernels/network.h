@@ -60,7 +60,12 @@ class Network {
   size_t weight_offset(size_t l) const { return layers_[l].w_offset; }
   size_t bias_offset(size_t l) const { return layers_[l].b_offset; }
 
-  // input: batch x input_size(), row-major.
+  // Multiply-adds x 2 per sample: forward GEMMs, and forward + backward (dW for
+  // every layer, dX for all but the first unless the input gradient is wanted).
+  double flops_per_sample(bool with_backward, bool input_grad = false) const;
+
+  // input: batch x input_size(), row-major. A float input is read in place:
+  // keep it unchanged until backward() / jvp() of this forward are done.
   void forward(ThreadPool& pool, const float* input, size_t batch);
   void forward(ThreadPool& pool, const uint8_t* input, size_t batch);
   std::span<const float> output() const;  // batch x output_size() of the last forward
@@ -95,6 +100,8 @@ class Network {
   const float* layer_input(size_t l, const In* input, size_t begin, size_t end,
                            std::vector<float>& scratch, float scale);
   size_t shard_slot(size_t begin) const { return begin / shard_size_; }
+  // The first layer's float input: the caller's, or the scaled uint8 copy.
+  const float* first_input() const { return input_is_uint8_ ? input_copy_.data() : input_; }
 
   NetSpec spec_;
   size_t max_batch_, shard_size_, input_size_ = 0;
@@ -107,10 +114,13 @@ class Network {
       cols_;                       // per conv layer: im2col rows, max_batch * positions x patch
   std::vector<float> d_input_;     // max_batch x input_size
   std::vector<float> input_copy_;  // float copy of the input (uint8 or for backward)
-  std::vector<std::vector<float>> partial_;  // per shard: partial gradient
-  std::vector<std::vector<float>> scratch_;  // per shard: dcols / tangent cols
+  std::vector<std::vector<float>> partial_;       // per shard: partial gradient
+  std::vector<std::vector<float>> scratch_;       // per shard: dcols / tangent cols
+  std::vector<std::vector<float>> scratch_bias_;  // per shard: a discarded bias sum
   size_t batch_ = 0;
   bool input_is_uint8_ = false;
+  const float* input_ = nullptr;     // the last forward's float input
+  const float* d_output_ = nullptr;  // the current backward's output gradient
 };
 
 }  // namespace lockstep::kernels

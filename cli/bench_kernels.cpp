@@ -1,0 +1,177 @@
+#include "cli/bench_kernels.h"
+
+#include <immintrin.h>
+
+#include <Eigen/Core>
+#include <chrono>
+#include <fstream>
+#include <functional>
+
+#include "engine/rng.h"
+#include "engine/thread_pool.h"
+#include "kernels/network.h"
+
+namespace lockstep::cli {
+namespace {
+
+using namespace kernels;
+using Clock = std::chrono::steady_clock;
+
+LayerSpec dense(size_t units, Activation act) {
+  LayerSpec l;
+  l.units = units;
+  l.activation = act;
+  return l;
+}
+
+NetSpec mlp(const std::string& name, size_t inputs, std::vector<size_t> hidden, size_t outputs,
+            Activation act) {
+  NetSpec spec;
+  spec.name = name;
+  spec.input_shape = {inputs};
+  for (size_t h : hidden) spec.layers.push_back(dense(h, act));
+  spec.layers.push_back(dense(outputs, Activation::Identity));
+  return spec;
+}
+
+std::vector<float> filled(size_t n, uint32_t index) {
+  RngStream rng(1, StreamPurpose::Test, index);
+  std::vector<float> v(n);
+  for (auto& x : v) x = rng.uniform_float() - 0.5f;
+  return v;
+}
+
+// Iterations per second of fn, run for at least `seconds` after 3 warm-up calls.
+double rate(const std::function<void()>& fn, double seconds) {
+  for (int k = 0; k < 3; ++k) fn();
+  size_t iterations = 0;
+  const auto start = Clock::now();
+  double elapsed = 0;
+  while (elapsed < seconds) {
+    fn();
+    ++iterations;
+    elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+  }
+  return static_cast<double>(iterations) / elapsed;
+}
+
+KernelBenchResult network_case(const std::string& name, const NetSpec& spec, size_t batch,
+                               ThreadPool& pool, size_t shard, double seconds) {
+  Network net(spec, batch, shard, 1);
+  const std::vector<float> x = filled(batch * net.input_size(), 1),
+                           d = filled(batch * net.output_size(), 2);
+  const double per_s = rate(
+      [&] {
+        net.forward(pool, x.data(), batch);
+        net.backward(pool, d.data());
+      },
+      seconds);
+  return {name, batch, per_s * static_cast<double>(batch),
+          per_s * static_cast<double>(batch) * net.flops_per_sample(true) / 1e9, 0};
+}
+
+// One linear layer's forward pass, fused (Network: GEMM, then one pass for
+// bias + activation) against the same layer as separate Eigen statements
+// (GEMM, then a bias pass, then an activation pass). Single-threaded, one shard.
+KernelBenchResult fused_vs_unfused(size_t in, size_t out, Activation act, size_t batch,
+                                   ThreadPool& pool, double seconds) {
+  using Matrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  NetSpec spec;
+  spec.name = "layer";
+  spec.input_shape = {in};
+  spec.layers = {dense(out, act)};
+  Network net(spec, batch, batch, 1);
+  const std::vector<float> xs = filled(batch * in, 3);
+  const double fused = rate([&] { net.forward(pool, xs.data(), batch); }, seconds);
+  const Eigen::Map<const Matrix> x(xs.data(), batch, in);
+  const Eigen::Map<const Matrix> w(net.params().data(), in, out);
+  const Eigen::Map<const Eigen::RowVectorXf> b(net.params().data() + in * out, out);
+  Matrix y(batch, out);
+  const double unfused = rate(
+      [&] {
+        y.noalias() = x * w;
+        y.rowwise() += b;
+        if (act == Activation::Tanh)
+          y = y.array().tanh();
+        else
+          y = (y.array() > 0.0f).select(y.array(), y.array().expm1());  // ELU
+      },
+      seconds);
+  const std::string act_name = act == Activation::Tanh ? "tanh" : "elu";
+  return {"forward " + std::to_string(in) + "x" + std::to_string(out) + " " + act_name +
+              " fused vs unfused",
+          batch, fused * static_cast<double>(batch),
+          fused * static_cast<double>(batch) * net.flops_per_sample(false) / 1e9,
+          unfused * static_cast<double>(batch)};
+}
+
+}  // namespace
+
+std::vector<KernelBenchResult> run_bench_kernels(int threads, double seconds) {
+  ThreadPool pool(threads);
+  std::vector<KernelBenchResult> results;
+  const size_t shard = 256;
+  results.push_back(network_case("ppo actor 4-64-64-2 tanh",
+                                 mlp("actor", 4, {64, 64}, 2, Activation::Tanh), 4096, pool, shard,
+                                 seconds));
+  results.push_back(network_case("ppo critic 4-64-64-1 tanh",
+                                 mlp("critic", 4, {64, 64}, 1, Activation::Tanh), 4096, pool, shard,
+                                 seconds));
+  results.push_back(network_case("a3c 8-256-128-4 elu",
+                                 mlp("a3c", 8, {256, 128}, 4, Activation::ELU), 4096, pool, shard,
+                                 seconds));
+  results.push_back(fused_vs_unfused(4, 64, Activation::Tanh, 4096, pool, seconds));
+  results.push_back(fused_vs_unfused(64, 64, Activation::Tanh, 4096, pool, seconds));
+  results.push_back(fused_vs_unfused(256, 128, Activation::ELU, 4096, pool, seconds));
+  // MinAtar's DQN net: 10x10x4 input, conv 16 3x3 stride 1, fc 128, 3 actions.
+  NetSpec minatar;
+  minatar.name = "minatar";
+  minatar.input_shape = {10, 10, 4};
+  LayerSpec conv = dense(16, Activation::ReLU);
+  conv.kind = LayerSpec::Kind::Conv2d;
+  conv.kernel = 3;
+  minatar.layers = {conv, dense(128, Activation::ReLU), dense(3, Activation::Identity)};
+  results.push_back(network_case("minatar conv16-3x3 fc128", minatar, 32, pool, 32, seconds));
+  results.push_back(network_case("minatar conv16-3x3 fc128", minatar, 256, pool, 64, seconds));
+  return results;
+}
+
+double measured_fma_gflops(int threads) {
+  // Twelve independent 8-lane FMA chains (enough to cover the FMA latency on
+  // two pipes), run on every thread at once for ~0.2 s.
+  ThreadPool pool(threads);
+  std::vector<double> rates(static_cast<size_t>(threads));
+  pool.for_each_shard(static_cast<size_t>(threads), 1, [&](size_t t, size_t, size_t) {
+    __m256 acc[12];
+    for (int k = 0; k < 12; ++k) acc[k] = _mm256_set1_ps(0.001f * static_cast<float>(k + t));
+    const __m256 m = _mm256_set1_ps(0.999999f), c = _mm256_set1_ps(1e-7f);
+    const long iterations = 20'000'000;
+    const auto start = Clock::now();
+    for (long i = 0; i < iterations; ++i)
+      for (int k = 0; k < 12; ++k) acc[k] = _mm256_fmadd_ps(acc[k], m, c);
+    const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    float sink[8];
+    __m256 sum = acc[0];
+    for (int k = 1; k < 12; ++k) sum = _mm256_add_ps(sum, acc[k]);
+    _mm256_storeu_ps(sink, sum);
+    rates[t] = (sink[0] > -1.0f ? 1.0 : 0.0) * static_cast<double>(iterations) * 12 * 8 * 2 /
+               seconds / 1e9;
+  });
+  double total = 0;
+  for (double r : rates) total += r;
+  return total;
+}
+
+double peak_gflops(int threads) {
+  std::ifstream in("/proc/cpuinfo");
+  std::string line;
+  double mhz = 0;
+  while (std::getline(in, line))
+    if (line.rfind("cpu MHz", 0) == 0) {
+      mhz = std::stod(line.substr(line.find(':') + 1));
+      break;
+    }
+  return static_cast<double>(threads) * mhz * 1e-3 * 2 * 8 * 2;
+}
+
+}  // namespace lockstep::cli

@@ -3,6 +3,7 @@
 #include <immintrin.h>
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <chrono>
 #include <fstream>
 #include <functional>
@@ -82,21 +83,26 @@ KernelBenchResult fused_vs_unfused(size_t in, size_t out, Activation act, size_t
   spec.layers = {dense(out, act)};
   Network net(spec, batch, batch, 1);
   const std::vector<float> xs = filled(batch * in, 3);
-  const double fused = rate([&] { net.forward(pool, xs.data(), batch); }, seconds);
+  const auto fused_step = [&] { net.forward(pool, xs.data(), batch); };
   const Eigen::Map<const Matrix> x(xs.data(), batch, in);
   const Eigen::Map<const Matrix> w(net.params().data(), in, out);
   const Eigen::Map<const Eigen::RowVectorXf> b(net.params().data() + in * out, out);
   Matrix y(batch, out);
-  const double unfused = rate(
-      [&] {
-        y.noalias() = x * w;
-        y.rowwise() += b;
-        if (act == Activation::Tanh)
-          y = y.array().tanh();
-        else
-          y = (y.array() > 0.0f).select(y.array(), y.array().expm1());  // ELU
-      },
-      seconds);
+  const auto unfused_step = [&] {
+    y.noalias() = x * w;
+    y.rowwise() += b;
+    if (act == Activation::Tanh)
+      y = y.array().tanh();
+    else
+      y = (y.array() > 0.0f).select(y.array(), y.array().expm1());  // ELU
+  };
+  // Alternate the two three times and keep each one's best, so a drift of the
+  // machine's speed during the run favours neither.
+  double fused = 0, unfused = 0;
+  for (int round = 0; round < 3; ++round) {
+    fused = std::max(fused, rate(fused_step, seconds / 3));
+    unfused = std::max(unfused, rate(unfused_step, seconds / 3));
+  }
   const std::string act_name = act == Activation::Tanh ? "tanh" : "elu";
   return {"forward " + std::to_string(in) + "x" + std::to_string(out) + " " + act_name +
               " fused vs unfused",

@@ -16,14 +16,12 @@ using ConstMap = Eigen::Map<const RowMatrix>;
 using Row = Eigen::Map<Eigen::Array<float, 1, Eigen::Dynamic>>;
 using ConstRow = Eigen::Map<const Eigen::Array<float, 1, Eigen::Dynamic>>;
 
-// The fused epilogue: one pass over the GEMM output adding the bias and
-// applying the activation, a packet (8 floats with AVX) at a time with Eigen's
-// packet math. A row's tail goes through the same packet code on a padded
-// copy, so every element gets the same bits wherever it sits.
-// GCC warns that a vector type's alignment attribute is dropped when it is a
-// template argument; Eigen's own headers silence this too. Harmless here.
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wignored-attributes"
+// The fused layer: the output rows start as copies of the bias and the GEMM
+// accumulates into them (Eigen's `=` would zero-fill them first, so the bias
+// add costs nothing), then one pass applies the activation, a packet (8 floats
+// with AVX) at a time with Eigen's packet math. The tail goes through the same
+// packet code on a padded copy, so every element gets the same bits wherever
+// it sits.
 namespace pk = Eigen::internal;
 using Packet = pk::packet_traits<float>::type;
 constexpr size_t kLanes = sizeof(Packet) / sizeof(float);
@@ -43,43 +41,43 @@ Packet activate_packet(Packet z) {
 }
 
 template <Activation A>
-void bias_activate_as(float* y, size_t rows, size_t cols, const float* bias, float offset) {
+void activate_as(float* y, size_t n, float offset) {
+  if (A == Activation::Identity && offset == 0.0f) return;
   const Packet shift = pk::pset1<Packet>(offset);
-  for (size_t r = 0; r < rows; ++r) {
-    float* row = y + r * cols;
-    size_t c = 0;
-    for (; c + kLanes <= cols; c += kLanes) {
-      const Packet z = pk::padd(pk::ploadu<Packet>(row + c), pk::ploadu<Packet>(bias + c));
-      pk::pstoreu(row + c, pk::padd(activate_packet<A>(z), shift));
-    }
-    if (c < cols) {
-      alignas(64) float z[kLanes] = {}, b[kLanes] = {};
-      std::copy(row + c, row + cols, z);
-      std::copy(bias + c, bias + cols, b);
-      pk::pstore(z,
-                 pk::padd(activate_packet<A>(pk::padd(pk::pload<Packet>(z), pk::pload<Packet>(b))),
-                          shift));
-      std::copy(z, z + (cols - c), row + c);
-    }
+  size_t i = 0;
+  for (; i + kLanes <= n; i += kLanes)
+    pk::pstoreu(y + i, pk::padd(activate_packet<A>(pk::ploadu<Packet>(y + i)), shift));
+  if (i < n) {
+    alignas(64) float z[kLanes] = {};
+    std::copy(y + i, y + n, z);
+    pk::pstore(z, pk::padd(activate_packet<A>(pk::pload<Packet>(z)), shift));
+    std::copy(z, z + (n - i), y + i);
   }
 }
 
-void bias_activate(float* y, size_t rows, size_t cols, const float* bias, Activation act,
-                   float offset) {
+void activate_block(float* y, size_t n, Activation act, float offset) {
   switch (act) {
     case Activation::Identity:
-      return bias_activate_as<Activation::Identity>(y, rows, cols, bias, offset);
+      return activate_as<Activation::Identity>(y, n, offset);
     case Activation::ReLU:
-      return bias_activate_as<Activation::ReLU>(y, rows, cols, bias, offset);
+      return activate_as<Activation::ReLU>(y, n, offset);
     case Activation::Tanh:
-      return bias_activate_as<Activation::Tanh>(y, rows, cols, bias, offset);
+      return activate_as<Activation::Tanh>(y, n, offset);
     case Activation::ELU:
-      return bias_activate_as<Activation::ELU>(y, rows, cols, bias, offset);
+      return activate_as<Activation::ELU>(y, n, offset);
     case Activation::Sigmoid:
-      return bias_activate_as<Activation::Sigmoid>(y, rows, cols, bias, offset);
+      return activate_as<Activation::Sigmoid>(y, n, offset);
     case Activation::Softplus:
-      return bias_activate_as<Activation::Softplus>(y, rows, cols, bias, offset);
+      return activate_as<Activation::Softplus>(y, n, offset);
   }
+}
+
+// y = f(x W + b) for `rows` rows.
+void fused_linear(const float* x, const float* w, const float* bias, float* y, size_t rows,
+                  size_t depth, size_t units, Activation act, float offset) {
+  for (size_t r = 0; r < rows; ++r) std::copy(bias, bias + units, y + r * units);
+  Map(y, rows, units).noalias() += ConstMap(x, rows, depth) * ConstMap(w, depth, units);
+  activate_block(y, rows * units, act, offset);
 }
 #pragma GCC diagnostic pop
 
@@ -197,11 +195,11 @@ Network::Network(NetSpec spec, size_t max_batch, size_t shard_size, uint64_t see
   }
   d_input_.assign(max_batch_ * input_size_, 0.0f);
   input_copy_.assign(max_batch_ * input_size_, 0.0f);
-  partial_.assign(shards, std::vector<float>(params_.size()));
-  scratch_.assign(shards, std::vector<float>(scratch));
+  partial_.assign(shards, Buffer(params_.size()));
+  scratch_.assign(shards, Buffer(scratch));
   size_t widest = 0;
   for (const Layer& layer : layers_) widest = std::max(widest, layer.spec.units);
-  scratch_bias_.assign(shards, std::vector<float>(widest));
+  scratch_bias_.assign(shards, Buffer(widest));
 }
 
 double Network::flops_per_sample(bool with_backward, bool input_grad) const {
@@ -291,10 +289,9 @@ void Network::forward_shard(const In* input, size_t begin, size_t end) {
     } else {
       x = outputs_[l - 1].data() + begin * L.in_width;
     }
-    float* y = outputs_[l].data() + begin * L.out_width;
-    Map(y, rows, units).noalias() =
-        ConstMap(x, rows, L.patch) * ConstMap(&params_[L.w_offset], L.patch, units);
-    bias_activate(y, rows, units, &params_[L.b_offset], L.spec.activation, L.spec.offset);
+    fused_linear(x, &params_[L.w_offset], &params_[L.b_offset],
+                 outputs_[l].data() + begin * L.out_width, rows, L.patch, units, L.spec.activation,
+                 L.spec.offset);
   }
 }
 
@@ -318,7 +315,7 @@ void Network::backward(ThreadPool& pool, const float* d_output, bool want_input_
 
 void Network::backward_shard(size_t shard, size_t begin, size_t end, bool want_input_grad) {
   const size_t n = end - begin;
-  std::vector<float>& partial = partial_[shard];
+  Buffer& partial = partial_[shard];
   std::fill(partial.begin(), partial.end(), 0.0f);
   for (size_t l = layers_.size(); l-- > 0;) {
     const Layer& L = layers_[l];

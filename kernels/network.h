@@ -13,6 +13,7 @@
 // Determinism: the batch is cut into shards of `shard_size` samples (config,
 // never the thread count). Each shard computes its rows and its own partial
 // gradient; the gradient is the sum of the partials in shard order.
+#include <Eigen/Core>
 #include <cstdint>
 #include <span>
 #include <string>
@@ -103,20 +104,23 @@ class Network {
   // The first layer's float input: the caller's, or the scaled uint8 copy.
   const float* first_input() const { return input_is_uint8_ ? input_copy_.data() : input_; }
 
+  // Packet-aligned (32 bytes with AVX) buffers: 16-byte std::vector storage
+  // splits half of the epilogue's 8-float loads and stores across cache lines.
+  using Buffer = std::vector<float, Eigen::aligned_allocator<float>>;
+
   NetSpec spec_;
   size_t max_batch_, shard_size_, input_size_ = 0;
   std::vector<Layer> layers_;
-  std::vector<float> params_, grads_;
-  std::vector<std::vector<float>> outputs_;   // per layer: max_batch x out_width
-  std::vector<std::vector<float>> d_;         // per layer: gradient of its output
-  std::vector<std::vector<float>> tangents_;  // per layer: J v of its output
-  std::vector<std::vector<float>>
-      cols_;                       // per conv layer: im2col rows, max_batch * positions x patch
-  std::vector<float> d_input_;     // max_batch x input_size
-  std::vector<float> input_copy_;  // float copy of the input (uint8 or for backward)
-  std::vector<std::vector<float>> partial_;       // per shard: partial gradient
-  std::vector<std::vector<float>> scratch_;       // per shard: dcols / tangent cols
-  std::vector<std::vector<float>> scratch_bias_;  // per shard: a discarded bias sum
+  Buffer params_, grads_;
+  std::vector<Buffer> outputs_;       // per layer: max_batch x out_width
+  std::vector<Buffer> d_;             // per layer: gradient of its output
+  std::vector<Buffer> tangents_;      // per layer: J v of its output
+  std::vector<Buffer> cols_;          // per conv layer: im2col rows, max_batch * positions x patch
+  Buffer d_input_;                    // max_batch x input_size
+  Buffer input_copy_;                 // scaled float copy of a uint8 input
+  std::vector<Buffer> partial_;       // per shard: partial gradient
+  std::vector<Buffer> scratch_;       // per shard: dcols / tangent cols
+  std::vector<Buffer> scratch_bias_;  // per shard: a discarded bias sum
   size_t batch_ = 0;
   bool input_is_uint8_ = false;
   const float* input_ = nullptr;     // the last forward's float input

@@ -47,6 +47,9 @@ demo: build
 
 bench: build
 	$(BUILD_DIR)/bin/bench_envs --benchmark_counters_tabular=true
+	$(BUILD_DIR)/bin/bench_kernels --benchmark_counters_tabular=true
+	$(LOCKSTEP) bench kernels --threads 1
+	$(LOCKSTEP) bench kernels --threads 2
 	@for env in CartPole-v1 Pendulum-v1 Acrobot-v1; do \
 	  for phys in exact fast; do for t in 1 2; do \
 	    $(LOCKSTEP) bench env $$env --num-envs 4096 --threads $$t --steps 2000 --physics $$phys --json; \

@@ -56,6 +56,7 @@ configure_file(engine/build_info.h.in ${CMAKE_BINARY_DIR}/generated/engine/build
 add_subdirectory(engine)
 add_subdirectory(kernels)
 add_subdirectory(envs)
+add_subdirectory(algos)
 add_subdirectory(io)
 add_subdirectory(cli)
 

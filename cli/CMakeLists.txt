@@ -1,6 +1,6 @@
 # The commands as a library (tests call them directly) and the executable.
 add_library(lockstep_cli bench_env.cpp bench_kernels.cpp)
-target_link_libraries(lockstep_cli PUBLIC lockstep_envs lockstep_io lockstep_kernels)
+target_link_libraries(lockstep_cli PUBLIC lockstep_envs lockstep_io lockstep_kernels lockstep_algos)
 
 add_executable(lockstep main.cpp)
 target_link_libraries(lockstep PRIVATE lockstep_cli CLI11::CLI11)

@@ -10,6 +10,7 @@
 #include "engine/soa_env.h"
 #include "envs/acrobot.h"
 #include "envs/cartpole.h"
+#include "envs/grid_worlds.h"
 #include "envs/mountain_car.h"
 #include "envs/mountain_car_continuous.h"
 #include "envs/pendulum.h"
@@ -86,6 +87,20 @@ struct Comparer {
     }
     columns.push_back(check);
   }
+  template <class Values>
+  void compare_integers(const std::string& name, const std::vector<double>& expected,
+                        const Values& actual) {
+    ColumnCheck check{name};
+    for (size_t r = 0; r < expected.size(); ++r) {
+      const double diff = std::fabs(expected[r] - actual[r]);
+      check.worst_abs = std::max(check.worst_abs, diff);
+      if (diff != 0) {
+        ++check.mismatches;
+        row_bad[r] = 1;
+      }
+    }
+    columns.push_back(check);
+  }
   void compare_flags(const std::string& name, const std::vector<double>& expected,
                      const std::vector<uint8_t>& actual) {
     ColumnCheck check{name};
@@ -117,6 +132,14 @@ ReplayReport replay(const EnvSpec& spec, const ColumnTable& table,
     if constexpr (std::is_same_v<T, double>) {
       const std::vector<double> column = table.numbers(name);
       values.assign(column.begin(), column.end());
+    } else if constexpr (std::is_same_v<T, int32_t>) {  // integer states (grid worlds)
+      const std::vector<double> column = table.numbers(name);
+      for (size_t r = 0; r < rows; ++r) {
+        if (column[r] != std::floor(column[r]) || std::fabs(column[r]) > 1e9)
+          throw InputError(table.source + ":" + std::to_string(table.lines[r]) + ": column '" +
+                           name + "': " + table.text(name)[r] + " is not an integer state");
+        values[r] = static_cast<int32_t>(column[r]);
+      }
     } else if constexpr (std::is_same_v<T, uint8_t>) {  // state_is_float32
       const auto& dtype = table.text("state_dtype");
       for (size_t r = 0; r < rows; ++r) values[r] = dtype[r] == "float32";
@@ -156,6 +179,9 @@ ReplayReport replay(const EnvSpec& spec, const ColumnTable& table,
     if constexpr (std::is_same_v<T, double>)
       comparer.compare(std::string("next_") + name, table.numbers(std::string("next_") + name),
                        values.data(), 1, tolerance.state);
+    else if constexpr (std::is_same_v<T, int32_t>)
+      comparer.compare_integers(std::string("next_") + name,
+                                table.numbers(std::string("next_") + name), values);
   });
   for (size_t k = 0; k < Kernel::kObsDim; ++k)
     comparer.compare(std::string("obs_") + Kernel::kObsNames[k],
@@ -213,6 +239,14 @@ const std::vector<Entry>& entries() {
         entry<Pendulum>(spec("Pendulum-v0", pendulum_obs, torque, 200, std::nullopt), true, true));
     e.push_back(entry<Acrobot>(spec("Acrobot-v1", acrobot_obs, Space::discrete(3), 500, -100.0),
                                true, false));
+    // Grid worlds: 48 cells, 4 moves, no time limit.
+    const Space cells = Space::discrete(48), moves = Space::discrete(4);
+    e.push_back(
+        entry<CliffWalking>(spec("CliffWalking-v1", cells, moves, 0, std::nullopt), false, false));
+    e.push_back(entry<BookCliffWalking>(spec("book/CliffWalking", cells, moves, 0, std::nullopt),
+                                        false, false));
+    e.push_back(
+        entry<BookGridWorld>(spec("book/GridWorld", cells, moves, 0, std::nullopt), false, false));
     return e;
   }();
   return table;

@@ -1,7 +1,7 @@
 include(GoogleTest)
 
-add_executable(lockstep_tests test_golden.cpp test_kernels.cpp test_math.cpp test_rng.cpp test_vector_env.cpp)
-target_link_libraries(lockstep_tests PRIVATE lockstep_cli lockstep_kernels GTest::gtest_main)
+add_executable(lockstep_tests test_golden.cpp test_kernels.cpp test_math.cpp test_rng.cpp test_tabular.cpp test_vector_env.cpp)
+target_link_libraries(lockstep_tests PRIVATE lockstep_cli lockstep_kernels lockstep_algos GTest::gtest_main)
 target_compile_definitions(lockstep_tests PRIVATE LOCKSTEP_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
 gtest_discover_tests(lockstep_tests PROPERTIES LABELS unit TIMEOUT 300)
 
@@ -30,6 +30,7 @@ foreach(pair "CartPole-v1:cartpole" "MountainCar-v0:mountaincar" "MountainCarCon
   list(GET parts 1 file)
   cli_test(envcheck.${file} 0 " 0 mismatching rows" envcheck ${id} ${DATA}/${file}_transitions.csv --threads 2)
 endforeach()
+cli_test(envcheck.cliffwalking 0 " 0 mismatching rows" envcheck CliffWalking-v1 ${DATA}/cliffwalking_transitions.csv)
 cli_test(envcheck.pendulum_np1 0 " 0 mismatching rows" envcheck Pendulum-v1 ${DATA}/pendulum_np1_transitions.csv --numpy 1)
 cli_test(envcheck.mountaincarcontinuous_np1 0 " 0 mismatching rows"
          envcheck MountainCarContinuous-v0 ${DATA}/mountaincarcontinuous_np1_transitions.csv --numpy 1)

@@ -26,6 +26,7 @@ const GoldenFile kFiles[] = {
     {"Pendulum-v1", "pendulum_transitions.csv", NumpySemantics::V2},
     {"Pendulum-v1", "pendulum_np1_transitions.csv", NumpySemantics::V1},
     {"Acrobot-v1", "acrobot_transitions.csv", NumpySemantics::V2},
+    {"CliffWalking-v1", "cliffwalking_transitions.csv", NumpySemantics::V2},
 };
 
 std::string data(const char* file) {

@@ -1,0 +1,2 @@
+add_library(lockstep_algos tabular.cpp)
+target_link_libraries(lockstep_algos PUBLIC lockstep_envs lockstep_kernels)

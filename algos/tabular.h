@@ -1,0 +1,64 @@
+#pragma once
+// Tabular TD methods of the book's chapter 2, batched over independent agents.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "engine/thread_pool.h"
+
+namespace lockstep::algos {
+
+struct TabularConfig {
+  std::string env_id = "book/CliffWalking";  // a Discrete-observation env
+  // td0, td_lambda (prediction of V for the uniform random policy), sarsa,
+  // expected_sarsa, q_learning, sarsa_lambda (control).
+  std::string method = "sarsa";
+  size_t agents = 100;         // K independent learners, one env instance each
+  uint64_t episodes = 100000;  // per agent
+  double alpha = 0.1;          // step size, in (0, 1]
+  double gamma = 0.95;         // discount, in [0, 1]
+  double lambda = 0.9;         // trace decay of the lambda methods, in [0, 1]
+  // Eligibility traces: "accumulating" (e += 1 on a visit) or "replacing"
+  // (e = 1, and the other actions' traces of that state cleared: Sutton &
+  // Barto's remedy for repeated visits, e.g. bumping into a wall, which make
+  // accumulating traces unstable in control). TD(lambda) prediction always
+  // accumulates.
+  std::string traces = "replacing";
+  double epsilon = 0.1;                 // exploration at the first episode, in [0, 1]
+  double epsilon_final = 0.1;           // ... annealed linearly to this
+  uint64_t epsilon_decay_episodes = 0;  // over this many episodes (0: constant)
+  // The book's rule: at the start cell always move north and never update its
+  // values (the book skips exploration and updates there).
+  bool book_start_rule = false;
+  uint64_t seed = 0;
+  size_t shard_size = 16;  // agents per shard (never derived from the thread count)
+};
+
+// Rejects a config whose values are out of range, naming the key.
+void validate(const TabularConfig& config);
+
+struct GreedyPath {
+  std::vector<int32_t> cells;  // from the start, as visited
+  double episode_return = 0;
+  bool reached_goal = false;  // ended by termination, not a loop or the cliff
+  bool fell = false;          // ended by a -100 reward
+};
+
+struct TabularResult {
+  size_t num_states = 0, num_actions = 0;
+  std::vector<double> q;  // [agent][state][action] (control methods)
+  std::vector<double> v;  // [agent][state] (prediction methods; max_a Q for control)
+  std::vector<double> mean_return_last_100;  // per agent
+  uint64_t steps = 0;                        // environment steps, all agents
+  uint64_t updates = 0;                      // value updates, all agents
+  double seconds = 0;                        // wall time (logging only)
+};
+
+TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool);
+
+// Follows agent k's greedy policy (ties broken by a Philox draw) from the
+// start for at most max_moves moves, or until a cell repeats.
+GreedyPath greedy_path(const TabularConfig& config, const TabularResult& result, size_t agent,
+                       size_t max_moves = 200);
+
+}  // namespace lockstep::algos

@@ -1,0 +1,205 @@
+// The tabular chapter: what the book's agents learn, batched over 100 agents;
+// determinism over threads; bad input.
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <deque>
+
+#include "algos/tabular.h"
+#include "engine/digest.h"
+#include "engine/error.h"
+#include "envs/grid_worlds.h"
+#include "envs/registry.h"
+
+using namespace lockstep;
+using namespace lockstep::algos;
+
+namespace {
+
+TabularConfig book(const char* method, const char* env, uint64_t episodes) {
+  TabularConfig c;
+  c.method = method;
+  c.env_id = env;
+  c.episodes = episodes;
+  c.agents = 100;
+  c.book_start_rule = true;
+  c.seed = 7;
+  return c;
+}
+
+// Fewest moves from the start to the goal, by breadth-first search over the
+// environment's own step function (state set through state_buffers()).
+int shortest_moves(const char* env_id) {
+  ThreadPool pool(1);
+  VectorEnvOptions options;
+  auto env = envs::make_vector_env(env_id, options, pool);
+  env->reset(0);
+  const auto start = static_cast<int32_t>(env->observations()[0]);
+  int32_t* cell = nullptr;
+  for (const BufferView& b : env->state_buffers())
+    if (b.name == "s") cell = static_cast<int32_t*>(b.data);
+  std::vector<int> distance(48, -1);
+  std::deque<int32_t> frontier = {start};
+  distance[static_cast<size_t>(start)] = 0;
+  while (!frontier.empty()) {
+    const int32_t from = frontier.front();
+    frontier.pop_front();
+    for (int32_t a = 0; a < 4; ++a) {
+      *cell = from;
+      env->step(std::span<const int32_t>(&a, 1));
+      if (env->rewards()[0] <= -100) continue;  // the cliff
+      const bool done = env->terminated()[0] != 0;
+      if (done) return distance[static_cast<size_t>(from)] + 1;
+      const auto to = static_cast<size_t>(env->observations()[0]);
+      if (distance[to] < 0) {
+        distance[to] = distance[static_cast<size_t>(from)] + 1;
+        frontier.push_back(static_cast<int32_t>(to));
+      }
+    }
+  }
+  return -1;
+}
+
+constexpr int kRow = 12;  // cells per row
+
+}  // namespace
+
+TEST(Tabular, QLearningTakesTheShortestRouteAlongTheCliffEdge) {
+  ThreadPool pool(2);
+  const TabularConfig c = book("q_learning", "book/CliffWalking", 1000);
+  const TabularResult r = train_tabular(c, pool);
+  for (size_t k = 0; k < c.agents; ++k) {
+    const GreedyPath p = greedy_path(c, r, k);
+    ASSERT_TRUE(p.reached_goal) << "agent " << k;
+    EXPECT_EQ(p.cells.size() - 1, 13u) << "agent " << k;
+    EXPECT_EQ(p.episode_return, -13.0) << "agent " << k;
+    for (size_t i = 1; i + 1 < p.cells.size(); ++i)
+      EXPECT_EQ(p.cells[i] / kRow, 2) << "agent " << k;  // the edge row
+  }
+}
+
+TEST(Tabular, SarsaTakesTheSafeRouteAwayFromTheCliff) {
+  ThreadPool pool(2);
+  const TabularConfig c = book("sarsa", "book/CliffWalking", 20000);
+  const TabularResult r = train_tabular(c, pool);
+  size_t top_row = 0;
+  for (size_t k = 0; k < c.agents; ++k) {
+    const GreedyPath p = greedy_path(c, r, k);
+    ASSERT_TRUE(p.reached_goal) << "agent " << k;
+    int highest = 3;
+    for (int32_t cell : p.cells) highest = std::min(highest, cell / kRow);
+    // Never along the edge: every route climbs to row 1 or the top row 0 ...
+    EXPECT_LE(highest, 1) << "agent " << k;
+    // ... and the top row is the 17-move route the book shows.
+    if (highest == 0) {
+      EXPECT_EQ(p.cells.size() - 1, 17u);
+      ++top_row;
+    }
+  }
+  // At 20,000 episodes most agents already take the top row (all of them at
+  // the book's 100,000: see bench/RESULTS.md).
+  EXPECT_GE(top_row, 85u);
+}
+
+TEST(Tabular, SarsaGoesAroundTheObstaclesByAShortestRoute) {
+  ThreadPool pool(2);
+  const TabularConfig c = book("sarsa", "book/GridWorld", 5000);
+  const TabularResult r = train_tabular(c, pool);
+  const int shortest = shortest_moves("book/GridWorld");
+  EXPECT_EQ(shortest, 17);
+  for (size_t k = 0; k < c.agents; ++k) {
+    const GreedyPath p = greedy_path(c, r, k);
+    ASSERT_TRUE(p.reached_goal) << "agent " << k;
+    EXPECT_EQ(static_cast<int>(p.cells.size()) - 1, shortest) << "agent " << k;
+  }
+}
+
+TEST(Tabular, OtherMethodsLearnSensibly) {
+  ThreadPool pool(2);
+  // Expected SARSA and SARSA(lambda) reach the goal without falling.
+  for (const char* method : {"expected_sarsa", "sarsa_lambda"}) {
+    TabularConfig c = book(method, "book/CliffWalking", 3000);
+    c.agents = 20;
+    c.lambda = 0.5;
+    const TabularResult r = train_tabular(c, pool);
+    for (size_t k = 0; k < c.agents; ++k) {
+      const GreedyPath p = greedy_path(c, r, k);
+      EXPECT_TRUE(p.reached_goal) << method << " agent " << k;
+      EXPECT_FALSE(p.fell) << method;
+    }
+  }
+  // TD prediction of the random policy on the grid world: every value is
+  // negative, and the cell next to the goal is worth more than one far away.
+  for (const char* method : {"td0", "td_lambda"}) {
+    TabularConfig c = book(method, "book/GridWorld", 2000);
+    c.agents = 10;
+    c.gamma = 0.9;
+    const TabularResult r = train_tabular(c, pool);
+    for (size_t k = 0; k < c.agents; ++k) {
+      const double near_goal = r.v[k * 48 + 2 * kRow + 11], far = r.v[k * 48 + 0 * kRow + 0];
+      EXPECT_LT(near_goal, 0.0) << method;
+      EXPECT_GT(near_goal, far) << method;
+    }
+  }
+}
+
+TEST(Tabular, QTablesBitIdenticalForAnyThreadCount) {
+  for (const char* method : {"sarsa", "q_learning", "sarsa_lambda", "td_lambda"}) {
+    TabularConfig c = book(method, "book/GridWorld", 60);
+    c.agents = 70;  // not a multiple of the shard size
+    c.book_start_rule = false;
+    Digest128 reference;
+    for (int threads : {1, 2, 4}) {
+      ThreadPool pool(threads);
+      const TabularResult r = train_tabular(c, pool);
+      Hasher h;
+      h.update(r.q);
+      h.update(r.v);
+      if (threads == 1) reference = h.finish();
+      EXPECT_EQ(h.finish(), reference) << method << " threads " << threads;
+    }
+    c.seed = 8;  // and the tables depend on the seed
+    ThreadPool pool(1);
+    const TabularResult other = train_tabular(c, pool);
+    Hasher h;
+    h.update(other.q);
+    h.update(other.v);
+    EXPECT_NE(h.finish(), reference) << method;
+  }
+}
+
+TEST(Tabular, BadInputIsAnErrorNamingTheKey) {
+  auto rejects = [](TabularConfig c, const char* key) {
+    try {
+      validate(c);
+      ADD_FAILURE() << "accepted " << key;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(key), std::string::npos) << e.what();
+    }
+  };
+  TabularConfig c;
+  c.alpha = 0;
+  rejects(c, "alpha");
+  c.alpha = 1.5;
+  rejects(c, "alpha");
+  c = {};
+  c.gamma = -0.1;
+  rejects(c, "gamma");
+  c = {};
+  c.epsilon = 1.1;
+  rejects(c, "epsilon");
+  c = {};
+  c.method = "monte_carlo";
+  rejects(c, "method");
+  c = {};
+  c.env_id = "Pendulum-v1";
+  rejects(c, "env_id");
+  // An obstacle outside the grid in a custom layout.
+  try {
+    envs::BookGrid grid(VectorEnvOptions{}, false, {{1, 4}, {3, 5}});
+    ADD_FAILURE() << "accepted an obstacle in row 3";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("obstacle (x=5, y=3) is outside"), std::string::npos)
+        << e.what();
+  }
+}

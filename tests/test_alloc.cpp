@@ -95,7 +95,9 @@ TEST(Allocation, StepLoopAllocatesNothing) {
         EXPECT_EQ(g_allocations.load() - before, 0) << info.spec.id << " threads " << threads;
         // With a time limit, episodes must have ended (so resets were exercised);
         // the grid worlds have none and a constant action may never end one.
-        if (info.spec.max_episode_steps > 0) EXPECT_GT(episodes, 0u) << info.spec.id;
+        if (info.spec.max_episode_steps > 0) {
+          EXPECT_GT(episodes, 0u) << info.spec.id;
+        }
       }
     }
   }

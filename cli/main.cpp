@@ -14,6 +14,7 @@
 
 #include "cli/bench_env.h"
 #include "cli/bench_kernels.h"
+#include "cli/tabular_cmd.h"
 #include "engine/build_info.h"
 #include "engine/error.h"
 #include "engine/thread_pool.h"
@@ -229,6 +230,22 @@ int run(int argc, char** argv) {
   bench_kernels->add_option("--seconds", kernel_seconds, "minimum time per case");
   bench_kernels->add_flag("--json", kernel_json, "print one JSON object");
 
+  TrainOptions train_options;
+  auto* train = app.add_subcommand("train", "train from a TOML config; writes a run folder");
+  train->add_option("CONFIG", train_options.config_path, "TOML config")->required();
+  train->add_option("--set", train_options.overrides, "override a key: dotted.key=value (repeatable)");
+  train->add_option("--threads", train_options.threads, "threads (0: all cores)");
+  train->add_option("--out", train_options.out, "run folder (default runs/<config name>)");
+  train->add_option("--seed", train_options.seed, "seed (overrides the config's)");
+
+  std::string show_dir;
+  size_t show_agent = 0;
+  bool show_json = false;
+  auto* show = app.add_subcommand("show", "show a tabular run: greedy path on the grid");
+  show->add_option("RUN_DIR", show_dir, "run folder")->required();
+  show->add_option("--agent", show_agent, "which agent");
+  show->add_flag("--json", show_json, "every agent's greedy path as JSON");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -247,6 +264,8 @@ int run(int argc, char** argv) {
   if (*envs_cmd) return cmd_envs();
   if (*envcheck)
     return cmd_envcheck(check_env, check_file, check_physics, check_numpy, check_threads);
+  if (*train) return train_tabular_command(train_options);
+  if (*show) return show_command(show_dir, show_agent, show_json);
   if (*bench_kernels) return cmd_bench_kernels(kernel_threads, kernel_seconds, kernel_json);
   if (*bench_env) {
     bench_config.physics = parse_physics(bench_physics);

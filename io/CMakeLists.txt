@@ -1,2 +1,2 @@
-add_library(lockstep_io csv.cpp)
-target_link_libraries(lockstep_io PUBLIC lockstep_engine)
+add_library(lockstep_io config.cpp csv.cpp)
+target_link_libraries(lockstep_io PUBLIC lockstep_engine PRIVATE tomlplusplus::tomlplusplus)

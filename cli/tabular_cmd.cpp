@@ -1,0 +1,189 @@
+#include "cli/tabular_cmd.h"
+
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "algos/tabular.h"
+#include "engine/error.h"
+#include "envs/grid_worlds.h"
+#include "io/config.h"
+#include "io/csv.h"
+
+namespace lockstep::cli {
+namespace fs = std::filesystem;
+namespace {
+
+algos::TabularConfig read_tabular(io::Config& config) {
+  algos::TabularConfig c;
+  std::string algo;
+  config.get("algo", algo);
+  if (algo != "tabular") throw InputError(config.source() + ": key 'algo' must be \"tabular\" here, got \"" + algo + "\"");
+  config.get("env_id", c.env_id);
+  config.get("num_envs", c.agents);
+  config.get("seed", c.seed);
+  config.get("shard_size", c.shard_size);
+  config.get("tabular.method", c.method);
+  config.get("tabular.episodes", c.episodes);
+  config.get("tabular.alpha", c.alpha);
+  config.get("tabular.gamma", c.gamma);
+  config.get("tabular.lambda", c.lambda);
+  config.get("tabular.traces", c.traces);
+  config.get("tabular.epsilon", c.epsilon);
+  config.get("tabular.epsilon_final", c.epsilon_final);
+  config.get("tabular.epsilon_decay_episodes", c.epsilon_decay_episodes);
+  config.get("tabular.book_start_rule", c.book_start_rule);
+  config.finish();
+  try {
+    algos::validate(c);
+  } catch (const InputError& e) {
+    throw InputError(config.source() + ": " + e.what());
+  }
+  return c;
+}
+
+std::string path_json(const algos::GreedyPath& p) {
+  std::ostringstream out;
+  out << "{\"cells\": [";
+  for (size_t i = 0; i < p.cells.size(); ++i)
+    out << (i ? ", " : "") << "[" << p.cells[i] % envs::BookGrid::ncols << ", " << p.cells[i] / envs::BookGrid::ncols << "]";
+  out << "], \"moves\": " << p.cells.size() - 1 << ", \"return\": " << p.episode_return
+      << ", \"reached_goal\": " << (p.reached_goal ? "true" : "false") << ", \"fell\": " << (p.fell ? "true" : "false") << "}";
+  return out.str();
+}
+
+// The grid as text: S start, G goal, C cliff, # obstacle, * path, . other.
+std::string draw(const algos::TabularConfig& c, const algos::GreedyPath& p) {
+  const bool gym = c.env_id == "CliffWalking-v1";
+  const bool cliff = gym || c.env_id == "book/CliffWalking";
+  const envs::BookGridWorld world{VectorEnvOptions{}};
+  std::string out;
+  for (int row = 0; row < 4; ++row) {
+    for (int col = 0; col < 12; ++col) {
+      const int cell = row * 12 + col;
+      char ch = '.';
+      if (row == 3 && col == 0) ch = 'S';
+      else if (row == 3 && col == 11) ch = 'G';
+      else if (row == 3) ch = cliff ? 'C' : ' ';
+      else if (c.env_id == "book/GridWorld" && world.blocked[static_cast<size_t>(cell)]) ch = '#';
+      for (size_t i = 1; i < p.cells.size(); ++i)
+        if (p.cells[i] == cell && ch == '.') ch = '*';
+      out += ch;
+      out += ' ';
+    }
+    out += '\n';
+  }
+  return out;
+}
+
+void write_file(const fs::path& path, const std::string& text) {
+  std::ofstream out(path);
+  out << text;
+  if (!out.flush()) throw InputError(path.string() + ": cannot write");
+}
+
+}  // namespace
+
+int train_tabular_command(const TrainOptions& options) {
+  io::Config config = io::Config::load(options.config_path, options.overrides);
+  algos::TabularConfig c = read_tabular(config);
+  if (options.seed >= 0) c.seed = static_cast<uint64_t>(options.seed);
+  const fs::path run = options.out.empty() ? fs::path("runs") / fs::path(options.config_path).stem() : fs::path(options.out);
+  ThreadPool pool(options.threads);
+  std::printf("training %s on %s: %zu agents x %llu episodes, %d threads\n", c.method.c_str(), c.env_id.c_str(),
+              c.agents, static_cast<unsigned long long>(c.episodes), pool.threads());
+  std::fflush(stdout);
+  const algos::TabularResult result = algos::train_tabular(c, pool);
+
+  // Write everything under a temporary name, then rename: no half-written run folder.
+  const fs::path tmp = run.string() + ".tmp-" + std::to_string(::getpid());
+  fs::create_directories(tmp);
+  std::string resolved = config.resolved();
+  if (options.seed >= 0) resolved += "# --seed " + std::to_string(options.seed) + " overrode the seed above\n";
+  write_file(tmp / "config.toml", "seed_used = " + std::to_string(c.seed) + "\n" + resolved);
+  {
+    std::ostringstream q;
+    q << "agent,state,action,value\n";
+    q.precision(17);
+    for (size_t k = 0; k < c.agents; ++k)
+      for (size_t s = 0; s < result.num_states; ++s) {
+        if (result.q.empty()) {
+          q << k << "," << s << ",-1," << result.v[k * result.num_states + s] << "\n";
+          continue;
+        }
+        for (size_t a = 0; a < result.num_actions; ++a)
+          q << k << "," << s << "," << a << "," << result.q[(k * result.num_states + s) * result.num_actions + a] << "\n";
+      }
+    write_file(tmp / "values.csv", q.str());
+  }
+  std::map<size_t, size_t> lengths;
+  size_t goal = 0;
+  std::ostringstream paths;
+  paths << "[";
+  for (size_t k = 0; k < c.agents && !result.q.empty(); ++k) {
+    const algos::GreedyPath p = algos::greedy_path(c, result, k);
+    goal += p.reached_goal;
+    if (p.reached_goal) ++lengths[p.cells.size() - 1];
+    paths << (k ? ",\n " : "") << path_json(p);
+  }
+  paths << "]\n";
+  write_file(tmp / "paths.json", paths.str());
+  const double updates_per_s = static_cast<double>(result.updates) / result.seconds;
+  std::ostringstream summary;
+  summary << "{\"method\": \"" << c.method << "\", \"env_id\": \"" << c.env_id << "\", \"agents\": " << c.agents
+          << ", \"episodes\": " << c.episodes << ", \"steps\": " << result.steps << ", \"updates\": " << result.updates
+          << ", \"wall_seconds\": " << result.seconds << ", \"updates_per_s\": " << updates_per_s
+          << ", \"agents_reaching_goal\": " << goal << "}\n";
+  write_file(tmp / "summary.json", summary.str());
+  if (fs::exists(run)) fs::remove_all(run);
+  fs::rename(tmp, run);
+
+  std::printf("  %.2f s, %llu updates (%.3g per second)\n", result.seconds,
+              static_cast<unsigned long long>(result.updates), updates_per_s);
+  if (!result.q.empty()) {
+    std::printf("  greedy paths: %zu/%zu agents reach the goal; moves:", goal, c.agents);
+    for (const auto& [moves, n] : lengths) std::printf(" %zu x%zu", moves, n);
+    std::printf("\n");
+  }
+  std::printf("  run folder: %s\n", run.string().c_str());
+  return 0;
+}
+
+int show_command(const std::string& run_dir, size_t agent, bool json) {
+  const fs::path run(run_dir);
+  if (!fs::is_directory(run)) throw InputError(run_dir + ": no such run folder");
+  io::Config config = io::Config::load((run / "config.toml").string(), {});
+  uint64_t seed_used = 0;
+  config.get("seed_used", seed_used);
+  algos::TabularConfig c = read_tabular(config);
+  c.seed = seed_used;
+  const ColumnTable table = io::read_csv((run / "values.csv").string());
+  const std::vector<double> values = table.numbers("value"), actions = table.numbers("action");
+  algos::TabularResult result;
+  result.num_states = 48;
+  result.num_actions = 4;
+  if (!actions.empty() && actions[0] < 0) throw InputError(run_dir + ": a prediction run has V only, no policy to show");
+  if (values.size() != c.agents * 48 * 4)
+    throw InputError((run / "values.csv").string() + ": " + std::to_string(values.size()) + " values, expected " +
+                     std::to_string(c.agents * 48 * 4));
+  result.q = values;
+  if (json) {
+    std::printf("[");
+    for (size_t k = 0; k < c.agents; ++k)
+      std::printf("%s{\"agent\": %zu, \"path\": %s}", k ? ",\n " : "", k, path_json(algos::greedy_path(c, result, k)).c_str());
+    std::printf("]\n");
+    return 0;
+  }
+  if (agent >= c.agents) throw InputError("--agent " + std::to_string(agent) + " is outside [0, " + std::to_string(c.agents) + ")");
+  const algos::GreedyPath p = algos::greedy_path(c, result, agent);
+  std::printf("%s, %s, agent %zu: %zu moves, return %g%s\n\n%s", c.env_id.c_str(), c.method.c_str(), agent,
+              p.cells.size() - 1, p.episode_return, p.reached_goal ? "" : (p.fell ? " (falls)" : " (loops)"),
+              draw(c, p).c_str());
+  return 0;
+}
+
+}  // namespace lockstep::cli

@@ -1,0 +1,19 @@
+#pragma once
+// `lockstep train` for tabular configs and `lockstep show`.
+#include <string>
+#include <vector>
+
+namespace lockstep::cli {
+
+struct TrainOptions {
+  std::string config_path;
+  std::vector<std::string> overrides;  // --set key=value
+  int threads = 0;
+  std::string out;       // run folder; default runs/<config file stem>
+  long long seed = -1;   // --seed; -1: the config's
+};
+
+int train_tabular_command(const TrainOptions& options);
+int show_command(const std::string& run_dir, size_t agent, bool json);
+
+}  // namespace lockstep::cli

@@ -1,0 +1,41 @@
+#pragma once
+// The one config loader: TOML (toml++) plus `--set key=value` overrides, read
+// into plain structs by name. Every key must be read: an unknown key, a value
+// of the wrong type or a syntax error is an InputError naming the file and key.
+#include <cstdint>
+#include <memory>
+#include <set>
+#include <string>
+#include <vector>
+
+namespace lockstep::io {
+
+class Config {
+ public:
+  // Parses the file, then applies each "dotted.key=value" (value in TOML
+  // syntax; a bare word is taken as a string).
+  static Config load(const std::string& path, const std::vector<std::string>& overrides);
+  ~Config();
+  Config(Config&&) noexcept;
+
+  // Reads an optional key into `value` (left unchanged when absent).
+  void get(const std::string& key, double& value);
+  void get(const std::string& key, uint64_t& value);  // also size_t (the same type here)
+  void get(const std::string& key, int& value);
+  void get(const std::string& key, bool& value);
+  void get(const std::string& key, std::string& value);
+  // Throws for any key that was never read.
+  void finish() const;
+  // The resolved config, as TOML text (for the run folder).
+  std::string resolved() const;
+  const std::string& source() const { return source_; }
+
+ private:
+  struct Impl;
+  Config(std::string source, std::unique_ptr<Impl> impl);
+  std::string source_;
+  std::unique_ptr<Impl> impl_;
+  std::set<std::string> read_;
+};
+
+}  // namespace lockstep::io

@@ -233,7 +233,8 @@ int run(int argc, char** argv) {
   TrainOptions train_options;
   auto* train = app.add_subcommand("train", "train from a TOML config; writes a run folder");
   train->add_option("CONFIG", train_options.config_path, "TOML config")->required();
-  train->add_option("--set", train_options.overrides, "override a key: dotted.key=value (repeatable)");
+  train->add_option("--set", train_options.overrides,
+                    "override a key: dotted.key=value (repeatable)");
   train->add_option("--threads", train_options.threads, "threads (0: all cores)");
   train->add_option("--out", train_options.out, "run folder (default runs/<config name>)");
   train->add_option("--seed", train_options.seed, "seed (overrides the config's)");

@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -13,6 +14,7 @@
 #include "envs/grid_worlds.h"
 #include "io/config.h"
 #include "io/csv.h"
+#include "io/png.h"
 
 namespace lockstep::cli {
 namespace fs = std::filesystem;
@@ -22,7 +24,9 @@ algos::TabularConfig read_tabular(io::Config& config) {
   algos::TabularConfig c;
   std::string algo;
   config.get("algo", algo);
-  if (algo != "tabular") throw InputError(config.source() + ": key 'algo' must be \"tabular\" here, got \"" + algo + "\"");
+  if (algo != "tabular")
+    throw InputError(config.source() + ": key 'algo' must be \"tabular\" here, got \"" + algo +
+                     "\"");
   config.get("env_id", c.env_id);
   config.get("num_envs", c.agents);
   config.get("seed", c.seed);
@@ -50,9 +54,11 @@ std::string path_json(const algos::GreedyPath& p) {
   std::ostringstream out;
   out << "{\"cells\": [";
   for (size_t i = 0; i < p.cells.size(); ++i)
-    out << (i ? ", " : "") << "[" << p.cells[i] % envs::BookGrid::ncols << ", " << p.cells[i] / envs::BookGrid::ncols << "]";
+    out << (i ? ", " : "") << "[" << p.cells[i] % envs::BookGrid::ncols << ", "
+        << p.cells[i] / envs::BookGrid::ncols << "]";
   out << "], \"moves\": " << p.cells.size() - 1 << ", \"return\": " << p.episode_return
-      << ", \"reached_goal\": " << (p.reached_goal ? "true" : "false") << ", \"fell\": " << (p.fell ? "true" : "false") << "}";
+      << ", \"reached_goal\": " << (p.reached_goal ? "true" : "false")
+      << ", \"fell\": " << (p.fell ? "true" : "false") << "}";
   return out.str();
 }
 
@@ -66,10 +72,14 @@ std::string draw(const algos::TabularConfig& c, const algos::GreedyPath& p) {
     for (int col = 0; col < 12; ++col) {
       const int cell = row * 12 + col;
       char ch = '.';
-      if (row == 3 && col == 0) ch = 'S';
-      else if (row == 3 && col == 11) ch = 'G';
-      else if (row == 3) ch = cliff ? 'C' : ' ';
-      else if (c.env_id == "book/GridWorld" && world.blocked[static_cast<size_t>(cell)]) ch = '#';
+      if (row == 3 && col == 0)
+        ch = 'S';
+      else if (row == 3 && col == 11)
+        ch = 'G';
+      else if (row == 3)
+        ch = cliff ? 'C' : ' ';
+      else if (c.env_id == "book/GridWorld" && world.blocked[static_cast<size_t>(cell)])
+        ch = '#';
       for (size_t i = 1; i < p.cells.size(); ++i)
         if (p.cells[i] == cell && ch == '.') ch = '*';
       out += ch;
@@ -78,6 +88,63 @@ std::string draw(const algos::TabularConfig& c, const algos::GreedyPath& p) {
     out += '\n';
   }
   return out;
+}
+
+// The book's figures as pictures: one heat map of Q per action (blue = low,
+// red = high, over the agent's whole table) and the greedy path on the grid.
+// 32-pixel cells; cliff black, obstacles grey, start green, goal gold.
+void write_pictures(const fs::path& run, const algos::TabularConfig& c,
+                    const algos::TabularResult& r, size_t agent, const algos::GreedyPath& path) {
+  constexpr uint32_t cell = 32, gap = 8, W = 12 * cell, H = 4 * cell;
+  const bool cliff = c.env_id != "book/GridWorld";
+  const envs::BookGridWorld world{VectorEnvOptions{}};
+  auto background = [&](io::Image& img, uint32_t top, int row, int col) -> bool {
+    const uint32_t x = static_cast<uint32_t>(col) * cell,
+                   y = top + static_cast<uint32_t>(row) * cell;
+    if (row == 3 && col == 0)
+      img.fill(x, y, cell, cell, 60, 170, 60);
+    else if (row == 3 && col == 11)
+      img.fill(x, y, cell, cell, 230, 190, 40);
+    else if (row == 3)
+      img.fill(x, y, cell, cell, cliff ? 0 : 255, cliff ? 0 : 255, cliff ? 0 : 255);
+    else if (c.env_id == "book/GridWorld" && world.blocked[static_cast<size_t>(row * 12 + col)])
+      img.fill(x, y, cell, cell, 128, 128, 128);
+    else
+      return false;
+    return true;
+  };
+  const double* q = &r.q[agent * 48 * 4];
+  double lo = 0, hi = -1e300;
+  for (size_t i = 0; i < 48 * 4; ++i) {
+    lo = std::min(lo, q[i]);
+    hi = std::max(hi, q[i]);
+  }
+  io::Image heat(W, 4 * H + 3 * gap);
+  for (int a = 0; a < 4; ++a) {
+    const uint32_t top = static_cast<uint32_t>(a) * (H + gap);
+    for (int row = 0; row < 4; ++row)
+      for (int col = 0; col < 12; ++col) {
+        if (background(heat, top, row, col)) continue;
+        const double t = hi > lo ? (q[(row * 12 + col) * 4 + a] - lo) / (hi - lo) : 0.5;
+        heat.fill(static_cast<uint32_t>(col) * cell + 1,
+                  top + static_cast<uint32_t>(row) * cell + 1, cell - 2, cell - 2,
+                  static_cast<uint8_t>(255 * t), 40, static_cast<uint8_t>(255 * (1 - t)));
+      }
+  }
+  io::write_png((run / ("q_agent" + std::to_string(agent) + ".png")).string(), heat);
+  io::Image grid(W, H);
+  for (int row = 0; row < 4; ++row)
+    for (int col = 0; col < 12; ++col) {
+      if (background(grid, 0, row, col)) continue;
+      grid.fill(static_cast<uint32_t>(col) * cell + 1, static_cast<uint32_t>(row) * cell + 1,
+                cell - 2, cell - 2, 235, 235, 235);
+    }
+  for (size_t i = 1; i + (path.reached_goal ? 1 : 0) < path.cells.size(); ++i) {
+    const auto x = static_cast<uint32_t>(path.cells[i] % 12) * cell,
+               y = static_cast<uint32_t>(path.cells[i] / 12) * cell;
+    grid.fill(x + 8, y + 8, cell - 16, cell - 16, 40, 80, 220);
+  }
+  io::write_png((run / ("path_agent" + std::to_string(agent) + ".png")).string(), grid);
 }
 
 void write_file(const fs::path& path, const std::string& text) {
@@ -92,10 +159,12 @@ int train_tabular_command(const TrainOptions& options) {
   io::Config config = io::Config::load(options.config_path, options.overrides);
   algos::TabularConfig c = read_tabular(config);
   if (options.seed >= 0) c.seed = static_cast<uint64_t>(options.seed);
-  const fs::path run = options.out.empty() ? fs::path("runs") / fs::path(options.config_path).stem() : fs::path(options.out);
+  const fs::path run = options.out.empty() ? fs::path("runs") / fs::path(options.config_path).stem()
+                                           : fs::path(options.out);
   ThreadPool pool(options.threads);
-  std::printf("training %s on %s: %zu agents x %llu episodes, %d threads\n", c.method.c_str(), c.env_id.c_str(),
-              c.agents, static_cast<unsigned long long>(c.episodes), pool.threads());
+  std::printf("training %s on %s: %zu agents x %llu episodes, %d threads\n", c.method.c_str(),
+              c.env_id.c_str(), c.agents, static_cast<unsigned long long>(c.episodes),
+              pool.threads());
   std::fflush(stdout);
   const algos::TabularResult result = algos::train_tabular(c, pool);
 
@@ -103,7 +172,8 @@ int train_tabular_command(const TrainOptions& options) {
   const fs::path tmp = run.string() + ".tmp-" + std::to_string(::getpid());
   fs::create_directories(tmp);
   std::string resolved = config.resolved();
-  if (options.seed >= 0) resolved += "# --seed " + std::to_string(options.seed) + " overrode the seed above\n";
+  if (options.seed >= 0)
+    resolved += "# --seed " + std::to_string(options.seed) + " overrode the seed above\n";
   write_file(tmp / "config.toml", "seed_used = " + std::to_string(c.seed) + "\n" + resolved);
   {
     std::ostringstream q;
@@ -116,7 +186,8 @@ int train_tabular_command(const TrainOptions& options) {
           continue;
         }
         for (size_t a = 0; a < result.num_actions; ++a)
-          q << k << "," << s << "," << a << "," << result.q[(k * result.num_states + s) * result.num_actions + a] << "\n";
+          q << k << "," << s << "," << a << ","
+            << result.q[(k * result.num_states + s) * result.num_actions + a] << "\n";
       }
     write_file(tmp / "values.csv", q.str());
   }
@@ -134,8 +205,9 @@ int train_tabular_command(const TrainOptions& options) {
   write_file(tmp / "paths.json", paths.str());
   const double updates_per_s = static_cast<double>(result.updates) / result.seconds;
   std::ostringstream summary;
-  summary << "{\"method\": \"" << c.method << "\", \"env_id\": \"" << c.env_id << "\", \"agents\": " << c.agents
-          << ", \"episodes\": " << c.episodes << ", \"steps\": " << result.steps << ", \"updates\": " << result.updates
+  summary << "{\"method\": \"" << c.method << "\", \"env_id\": \"" << c.env_id
+          << "\", \"agents\": " << c.agents << ", \"episodes\": " << c.episodes
+          << ", \"steps\": " << result.steps << ", \"updates\": " << result.updates
           << ", \"wall_seconds\": " << result.seconds << ", \"updates_per_s\": " << updates_per_s
           << ", \"agents_reaching_goal\": " << goal << "}\n";
   write_file(tmp / "summary.json", summary.str());
@@ -166,23 +238,30 @@ int show_command(const std::string& run_dir, size_t agent, bool json) {
   algos::TabularResult result;
   result.num_states = 48;
   result.num_actions = 4;
-  if (!actions.empty() && actions[0] < 0) throw InputError(run_dir + ": a prediction run has V only, no policy to show");
+  if (!actions.empty() && actions[0] < 0)
+    throw InputError(run_dir + ": a prediction run has V only, no policy to show");
   if (values.size() != c.agents * 48 * 4)
-    throw InputError((run / "values.csv").string() + ": " + std::to_string(values.size()) + " values, expected " +
-                     std::to_string(c.agents * 48 * 4));
+    throw InputError((run / "values.csv").string() + ": " + std::to_string(values.size()) +
+                     " values, expected " + std::to_string(c.agents * 48 * 4));
   result.q = values;
   if (json) {
     std::printf("[");
     for (size_t k = 0; k < c.agents; ++k)
-      std::printf("%s{\"agent\": %zu, \"path\": %s}", k ? ",\n " : "", k, path_json(algos::greedy_path(c, result, k)).c_str());
+      std::printf("%s{\"agent\": %zu, \"path\": %s}", k ? ",\n " : "", k,
+                  path_json(algos::greedy_path(c, result, k)).c_str());
     std::printf("]\n");
     return 0;
   }
-  if (agent >= c.agents) throw InputError("--agent " + std::to_string(agent) + " is outside [0, " + std::to_string(c.agents) + ")");
+  if (agent >= c.agents)
+    throw InputError("--agent " + std::to_string(agent) + " is outside [0, " +
+                     std::to_string(c.agents) + ")");
   const algos::GreedyPath p = algos::greedy_path(c, result, agent);
-  std::printf("%s, %s, agent %zu: %zu moves, return %g%s\n\n%s", c.env_id.c_str(), c.method.c_str(), agent,
-              p.cells.size() - 1, p.episode_return, p.reached_goal ? "" : (p.fell ? " (falls)" : " (loops)"),
-              draw(c, p).c_str());
+  write_pictures(run, c, result, agent, p);
+  std::printf("%s, %s, agent %zu: %zu moves, return %g%s\n\n%s", c.env_id.c_str(), c.method.c_str(),
+              agent, p.cells.size() - 1, p.episode_return,
+              p.reached_goal ? "" : (p.fell ? " (falls)" : " (loops)"), draw(c, p).c_str());
+  std::printf("\npictures: %s, %s\n", (run / ("q_agent" + std::to_string(agent) + ".png")).c_str(),
+              (run / ("path_agent" + std::to_string(agent) + ".png")).c_str());
   return 0;
 }
 

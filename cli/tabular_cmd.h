@@ -9,8 +9,8 @@ struct TrainOptions {
   std::string config_path;
   std::vector<std::string> overrides;  // --set key=value
   int threads = 0;
-  std::string out;       // run folder; default runs/<config file stem>
-  long long seed = -1;   // --seed; -1: the config's
+  std::string out;      // run folder; default runs/<config file stem>
+  long long seed = -1;  // --seed; -1: the config's
 };
 
 int train_tabular_command(const TrainOptions& options);

@@ -1,2 +1,2 @@
-add_library(lockstep_io config.cpp csv.cpp)
-target_link_libraries(lockstep_io PUBLIC lockstep_engine PRIVATE tomlplusplus::tomlplusplus)
+add_library(lockstep_io config.cpp csv.cpp png.cpp)
+target_link_libraries(lockstep_io PUBLIC lockstep_engine PRIVATE tomlplusplus::tomlplusplus PNG::PNG)

@@ -13,7 +13,8 @@ struct Config::Impl {
   toml::table table;
 };
 
-Config::Config(std::string source, std::unique_ptr<Impl> impl) : source_(std::move(source)), impl_(std::move(impl)) {}
+Config::Config(std::string source, std::unique_ptr<Impl> impl)
+    : source_(std::move(source)), impl_(std::move(impl)) {}
 Config::~Config() = default;
 Config::Config(Config&&) noexcept = default;
 
@@ -34,7 +35,8 @@ toml::table& parent_of(toml::table& root, const std::string& key, std::string& l
       table->insert(part, toml::table{});
       next = table->get(part);
     }
-    if (!next->is_table()) throw InputError(source + ": key '" + key.substr(0, dot) + "' is not a table");
+    if (!next->is_table())
+      throw InputError(source + ": key '" + key.substr(0, dot) + "' is not a table");
     table = next->as_table();
     start = dot + 1;
   }
@@ -47,7 +49,8 @@ const toml::node* find(const toml::table& root, const std::string& key) {
   size_t start = 0;
   while (true) {
     const size_t dot = key.find('.', start);
-    const std::string part = key.substr(start, dot == std::string::npos ? std::string::npos : dot - start);
+    const std::string part =
+        key.substr(start, dot == std::string::npos ? std::string::npos : dot - start);
     const toml::node* node = table->get(part);
     if (!node || dot == std::string::npos) return node;
     if (!node->is_table()) return nullptr;
@@ -56,11 +59,15 @@ const toml::node* find(const toml::table& root, const std::string& key) {
   }
 }
 
-void collect_keys(const toml::table& table, const std::string& prefix, std::vector<std::string>& out) {
+void collect_keys(const toml::table& table, const std::string& prefix,
+                  std::vector<std::string>& out) {
   for (const auto& [k, v] : table) {
-    const std::string key = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
-    if (v.is_table()) collect_keys(*v.as_table(), key, out);
-    else out.push_back(key);
+    const std::string key =
+        prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
+    if (v.is_table())
+      collect_keys(*v.as_table(), key, out);
+    else
+      out.push_back(key);
   }
 }
 
@@ -95,20 +102,23 @@ Config Config::load(const std::string& path, const std::vector<std::string>& ove
   return Config(path, std::move(impl));
 }
 
-#define LOCKSTEP_CONFIG_GET(Type, Check, Convert, Name)                                                    \
-  void Config::get(const std::string& key, Type& value) {                                                  \
-    read_.insert(key);                                                                                     \
-    const toml::node* node = find(impl_->table, key);                                                      \
-    if (!node) return;                                                                                     \
-    if (!(Check)) throw InputError(source_ + ": key '" + key + "' must be " + Name + ", got " +            \
-                                   std::string(toml::impl::node_type_friendly_names[static_cast<int>(node->type())])); \
-    value = Convert;                                                                                       \
+#define LOCKSTEP_CONFIG_GET(Type, Check, Convert, Name)                                       \
+  void Config::get(const std::string& key, Type& value) {                                     \
+    read_.insert(key);                                                                        \
+    const toml::node* node = find(impl_->table, key);                                         \
+    if (!node) return;                                                                        \
+    if (!(Check))                                                                             \
+      throw InputError(                                                                       \
+          source_ + ": key '" + key + "' must be " + Name + ", got " +                        \
+          std::string(toml::impl::node_type_friendly_names[static_cast<int>(node->type())])); \
+    value = Convert;                                                                          \
   }
 
 LOCKSTEP_CONFIG_GET(double, node->is_number(), node->value<double>().value(), "a number")
 LOCKSTEP_CONFIG_GET(bool, node->is_boolean(), node->as_boolean()->get(), "true or false")
 LOCKSTEP_CONFIG_GET(std::string, node->is_string(), node->as_string()->get(), "a string")
-LOCKSTEP_CONFIG_GET(int, node->is_integer(), static_cast<int>(node->as_integer()->get()), "an integer")
+LOCKSTEP_CONFIG_GET(int, node->is_integer(), static_cast<int>(node->as_integer()->get()),
+                    "an integer")
 
 void Config::get(const std::string& key, uint64_t& value) {
   int64_t v = static_cast<int64_t>(value);
@@ -117,10 +127,11 @@ void Config::get(const std::string& key, uint64_t& value) {
   if (!node) return;
   if (!node->is_integer()) throw InputError(source_ + ": key '" + key + "' must be an integer");
   v = node->as_integer()->get();
-  if (v < 0) throw InputError(source_ + ": key '" + key + "' must not be negative, got " + std::to_string(v));
+  if (v < 0)
+    throw InputError(source_ + ": key '" + key + "' must not be negative, got " +
+                     std::to_string(v));
   value = static_cast<uint64_t>(v);
 }
-
 
 void Config::finish() const {
   std::vector<std::string> keys;

@@ -63,3 +63,20 @@ cli_test(bad.physics 2 "--physics must be 'exact' or 'fast'" bench env CartPole-
 cli_test(bad.no_fast_physics 2 "has no fast physics" envcheck MountainCar-v0 ${DATA}/mountaincar_transitions.csv --physics fast)
 cli_test(bad.zero_envs 2 "--num-envs: must be at least 1, got 0" bench env CartPole-v1 --num-envs 0)
 cli_test(bad.unknown_command 2 "frobnicate" frobnicate)
+
+# Tabular training through the command line, and its bad input.
+set(CONFIGS ${PROJECT_SOURCE_DIR}/configs)
+cli_test(train.qlearning_cliff 0 "100/100 agents reach the goal. moves: 13 x100"
+         train ${CONFIGS}/book/qlearning_cliff.toml --set tabular.episodes=1000 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/q --threads 2)
+cli_test(bad.alpha_out_of_range 2 "alpha must be in \\(0, 1\\], got 1.5"
+         train ${CONFIGS}/book/sarsa_cliff.toml --set tabular.alpha=1.5 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/bad)
+cli_test(bad.gamma_out_of_range 2 "gamma must be in \\[0, 1\\]"
+         train ${CONFIGS}/book/sarsa_cliff.toml --set tabular.gamma=-1 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/bad)
+cli_test(bad.epsilon_out_of_range 2 "epsilon must be in \\[0, 1\\]"
+         train ${CONFIGS}/book/sarsa_cliff.toml --set tabular.epsilon=3 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/bad)
+cli_test(bad.unknown_key 2 "unknown key 'tabular.alhpa'"
+         train ${CONFIGS}/book/sarsa_cliff.toml --set tabular.alhpa=0.1 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/bad)
+cli_test(bad.wrong_type 2 "key 'tabular.episodes' must be an integer"
+         train ${CONFIGS}/book/sarsa_cliff.toml --set tabular.episodes=many --out ${CMAKE_CURRENT_BINARY_DIR}/runs/bad)
+cli_test(bad.toml_syntax 2 "bad_syntax.toml:2:.*TOML syntax error" train ${DATA}/bad/bad_syntax.toml)
+cli_test(bad.show_missing_run 2 "no such run folder" show ${CMAKE_CURRENT_BINARY_DIR}/runs/none)

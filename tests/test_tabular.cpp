@@ -4,6 +4,9 @@
 
 #include <cstring>
 #include <deque>
+#include <set>
+
+#include <unistd.h>
 
 #include "algos/tabular.h"
 #include "engine/digest.h"
@@ -202,4 +205,47 @@ TEST(Tabular, BadInputIsAnErrorNamingTheKey) {
     EXPECT_NE(std::string(e.what()).find("obstacle (x=5, y=3) is outside"), std::string::npos)
         << e.what();
   }
+}
+
+// The run folder and its pictures, through the commands a user runs.
+#include <filesystem>
+#include <fstream>
+
+#include "cli/tabular_cmd.h"
+#include "io/png.h"
+
+TEST(Tabular, TrainWritesARunFolderAndShowDrawsRealPictures) {
+  namespace fs = std::filesystem;
+  const fs::path dir =
+      fs::temp_directory_path() / ("lockstep_tabular_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const fs::path config = dir / "cliff.toml";
+  std::ofstream(config)
+      << "algo = \"tabular\"\nenv_id = \"book/CliffWalking\"\nnum_envs = 8\nseed = 3\n"
+         "[tabular]\nmethod = \"q_learning\"\nepisodes = 1000\nbook_start_rule = true\n";
+  cli::TrainOptions options;
+  options.config_path = config.string();
+  options.out = (dir / "run").string();
+  options.threads = 2;
+  ASSERT_EQ(cli::train_tabular_command(options), 0);
+  for (const char* file : {"config.toml", "values.csv", "paths.json", "summary.json"})
+    EXPECT_TRUE(fs::exists(dir / "run" / file)) << file;
+  ASSERT_EQ(cli::show_command((dir / "run").string(), 2, false), 0);
+  const io::Image heat = io::read_png((dir / "run" / "q_agent2.png").string());
+  const io::Image path = io::read_png((dir / "run" / "path_agent2.png").string());
+  EXPECT_EQ(heat.width, 384u);
+  EXPECT_EQ(heat.height, 4 * 128u + 3 * 8);
+  EXPECT_EQ(path.width, 384u);
+  EXPECT_EQ(path.height, 128u);
+  // A real picture: many distinct colours in the heat map, and path marks.
+  std::set<uint32_t> colours;
+  for (size_t p = 0; p + 2 < heat.rgb.size(); p += 3)
+    colours.insert(heat.rgb[p] << 16 | heat.rgb[p + 1] << 8 | heat.rgb[p + 2]);
+  EXPECT_GT(colours.size(), 20u);
+  size_t blue = 0;
+  for (size_t p = 0; p + 2 < path.rgb.size(); p += 3)
+    blue += path.rgb[p] == 40 && path.rgb[p + 2] == 220;
+  EXPECT_EQ(blue, 13u * 16 * 16 - 16 * 16);  // 12 interior path cells of the 13-move route
+  EXPECT_THROW(io::read_png((dir / "run" / "values.csv").string()), InputError);
+  fs::remove_all(dir);
 }

@@ -12,7 +12,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <deque>
 
 #include "engine/error.h"
 #include "engine/rng.h"
@@ -115,10 +114,11 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool) {
                              : method == Method::TDLambda  ? K * S
                                                            : 0,
                              0.0);
-  std::vector<uint64_t> rng_counter(K, 0), episodes_done(K, 0), updates(K, 0);
+  std::vector<uint64_t> episodes_done(K, 0), updates(K, 0);
+  std::vector<RngStream> rng(K);  // per agent; plain data, kept with its block cache
   std::vector<int32_t> state(K), action(K);
-  std::vector<std::deque<double>> recent(K);  // last 100 episode returns per agent
-  std::vector<double> episode_return(K, 0.0);
+  constexpr size_t kRecent = 100;  // last 100 episode returns per agent, a ring buffer
+  std::vector<double> recent(K * kRecent, 0.0), episode_return(K, 0.0);
 
   env->reset(config.seed);
   const auto start_cell = static_cast<int32_t>(env->observations()[0]);
@@ -138,10 +138,9 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool) {
   };
   pool.for_each_shard(K, config.shard_size, [&](size_t, size_t begin, size_t end) {
     for (size_t k = begin; k < end; ++k) {
-      RngStream rng(config.seed, StreamPurpose::Sample, static_cast<uint32_t>(k));
+      rng[k] = RngStream(config.seed, StreamPurpose::Sample, static_cast<uint32_t>(k));
       state[k] = start_cell;
-      action[k] = choose(k, state[k], rng);
-      rng_counter[k] = rng.counter;
+      action[k] = choose(k, state[k], rng[k]);
     }
   });
 
@@ -153,7 +152,7 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool) {
     pool.for_each_shard(K, config.shard_size, [&](size_t, size_t begin, size_t end) {
       for (size_t k = begin; k < end; ++k) {
         if (episodes_done[k] >= config.episodes) continue;  // finished: frozen
-        RngStream rng(config.seed, StreamPurpose::Sample, static_cast<uint32_t>(k), rng_counter[k]);
+        RngStream& stream = rng[k];
         const bool terminated = env->terminated()[k] != 0,
                    done = terminated || env->truncated()[k] != 0;
         const int32_t s = state[k], a = action[k];
@@ -181,13 +180,13 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool) {
                 e[x] *= gamma * config.lambda;
               }
             }
-            a_next = choose(k, done ? s_reset : s_next, rng);
+            a_next = choose(k, done ? s_reset : s_next, stream);
             break;
           }
           case Method::Sarsa:
           case Method::SarsaLambda: {
             // A' from S' before the update (on-policy target).
-            const int32_t a_target = terminated ? 0 : choose(k, s_next, rng);
+            const int32_t a_target = terminated ? 0 : choose(k, s_next, stream);
             const double target = r + (terminated ? 0.0 : gamma * q[s_next * A + a_target]);
             const double delta = target - q[s * A + a];
             if (method == Method::Sarsa) {
@@ -205,7 +204,7 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool) {
                 e[x] *= gamma * config.lambda;
               }
             }
-            a_next = done ? choose(k, s_reset, rng) : a_target;
+            a_next = done ? choose(k, s_reset, stream) : a_target;
             break;
           }
           case Method::ExpectedSarsa:
@@ -216,7 +215,7 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool) {
                                           : expected_value(qn, A, epsilon_at(episodes_done[k]));
             const double target = r + (terminated ? 0.0 : gamma * next_value);
             if (update) q[s * A + a] += alpha * (target - q[s * A + a]);
-            a_next = choose(k, done ? s_reset : s_next, rng);
+            a_next = choose(k, done ? s_reset : s_next, stream);
             break;
           }
         }
@@ -224,8 +223,7 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool) {
         episode_return[k] += r;
         if (done) {
           ++episodes_done[k];
-          recent[k].push_back(episode_return[k]);
-          if (recent[k].size() > 100) recent[k].pop_front();
+          recent[k * kRecent + (episodes_done[k] - 1) % kRecent] = episode_return[k];
           episode_return[k] = 0;
           if (!traces.empty()) {
             const size_t width = method == Method::SarsaLambda ? S * A : S;
@@ -235,7 +233,6 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool) {
         }
         state[k] = done ? s_reset : s_next;
         action[k] = a_next;
-        rng_counter[k] = rng.counter;
       }
     });
     result.steps += K;
@@ -244,10 +241,10 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool) {
   }
   for (size_t k = 0; k < K; ++k) {
     result.updates += updates[k];
+    const size_t n = std::min<uint64_t>(episodes_done[k], kRecent);
     double sum = 0;
-    for (double g : recent[k]) sum += g;
-    result.mean_return_last_100.push_back(
-        recent[k].empty() ? 0.0 : sum / static_cast<double>(recent[k].size()));
+    for (size_t i = 0; i < n; ++i) sum += recent[k * kRecent + i];
+    result.mean_return_last_100.push_back(n == 0 ? 0.0 : sum / static_cast<double>(n));
     if (!is_prediction(method))
       for (size_t x = 0; x < S; ++x) {
         const double* qs = &result.q[(k * S + x) * A];

@@ -16,14 +16,10 @@ struct GridMove {
 };
 inline constexpr std::array<GridMove, 4> kGridMoves = {{{-1, 0}, {0, 1}, {1, 0}, {0, -1}}};
 
-// Gymnasium's CliffWalking-v1 (toy_text/cliffwalking.py, is_slippery=False):
-// 4 x 12, start 36 = (3, 0), goal 47 = (3, 11), cliff row 3 columns 1-10.
-// Entering the cliff sends the agent back to the start with -100 and does not
-// end the episode; every other move gives -1; the goal terminates. Moves off
-// the grid are clamped. No time limit.
-struct CliffWalking {
-  static constexpr int nrows = 4, ncols = 12, start = 36, goal = 47;
-
+// What every grid world shares: the cell of each instance (the observation),
+// 4 moves, and the start cell 36 (row 3, column 0) in both layouts.
+struct GridCells {
+  static constexpr int ncols = 12, start = 36;
   using Action = int32_t;
   static constexpr size_t kObsDim = 1;
   static constexpr size_t kActionDim = 1;
@@ -33,7 +29,6 @@ struct CliffWalking {
 
   std::vector<int32_t> s;
 
-  explicit CliffWalking(const VectorEnvOptions& options);
   void resize(size_t n) { s.assign(n, start); }
   template <class V>
   void visit_state(V&& visit) {
@@ -43,6 +38,17 @@ struct CliffWalking {
     s[i] = start;
     obs[i] = static_cast<float>(start);
   }
+};
+
+// Gymnasium's CliffWalking-v1 (toy_text/cliffwalking.py, is_slippery=False):
+// 4 x 12, start 36 = (3, 0), goal 47 = (3, 11), cliff row 3 columns 1-10.
+// Entering the cliff sends the agent back to the start with -100 and does not
+// end the episode; every other move gives -1; the goal terminates. Moves off
+// the grid are clamped. No time limit.
+struct CliffWalking : GridCells {
+  static constexpr int nrows = 4, goal = 47;
+
+  explicit CliffWalking(const VectorEnvOptions& options);
   void step(size_t begin, size_t end, const Action* action, float* obs, double* reward,
             uint8_t* terminated) {
     for (size_t i = begin; i < end; ++i) {
@@ -69,33 +75,17 @@ struct CliffWalking {
 // place): the book never updates the start cell's values, so a start that
 // could be walked back into would keep Q(start, .) = 0 above every other value
 // and agents would learn to shuttle into it forever.
-struct BookGrid {
-  static constexpr int nrows = 3, ncols = 12;
-  static constexpr int start = nrows * ncols + 0, goal = nrows * ncols + ncols - 1;
+struct BookGrid : GridCells {
+  static constexpr int nrows = 3;
+  static constexpr int goal = nrows * ncols + ncols - 1;
   static constexpr int num_cells = (nrows + 1) * ncols;
-
-  using Action = int32_t;
-  static constexpr size_t kObsDim = 1;
-  static constexpr size_t kActionDim = 1;
-  static constexpr int32_t kNumActions = 4;
-  static constexpr const char* kActionColumn = "action";
-  static constexpr const char* kObsNames[kObsDim] = {"s"};
+  static_assert(start == nrows * ncols + 0, "the start is south of the bottom-left cell");
 
   bool cliff;                    // cliff walk (true) or grid world (false)
   std::vector<uint8_t> blocked;  // per cell: an obstacle (grid world)
-  std::vector<int32_t> s;
 
   BookGrid(const VectorEnvOptions& options, bool with_cliff,
            const std::vector<GridMove>& obstacles);
-  void resize(size_t n) { s.assign(n, start); }
-  template <class V>
-  void visit_state(V&& visit) {
-    visit("s", s);
-  }
-  void reset(size_t i, RngStream&, float* obs) {
-    s[i] = start;
-    obs[i] = static_cast<float>(start);
-  }
   void step(size_t begin, size_t end, const Action* action, float* obs, double* reward,
             uint8_t* terminated) {
     for (size_t i = begin; i < end; ++i) {

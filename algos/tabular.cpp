@@ -87,6 +87,12 @@ void validate(const TabularConfig& c) {
   if (c.agents == 0) throw InputError("agents must be at least 1");
   if (c.episodes == 0) throw InputError("episodes must be at least 1");
   const envs::EnvInfo& info = envs::find_env(c.env_id);
+  if (!c.obstacles.empty()) {  // constructing one instance checks the layout
+    ThreadPool pool(1);
+    VectorEnvOptions options;
+    options.obstacles = c.obstacles;
+    envs::make_vector_env(c.env_id, options, pool);
+  }
   if (!info.spec.observation_space.is_discrete() || !info.spec.action_space.is_discrete())
     throw InputError("env_id: tabular methods need discrete observations and actions; " + c.env_id +
                      " has " + info.spec.observation_space.describe());
@@ -101,6 +107,7 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool) {
   VectorEnvOptions options;
   options.num_envs = K;
   options.shard_size = config.shard_size;
+  options.obstacles = config.obstacles;
   auto env = envs::make_vector_env(config.env_id, options, pool);
   const size_t S = static_cast<size_t>(env->spec().observation_space.n);
   const size_t A = static_cast<size_t>(env->spec().action_space.n);
@@ -260,6 +267,7 @@ GreedyPath greedy_path(const TabularConfig& config, const TabularResult& result,
                        size_t max_moves) {
   ThreadPool pool(1);
   VectorEnvOptions options;
+  options.obstacles = config.obstacles;
   auto env = envs::make_vector_env(config.env_id, options, pool);
   env->reset(config.seed);
   const size_t S = result.num_states, A = result.num_actions;

@@ -2,6 +2,7 @@
 // Tabular TD methods of the book's chapter 2, batched over independent agents.
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "engine/thread_pool.h"
@@ -30,6 +31,8 @@ struct TabularConfig {
   // The book's rule: at the start cell always move north and never update its
   // values (the book skips exploration and updates there).
   bool book_start_rule = false;
+  // book/GridWorld: a custom obstacle layout, (x = column, y = row) cells.
+  std::vector<std::pair<int, int>> obstacles;
   uint64_t seed = 0;
   size_t shard_size = 16;  // agents per shard (never derived from the thread count)
 };

@@ -41,6 +41,7 @@ algos::TabularConfig read_tabular(io::Config& config) {
   config.get("tabular.epsilon_final", c.epsilon_final);
   config.get("tabular.epsilon_decay_episodes", c.epsilon_decay_episodes);
   config.get("tabular.book_start_rule", c.book_start_rule);
+  config.get("tabular.obstacles", c.obstacles);
   config.finish();
   try {
     algos::validate(c);
@@ -66,7 +67,9 @@ std::string path_json(const algos::GreedyPath& p) {
 std::string draw(const algos::TabularConfig& c, const algos::GreedyPath& p) {
   const bool gym = c.env_id == "CliffWalking-v1";
   const bool cliff = gym || c.env_id == "book/CliffWalking";
-  const envs::BookGridWorld world{VectorEnvOptions{}};
+  VectorEnvOptions layout;
+  layout.obstacles = c.obstacles;
+  const envs::BookGridWorld world{layout};
   std::string out;
   for (int row = 0; row < 4; ++row) {
     for (int col = 0; col < 12; ++col) {
@@ -97,7 +100,9 @@ void write_pictures(const fs::path& run, const algos::TabularConfig& c,
                     const algos::TabularResult& r, size_t agent, const algos::GreedyPath& path) {
   constexpr uint32_t cell = 32, gap = 8, W = 12 * cell, H = 4 * cell;
   const bool cliff = c.env_id != "book/GridWorld";
-  const envs::BookGridWorld world{VectorEnvOptions{}};
+  VectorEnvOptions layout;
+  layout.obstacles = c.obstacles;
+  const envs::BookGridWorld world{layout};
   auto background = [&](io::Image& img, uint32_t top, int row, int col) -> bool {
     const uint32_t x = static_cast<uint32_t>(col) * cell,
                    y = top + static_cast<uint32_t>(row) * cell;

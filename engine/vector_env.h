@@ -9,6 +9,7 @@
 // batch, never per instance.
 #include <cstdint>
 #include <span>
+#include <utility>
 #include <vector>
 
 #include "engine/spaces.h"
@@ -30,6 +31,9 @@ struct VectorEnvOptions {
   Physics physics = Physics::Exact;
   NumpySemantics numpy = NumpySemantics::V2;
   int max_episode_steps = -1;  // -1: the spec's limit; 0: none
+  // Grid worlds with obstacles: a custom layout of (x = column, y = row)
+  // cells replacing the default one; empty: the default.
+  std::vector<std::pair<int, int>> obstacles;
 };
 
 struct EpisodeEnd {

@@ -120,7 +120,13 @@ struct BookCliffWalking : BookGrid {
 struct BookGridWorld : BookGrid {
   // (x, y) = (4, 1), (4, 2), (8, 0), (8, 1): x = column, y = row from the top.
   explicit BookGridWorld(const VectorEnvOptions& options)
-      : BookGrid(options, false, {{1, 4}, {2, 4}, {0, 8}, {1, 8}}) {}
+      : BookGrid(options, false, layout(options)) {}
+  static std::vector<GridMove> layout(const VectorEnvOptions& options) {
+    if (options.obstacles.empty()) return {{1, 4}, {2, 4}, {0, 8}, {1, 8}};
+    std::vector<GridMove> cells;
+    for (const auto& [x, y] : options.obstacles) cells.push_back({y, x});
+    return cells;
+  }
 };
 
 }  // namespace lockstep::envs

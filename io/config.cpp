@@ -133,6 +133,23 @@ void Config::get(const std::string& key, uint64_t& value) {
   value = static_cast<uint64_t>(v);
 }
 
+void Config::get(const std::string& key, std::vector<std::pair<int, int>>& value) {
+  read_.insert(key);
+  const toml::node* node = find(impl_->table, key);
+  if (!node) return;
+  const std::string error =
+      source_ + ": key '" + key + "' must be an array of [x, y] integer pairs";
+  if (!node->is_array()) throw InputError(error);
+  value.clear();
+  for (const toml::node& item : *node->as_array()) {
+    const toml::array* pair = item.as_array();
+    if (!pair || pair->size() != 2 || !(*pair)[0].is_integer() || !(*pair)[1].is_integer())
+      throw InputError(error);
+    value.emplace_back(static_cast<int>((*pair)[0].as_integer()->get()),
+                       static_cast<int>((*pair)[1].as_integer()->get()));
+  }
+}
+
 void Config::finish() const {
   std::vector<std::string> keys;
   collect_keys(impl_->table, "", keys);

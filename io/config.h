@@ -6,6 +6,7 @@
 #include <memory>
 #include <set>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace lockstep::io {
@@ -24,6 +25,8 @@ class Config {
   void get(const std::string& key, int& value);
   void get(const std::string& key, bool& value);
   void get(const std::string& key, std::string& value);
+  // An array of [x, y] integer pairs.
+  void get(const std::string& key, std::vector<std::pair<int, int>>& value);
   // Throws for any key that was never read.
   void finish() const;
   // The resolved config, as TOML text (for the run folder).

@@ -79,4 +79,9 @@ cli_test(bad.unknown_key 2 "unknown key 'tabular.alhpa'"
 cli_test(bad.wrong_type 2 "key 'tabular.episodes' must be an integer"
          train ${CONFIGS}/book/sarsa_cliff.toml --set tabular.episodes=many --out ${CMAKE_CURRENT_BINARY_DIR}/runs/bad)
 cli_test(bad.toml_syntax 2 "bad_syntax.toml:2:.*TOML syntax error" train ${DATA}/bad/bad_syntax.toml)
+cli_test(bad.obstacle_outside_grid 2 "obstacle \\(x=12, y=1\\) is outside the 12x3 grid"
+         train ${CONFIGS}/book/sarsa_gridworld.toml "--set=tabular.obstacles=[[4,1],[12,1]]" --out ${CMAKE_CURRENT_BINARY_DIR}/runs/bad)
+cli_test(train.custom_layout 0 "10/10 agents reach the goal"
+         train ${CONFIGS}/book/sarsa_gridworld.toml --set num_envs=10 --set tabular.episodes=3000
+         "--set=tabular.obstacles=[[2,0],[2,1],[6,1],[6,2]]" --out ${CMAKE_CURRENT_BINARY_DIR}/runs/layout)
 cli_test(bad.show_missing_run 2 "no such run folder" show ${CMAKE_CURRENT_BINARY_DIR}/runs/none)

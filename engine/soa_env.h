@@ -45,8 +45,7 @@ class SoaVectorEnv final : public VectorEnv {
         episode_return_(options.num_envs, 0.0),
         done_(options.num_envs, 0),
         ended_(options.num_envs),
-        shard_ended_(ThreadPool::shard_count(options.num_envs, shard_size_), 0),
-        shard_bad_(shard_ended_.size(), 0) {
+        shard_ended_(ThreadPool::shard_count(options.num_envs, shard_size_), 0) {
     if (num_envs_ == 0) throw InputError("num_envs must be at least 1");
     kernel_.resize(num_envs_);
   }
@@ -108,18 +107,14 @@ class SoaVectorEnv final : public VectorEnv {
       return a != a;  // NaN; infinities are clipped like any other value
   }
 
-  // Reject invalid actions before anything changes, naming the instance. Each
-  // shard checks its own actions (they stay in that core's cache); only on
-  // failure is the first bad index looked up.
-  void check_actions(std::span<const Action> actions) {
-    pool_.for_each_shard(num_envs_, shard_size_, [&](size_t shard, size_t begin, size_t end) {
-      bool bad = false;  // branch-free, vectorisable
-      for (size_t k = begin * action_dim_; k < end * action_dim_; ++k) bad |= invalid(actions[k]);
-      shard_bad_[shard] = bad;
-    });
-    bool any = false;
-    for (uint8_t bad : shard_bad_) any |= bad != 0;
-    if (!any) return;
+  // Reject invalid actions before anything changes, naming the instance: one
+  // branch-free pass on the calling thread (vectorised; measured faster than a
+  // parallel pass, which costs a second parallel region per step), and only on
+  // failure a search for the first bad index.
+  void check_actions(std::span<const Action> actions) const {
+    bool bad = false;
+    for (Action a : actions) bad |= invalid(a);
+    if (!bad) return;
     for (size_t k = 0; k < actions.size(); ++k) {
       if (!invalid(actions[k])) continue;
       const std::string instance = std::to_string(k / action_dim_);
@@ -211,7 +206,6 @@ class SoaVectorEnv final : public VectorEnv {
   std::vector<uint8_t> done_;          // terminated | truncated of the last step (derived)
   std::vector<EpisodeEnd> ended_;      // per shard slice [begin, end): episodes ended this step
   std::vector<uint32_t> shard_ended_;  // how many of each slice are filled
-  std::vector<uint8_t> shard_bad_;     // per shard: an invalid action was seen
 };
 
 }  // namespace lockstep

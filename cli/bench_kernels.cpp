@@ -18,23 +18,6 @@ namespace {
 using namespace kernels;
 using Clock = std::chrono::steady_clock;
 
-LayerSpec dense(size_t units, Activation act) {
-  LayerSpec l;
-  l.units = units;
-  l.activation = act;
-  return l;
-}
-
-NetSpec mlp(const std::string& name, size_t inputs, std::vector<size_t> hidden, size_t outputs,
-            Activation act) {
-  NetSpec spec;
-  spec.name = name;
-  spec.input_shape = {inputs};
-  for (size_t h : hidden) spec.layers.push_back(dense(h, act));
-  spec.layers.push_back(dense(outputs, Activation::Identity));
-  return spec;
-}
-
 std::vector<float> filled(size_t n, uint32_t index) {
   RngStream rng(1, StreamPurpose::Test, index);
   std::vector<float> v(n);
@@ -118,25 +101,19 @@ std::vector<KernelBenchResult> run_bench_kernels(int threads, double seconds) {
   std::vector<KernelBenchResult> results;
   const size_t shard = 256;
   results.push_back(network_case("ppo actor 4-64-64-2 tanh",
-                                 mlp("actor", 4, {64, 64}, 2, Activation::Tanh), 4096, pool, shard,
-                                 seconds));
+                                 mlp_spec("actor", 4, {64, 64}, 2, Activation::Tanh), 4096, pool,
+                                 shard, seconds));
   results.push_back(network_case("ppo critic 4-64-64-1 tanh",
-                                 mlp("critic", 4, {64, 64}, 1, Activation::Tanh), 4096, pool, shard,
-                                 seconds));
+                                 mlp_spec("critic", 4, {64, 64}, 1, Activation::Tanh), 4096, pool,
+                                 shard, seconds));
   results.push_back(network_case("a3c 8-256-128-4 elu",
-                                 mlp("a3c", 8, {256, 128}, 4, Activation::ELU), 4096, pool, shard,
-                                 seconds));
+                                 mlp_spec("a3c", 8, {256, 128}, 4, Activation::ELU), 4096, pool,
+                                 shard, seconds));
   results.push_back(fused_vs_unfused(4, 64, Activation::Tanh, 4096, pool, seconds));
   results.push_back(fused_vs_unfused(64, 64, Activation::Tanh, 4096, pool, seconds));
   results.push_back(fused_vs_unfused(256, 128, Activation::ELU, 4096, pool, seconds));
   // MinAtar's DQN net: 10x10x4 input, conv 16 3x3 stride 1, fc 128, 3 actions.
-  NetSpec minatar;
-  minatar.name = "minatar";
-  minatar.input_shape = {10, 10, 4};
-  LayerSpec conv = dense(16, Activation::ReLU);
-  conv.kind = LayerSpec::Kind::Conv2d;
-  conv.kernel = 3;
-  minatar.layers = {conv, dense(128, Activation::ReLU), dense(3, Activation::Identity)};
+  const NetSpec minatar = minatar_spec("minatar", 4, 3);
   results.push_back(network_case("minatar conv16-3x3 fc128", minatar, 32, pool, 32, seconds));
   results.push_back(network_case("minatar conv16-3x3 fc128", minatar, 256, pool, 64, seconds));
   return results;

@@ -281,8 +281,9 @@ std::unique_ptr<VectorEnv> make_vector_env(std::string_view id, const VectorEnvO
   return e.make(e.info.spec, options, pool);
 }
 
-// Measured on the golden files (see bench/RESULTS.md) with margin: Highway's
-// sin/cos are within 3 ULP, the rest of the arithmetic is unchanged.
+// Measured with `lockstep envcheck ... --physics fast` on the golden files:
+// worst 16 ULP (Pendulum theta_dot) and 7.1e-15 absolute (Acrobot); Highway's
+// sin/cos are within 3 ULP and the rest of the arithmetic is unchanged.
 ReplayTolerance fast_physics_tolerance() {
   return {{16, 1e-14}, {1, 0}, {16, 1e-14}};
 }

@@ -81,13 +81,13 @@ void fused_linear(const float* x, const float* w, const float* bias, float* y, s
 }
 #pragma GCC diagnostic pop
 
-// dZ = dY * f'(y) in the same row pass that sums db; f' from the output (see
-// activation.h).
+// dZ = dY * f'(y), f' written in terms of the output y = f(z) + offset (so
+// backward needs only what forward stored), in the same row pass that adds dZ
+// into d_bias (when given). ReLU at 0 takes the subgradient 0, as PyTorch.
 // d_in and d_out may be the same buffer.
 void activation_backward(const float* d_in, float* d_out, const float* y, size_t rows, size_t cols,
                          Activation act, float offset, float* d_bias) {
   const auto n = static_cast<Eigen::Index>(cols);
-  Row db(d_bias, n);
   for (size_t r = 0; r < rows; ++r) {
     const ConstRow dy(d_in + r * cols, n);
     Row dz(d_out + r * cols, n);
@@ -112,11 +112,45 @@ void activation_backward(const float* d_in, float* d_out, const float* y, size_t
         dz = dy * -(-f).expm1();
         break;
     }
-    db += dz;
+    if (d_bias) Row(d_bias, n) += dz;
   }
 }
 
 }  // namespace
+
+LayerSpec dense(size_t units, Activation activation) {
+  LayerSpec l;
+  l.units = units;
+  l.activation = activation;
+  return l;
+}
+
+LayerSpec conv2d(size_t filters, size_t kernel, size_t stride, Activation activation) {
+  LayerSpec l = dense(filters, activation);
+  l.kind = LayerSpec::Kind::Conv2d;
+  l.kernel = kernel;
+  l.stride = stride;
+  return l;
+}
+
+NetSpec mlp_spec(std::string name, size_t inputs, const std::vector<size_t>& hidden, size_t outputs,
+                 Activation hidden_activation) {
+  NetSpec spec;
+  spec.name = std::move(name);
+  spec.input_shape = {inputs};
+  for (size_t units : hidden) spec.layers.push_back(dense(units, hidden_activation));
+  spec.layers.push_back(dense(outputs, Activation::Identity));
+  return spec;
+}
+
+NetSpec minatar_spec(std::string name, size_t channels, size_t actions) {
+  NetSpec spec;
+  spec.name = std::move(name);
+  spec.input_shape = {10, 10, channels};
+  spec.layers = {conv2d(16, 3, 1, Activation::ReLU), dense(128, Activation::ReLU),
+                 dense(actions, Activation::Identity)};
+  return spec;
+}
 
 Network::Network(NetSpec spec, size_t max_batch, size_t shard_size, uint64_t seed)
     : spec_(std::move(spec)), max_batch_(max_batch), shard_size_(std::max<size_t>(shard_size, 1)) {
@@ -197,9 +231,6 @@ Network::Network(NetSpec spec, size_t max_batch, size_t shard_size, uint64_t see
   input_copy_.assign(max_batch_ * input_size_, 0.0f);
   partial_.assign(shards, Buffer(params_.size()));
   scratch_.assign(shards, Buffer(scratch));
-  size_t widest = 0;
-  for (const Layer& layer : layers_) widest = std::max(widest, layer.spec.units);
-  scratch_bias_.assign(shards, Buffer(widest));
 }
 
 double Network::flops_per_sample(bool with_backward, bool input_grad) const {
@@ -394,12 +425,13 @@ void Network::jvp_shard(const float* direction, float* tangent, size_t begin, si
         tz.noalias() += ConstMap(t_in, n, L.patch) * ConstMap(&params_[L.w_offset], L.patch, units);
       }
     }
-    const float* vb = direction + L.b_offset;
-    const float* y = outputs_[l].data() + begin * L.out_width;
+    // t = (tz + V_b) * f'(y): the bias tangent, then the same derivative pass
+    // as backward (without its bias sum).
     for (size_t r = 0; r < rows; ++r)
-      for (size_t c = 0; c < units; ++c)
-        t[r * units + c] = (t[r * units + c] + vb[c]) *
-                           derivative(L.spec.activation, y[r * units + c], L.spec.offset);
+      Row(t + r * units, static_cast<Eigen::Index>(units)) +=
+          ConstRow(direction + L.b_offset, static_cast<Eigen::Index>(units));
+    activation_backward(t, t, outputs_[l].data() + begin * L.out_width, rows, units,
+                        L.spec.activation, L.spec.offset, nullptr);
   }
 }
 

@@ -44,6 +44,15 @@ struct NetSpec {
   std::vector<LayerSpec> layers;
 };
 
+// The description builders every algorithm uses.
+LayerSpec dense(size_t units, Activation activation);
+LayerSpec conv2d(size_t filters, size_t kernel, size_t stride, Activation activation);
+// inputs -> hidden layers (one activation) -> a linear output layer.
+NetSpec mlp_spec(std::string name, size_t inputs, const std::vector<size_t>& hidden, size_t outputs,
+                 Activation hidden_activation);
+// MinAtar's DQN net: 10x10xC input, conv 16 3x3 stride 1, fc 128, |A| outputs (ReLU).
+NetSpec minatar_spec(std::string name, size_t channels, size_t actions);
+
 class Network {
  public:
   // Preallocates everything for batches of up to max_batch samples.
@@ -97,9 +106,6 @@ class Network {
   void forward_shard(const In* input, size_t begin, size_t end);
   void backward_shard(size_t shard, size_t begin, size_t end, bool want_input_grad);
   void jvp_shard(const float* direction, float* tangent, size_t begin, size_t end);
-  template <class In>
-  const float* layer_input(size_t l, const In* input, size_t begin, size_t end,
-                           std::vector<float>& scratch, float scale);
   size_t shard_slot(size_t begin) const { return begin / shard_size_; }
   // The first layer's float input: the caller's, or the scaled uint8 copy.
   const float* first_input() const { return input_is_uint8_ ? input_copy_.data() : input_; }
@@ -112,15 +118,14 @@ class Network {
   size_t max_batch_, shard_size_, input_size_ = 0;
   std::vector<Layer> layers_;
   Buffer params_, grads_;
-  std::vector<Buffer> outputs_;       // per layer: max_batch x out_width
-  std::vector<Buffer> d_;             // per layer: gradient of its output
-  std::vector<Buffer> tangents_;      // per layer: J v of its output
-  std::vector<Buffer> cols_;          // per conv layer: im2col rows, max_batch * positions x patch
-  Buffer d_input_;                    // max_batch x input_size
-  Buffer input_copy_;                 // scaled float copy of a uint8 input
-  std::vector<Buffer> partial_;       // per shard: partial gradient
-  std::vector<Buffer> scratch_;       // per shard: dcols / tangent cols
-  std::vector<Buffer> scratch_bias_;  // per shard: a discarded bias sum
+  std::vector<Buffer> outputs_;   // per layer: max_batch x out_width
+  std::vector<Buffer> d_;         // per layer: gradient of its output
+  std::vector<Buffer> tangents_;  // per layer: J v of its output
+  std::vector<Buffer> cols_;      // per conv layer: im2col rows, max_batch * positions x patch
+  Buffer d_input_;                // max_batch x input_size
+  Buffer input_copy_;             // scaled float copy of a uint8 input
+  std::vector<Buffer> partial_;   // per shard: partial gradient
+  std::vector<Buffer> scratch_;   // per shard: dcols / tangent cols
   size_t batch_ = 0;
   bool input_is_uint8_ = false;
   const float* input_ = nullptr;     // the last forward's float input

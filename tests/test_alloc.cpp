@@ -105,24 +105,8 @@ TEST(Allocation, StepLoopAllocatesNothing) {
 
 TEST(Allocation, ForwardBackwardAndOptimiserStepsAllocateNothing) {
   using namespace lockstep::kernels;
-  auto layer = [](size_t units, Activation act) {
-    LayerSpec l;
-    l.units = units;
-    l.activation = act;
-    return l;
-  };
-  NetSpec mlp;
-  mlp.name = "mlp";
-  mlp.input_shape = {64};
-  mlp.layers = {layer(256, Activation::ELU), layer(128, Activation::Tanh),
-                layer(4, Activation::Identity)};
-  NetSpec minatar;
-  minatar.name = "minatar";
-  minatar.input_shape = {10, 10, 4};
-  LayerSpec conv = layer(16, Activation::ReLU);
-  conv.kind = LayerSpec::Kind::Conv2d;
-  conv.kernel = 3;
-  minatar.layers = {conv, layer(128, Activation::ReLU), layer(3, Activation::Identity)};
+  const NetSpec mlp = mlp_spec("mlp", 64, {256, 128}, 4, Activation::ELU);
+  const NetSpec minatar = minatar_spec("minatar", 4, 3);
   for (const NetSpec* spec : {&mlp, &minatar}) {
     for (int threads : {1, 2}) {
       ThreadPool pool(threads);

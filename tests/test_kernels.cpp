@@ -27,10 +27,9 @@ std::vector<float> random_floats(size_t n, uint32_t index, double low = -1, doub
   return v;
 }
 
+// Layers with non-trivial weights and biases, so every gradient term shows.
 LayerSpec linear(size_t units, Activation act, float offset = 0.0f) {
-  LayerSpec l;
-  l.units = units;
-  l.activation = act;
+  LayerSpec l = dense(units, act);
   l.offset = offset;
   l.weight_init = {Init::XavierUniform, 1.0f, 0, 0};
   l.bias_init = {Init::Uniform, 1.0f, -0.1f, 0.1f};
@@ -38,10 +37,9 @@ LayerSpec linear(size_t units, Activation act, float offset = 0.0f) {
 }
 
 LayerSpec conv(size_t filters, size_t kernel, size_t stride, Activation act) {
-  LayerSpec l = linear(filters, act);
-  l.kind = LayerSpec::Kind::Conv2d;
-  l.kernel = kernel;
-  l.stride = stride;
+  LayerSpec l = conv2d(filters, kernel, stride, act);
+  l.weight_init = {Init::XavierUniform, 1.0f, 0, 0};
+  l.bias_init = {Init::Uniform, 1.0f, -0.1f, 0.1f};
   return l;
 }
 
@@ -122,19 +120,46 @@ TEST(Kernels, ConvLayersPassGradientCheck) {
 }
 
 TEST(Kernels, ReluAtZeroAndSoftplusForLargeInputs) {
-  EXPECT_EQ(derivative(Activation::ReLU, 0.0f, 0.0f), 0.0f);  // subgradient 0, as PyTorch
-  EXPECT_EQ(activate(Activation::ReLU, 0.0f, 0.0f), 0.0f);
-  EXPECT_EQ(activate(Activation::Softplus, 100.0f, 0.0f), 100.0f);
-  EXPECT_EQ(derivative(Activation::Softplus, 100.0f, 0.0f), 1.0f);
-  const float tiny = activate(Activation::Softplus, -100.0f, 0.0f);
-  EXPECT_TRUE(tiny > 0.0f && tiny < 1e-40f);
-  EXPECT_TRUE(std::isfinite(derivative(Activation::Softplus, tiny, 0.0f)));
-  // Softplus derivative = sigmoid(z) against central differences at moderate and large z.
-  for (float z : {-20.0f, -3.0f, 0.0f, 2.5f, 15.0f}) {
-    const double numeric = (std::log1p(std::exp(z + 1e-3)) - std::log1p(std::exp(z - 1e-3))) / 2e-3;
-    EXPECT_NEAR(derivative(Activation::Softplus, activate(Activation::Softplus, z, 0.0f), 0.0f),
-                numeric, 1e-4)
-        << z;
+  // One unit with weight 1 and bias 0: the pre-activation is the input, so the
+  // layer's own forward and backward code is checked at chosen points.
+  auto unit = [](Activation act) {
+    NetSpec spec;
+    spec.input_shape = {1};
+    LayerSpec l = dense(1, act);
+    l.weight_init = {Init::Constant, 1.0f, 1.0f, 0.0f};
+    l.bias_init = {Init::Constant, 1.0f, 0.0f, 0.0f};
+    spec.layers = {l};
+    return spec;
+  };
+  ThreadPool pool(1);
+  auto value_and_slope = [&](Activation act, std::vector<float> z) {
+    Network net(unit(act), z.size(), z.size(), 0);
+    net.forward(pool, z.data(), z.size());
+    const std::vector<float> y(net.output().begin(), net.output().end());
+    const std::vector<float> ones(z.size(), 1.0f);
+    net.backward(pool, ones.data(), true);
+    return std::make_pair(y, std::vector<float>(net.input_grad().begin(), net.input_grad().end()));
+  };
+  // ReLU at 0: output 0 and the subgradient 0 (as PyTorch); either side 1 and 0.
+  const auto [relu, relu_slope] = value_and_slope(Activation::ReLU, {0.0f, 1e-3f, -1e-3f});
+  EXPECT_EQ(relu[0], 0.0f);
+  EXPECT_EQ(relu_slope[0], 0.0f);
+  EXPECT_EQ(relu_slope[1], 1.0f);
+  EXPECT_EQ(relu_slope[2], 0.0f);
+  // Softplus for large inputs: no overflow, slope 1 at +100, a tiny positive
+  // value and a finite slope near 0 at -100; and the slope is sigmoid(z)
+  // against central differences of log1p(exp(z)) in double.
+  const std::vector<float> zs = {100.0f, -100.0f, -20.0f, -3.0f, 0.0f, 2.5f, 15.0f};
+  const auto [soft, soft_slope] = value_and_slope(Activation::Softplus, zs);
+  EXPECT_NEAR(soft[0], 100.0f, 1e-4f);
+  EXPECT_NEAR(soft_slope[0], 1.0f, 1e-6f);
+  EXPECT_TRUE(soft[1] >= 0.0f && soft[1] < 1e-30f);
+  EXPECT_TRUE(std::isfinite(soft_slope[1]) && soft_slope[1] >= 0.0f && soft_slope[1] < 1e-30f);
+  for (size_t k = 2; k < zs.size(); ++k) {
+    const double z = zs[k];
+    const double numeric = (std::log1p(std::exp(z + 1e-4)) - std::log1p(std::exp(z - 1e-4))) / 2e-4;
+    EXPECT_NEAR(soft_slope[k], numeric, 1e-5) << z;
+    EXPECT_NEAR(soft[k], std::log1p(std::exp(z)), 1e-5) << z;
   }
 }
 

@@ -276,7 +276,7 @@ GreedyPath greedy_path(const TabularConfig& config, const TabularResult& result,
   path.cells.push_back(cell);
   std::vector<uint8_t> seen(S, 0);
   seen[static_cast<size_t>(cell)] = 1;
-  RngStream rng(config.seed, StreamPurpose::Test, static_cast<uint32_t>(agent));
+  RngStream rng(config.seed, StreamPurpose::Evaluation, static_cast<uint32_t>(agent));
   for (size_t move = 0; move < max_moves; ++move) {
     int32_t a;
     if (config.book_start_rule && move == 0)

@@ -12,6 +12,7 @@
 #include "algos/tabular.h"
 #include "engine/error.h"
 #include "envs/grid_worlds.h"
+#include "envs/registry.h"
 #include "io/config.h"
 #include "io/csv.h"
 #include "io/png.h"
@@ -118,9 +119,10 @@ void write_pictures(const fs::path& run, const algos::TabularConfig& c,
       return false;
     return true;
   };
-  const double* q = &r.q[agent * 48 * 4];
+  const size_t S = r.num_states, A = r.num_actions;
+  const double* q = &r.q[agent * S * A];
   double lo = 0, hi = -1e300;
-  for (size_t i = 0; i < 48 * 4; ++i) {
+  for (size_t i = 0; i < S * A; ++i) {
     lo = std::min(lo, q[i]);
     hi = std::max(hi, q[i]);
   }
@@ -130,7 +132,10 @@ void write_pictures(const fs::path& run, const algos::TabularConfig& c,
     for (int row = 0; row < 4; ++row)
       for (int col = 0; col < 12; ++col) {
         if (background(heat, top, row, col)) continue;
-        const double t = hi > lo ? (q[(row * 12 + col) * 4 + a] - lo) / (hi - lo) : 0.5;
+        const double t =
+            hi > lo ? (q[static_cast<size_t>(row * 12 + col) * A + static_cast<size_t>(a)] - lo) /
+                          (hi - lo)
+                    : 0.5;
         heat.fill(static_cast<uint32_t>(col) * cell + 1,
                   top + static_cast<uint32_t>(row) * cell + 1, cell - 2, cell - 2,
                   static_cast<uint8_t>(255 * t), 40, static_cast<uint8_t>(255 * (1 - t)));
@@ -241,13 +246,18 @@ int show_command(const std::string& run_dir, size_t agent, bool json) {
   const ColumnTable table = io::read_csv((run / "values.csv").string());
   const std::vector<double> values = table.numbers("value"), actions = table.numbers("action");
   algos::TabularResult result;
-  result.num_states = 48;
-  result.num_actions = 4;
+  const EnvSpec& spec = envs::find_env(c.env_id).spec;
+  result.num_states = static_cast<size_t>(spec.observation_space.n);
+  result.num_actions = static_cast<size_t>(spec.action_space.n);
+  if (result.num_states != 48 || result.num_actions != 4)
+    throw InputError(run_dir + ": show draws the 4 x 12 grid worlds only; " + c.env_id +
+                     " is not one");
   if (!actions.empty() && actions[0] < 0)
     throw InputError(run_dir + ": a prediction run has V only, no policy to show");
-  if (values.size() != c.agents * 48 * 4)
+  const size_t expected = c.agents * result.num_states * result.num_actions;
+  if (values.size() != expected)
     throw InputError((run / "values.csv").string() + ": " + std::to_string(values.size()) +
-                     " values, expected " + std::to_string(c.agents * 48 * 4));
+                     " values, expected " + std::to_string(expected));
   result.q = values;
   if (json) {
     std::printf("[");

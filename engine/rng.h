@@ -22,7 +22,8 @@ enum class StreamPurpose : uint32_t {
   EnvReset = 1,      // initial states, index = env instance
   BenchActions = 2,  // random actions of `lockstep bench env`, index = step
   Init = 3,          // network initialisers, index = hash(network, layer, part)
-  Sample = 4,        // action sampling from a policy, index = sample
+  Sample = 4,        // action sampling from a policy, index = sample or agent
+  Evaluation = 5,    // evaluation rollouts (greedy paths' tie-breaks), index = agent
   Test = 0xFFFF,     // unit tests
 };
 

@@ -15,6 +15,20 @@
 #include <cstddef>
 #include <memory>
 
+// ThreadSanitizer cannot see the synchronisation inside Debian's uninstrumented
+// libtbb, so it would report the shard loop's hand-offs as races. Under TSan
+// the loop states its two real happens-before edges: the caller's writes
+// before the shards run, and the shards' writes before the loop returns.
+#if defined(__SANITIZE_THREAD__)
+extern "C" void __tsan_acquire(void* address);
+extern "C" void __tsan_release(void* address);
+#define LOCKSTEP_TSAN_ACQUIRE(address) __tsan_acquire(address)
+#define LOCKSTEP_TSAN_RELEASE(address) __tsan_release(address)
+#else
+#define LOCKSTEP_TSAN_ACQUIRE(address) (void)(address)
+#define LOCKSTEP_TSAN_RELEASE(address) (void)(address)
+#endif
+
 namespace lockstep {
 
 class ThreadPool {
@@ -37,14 +51,19 @@ class ThreadPool {
       for (size_t s = 0; s < shards; ++s) run(s);
       return;
     }
+    int start = 0, finish = 0;  // addresses for the TSan annotations only
+    LOCKSTEP_TSAN_RELEASE(&start);
     arena_.execute([&] {
       tbb::parallel_for(
           tbb::blocked_range<size_t>(0, shards, 1),
           [&](const tbb::blocked_range<size_t>& r) {
+            LOCKSTEP_TSAN_ACQUIRE(&start);
             for (size_t s = r.begin(); s != r.end(); ++s) run(s);
+            LOCKSTEP_TSAN_RELEASE(&finish);
           },
           tbb::simple_partitioner());
     });
+    LOCKSTEP_TSAN_ACQUIRE(&finish);
   }
 
  private:

@@ -121,12 +121,11 @@ LOCKSTEP_CONFIG_GET(int, node->is_integer(), static_cast<int>(node->as_integer()
                     "an integer")
 
 void Config::get(const std::string& key, uint64_t& value) {
-  int64_t v = static_cast<int64_t>(value);
   read_.insert(key);
   const toml::node* node = find(impl_->table, key);
   if (!node) return;
   if (!node->is_integer()) throw InputError(source_ + ": key '" + key + "' must be an integer");
-  v = node->as_integer()->get();
+  const int64_t v = node->as_integer()->get();
   if (v < 0)
     throw InputError(source_ + ": key '" + key + "' must not be negative, got " +
                      std::to_string(v));

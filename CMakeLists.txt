@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.25)
-project(lockstep VERSION 0.1.0 LANGUAGES CXX)
+project(lockstep VERSION 0.1.0 LANGUAGES C CXX)  # C: FindHDF5 probes with a C compiler
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -40,6 +40,7 @@ find_package(hwy REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(tomlplusplus REQUIRED)
 find_package(PNG REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(GTest REQUIRED)
 if(LOCKSTEP_BUILD_BENCH)
   find_package(benchmark REQUIRED)

@@ -11,7 +11,7 @@ LOCKSTEP := $(BUILD_DIR)/bin/lockstep
 JOBS ?= $(shell nproc)
 
 # Everything the project needs now or in the issues already planned.
-DEB_PACKAGES := g++ cmake ninja-build pkg-config git \
+DEB_PACKAGES := gcc g++ cmake ninja-build pkg-config git \
   libeigen3-dev libtbb-dev libbox2d-dev libhdf5-dev \
   libcli11-dev libtomlplusplus-dev libspdlog-dev libfmt-dev \
   librandom123-dev libxxhash-dev libhwy-dev libsleef-dev \

@@ -1,2 +1,2 @@
-add_library(lockstep_algos tabular.cpp)
+add_library(lockstep_algos a2c.cpp actor_critic.cpp ppo.cpp tabular.cpp)
 target_link_libraries(lockstep_algos PUBLIC lockstep_envs lockstep_kernels)

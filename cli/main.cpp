@@ -15,6 +15,7 @@
 #include "cli/bench_env.h"
 #include "cli/bench_kernels.h"
 #include "cli/tabular_cmd.h"
+#include "cli/train_cmd.h"
 #include "engine/build_info.h"
 #include "engine/error.h"
 #include "engine/thread_pool.h"
@@ -238,6 +239,33 @@ int run(int argc, char** argv) {
   train->add_option("--threads", train_options.threads, "threads (0: all cores)");
   train->add_option("--out", train_options.out, "run folder (default runs/<config name>)");
   train->add_option("--seed", train_options.seed, "seed (overrides the config's)");
+  train->add_option("--total-steps", train_options.total_steps,
+                    "environment steps (overrides the config's total_steps)");
+  train->add_option("--json-summary", train_options.json_summary,
+                    "also write the summary as one JSON object to FILE");
+
+  BenchTrainOptions bench_train_options;
+  auto* bench_train = bench->add_subcommand(
+      "train", "a short timed training run: steps/s and the share of each phase");
+  bench_train->add_option("CONFIG", bench_train_options.config_path, "TOML config")->required();
+  bench_train->add_option("--set", bench_train_options.overrides, "override a key (repeatable)");
+  bench_train->add_option("--threads", bench_train_options.threads, "threads (0: all cores)");
+  bench_train->add_option("--warmup", bench_train_options.warmup_updates, "untimed updates first");
+  bench_train->add_option("--updates", bench_train_options.updates, "timed updates")
+      ->check(kAtLeastOne);
+  bench_train->add_flag("--json", bench_train_options.json, "print one JSON object");
+
+  EvalOptions eval_options;
+  auto* eval = app.add_subcommand("eval", "evaluate a trained policy on fresh seeds");
+  eval->add_option("RUN_DIR", eval_options.run_dir, "run folder")->required();
+  eval->add_option("--episodes", eval_options.episodes, "episodes (one per instance)")
+      ->check(kAtLeastOne);
+  eval->add_flag("--deterministic", eval_options.deterministic,
+                 "take the policy's mode instead of sampling");
+  eval->add_option("--threads", eval_options.threads, "threads (0: all cores)");
+  eval->add_option("--seed", eval_options.seed,
+                   "evaluation seed (default: derived from the run's)");
+  eval->add_flag("--json", eval_options.json, "print one JSON object");
 
   std::string show_dir;
   size_t show_agent = 0;
@@ -265,7 +293,9 @@ int run(int argc, char** argv) {
   if (*envs_cmd) return cmd_envs();
   if (*envcheck)
     return cmd_envcheck(check_env, check_file, check_physics, check_numpy, check_threads);
-  if (*train) return train_tabular_command(train_options);
+  if (*train) return train_command(train_options);
+  if (*eval) return eval_command(eval_options);
+  if (*bench_train) return bench_train_command(bench_train_options);
   if (*show) return show_command(show_dir, show_agent, show_json);
   if (*bench_kernels) return cmd_bench_kernels(kernel_threads, kernel_seconds, kernel_json);
   if (*bench_env) {

@@ -11,6 +11,8 @@ struct TrainOptions {
   int threads = 0;
   std::string out;      // run folder; default runs/<config file stem>
   long long seed = -1;  // --seed; -1: the config's
+  long long total_steps = -1;  // --total-steps; -1: the config's
+  std::string json_summary;    // --json-summary FILE
 };
 
 int train_tabular_command(const TrainOptions& options);

@@ -24,6 +24,8 @@ enum class StreamPurpose : uint32_t {
   Init = 3,          // network initialisers, index = hash(network, layer, part)
   Sample = 4,        // action sampling from a policy, index = sample or agent
   Evaluation = 5,    // evaluation rollouts (greedy paths' tie-breaks), index = agent
+  ActionNoise = 6,   // exploration noise added by the action wrapper, index = env instance
+  Shuffle = 7,       // minibatch permutations, index = update
   Test = 0xFFFF,     // unit tests
 };
 

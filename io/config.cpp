@@ -132,6 +132,19 @@ void Config::get(const std::string& key, uint64_t& value) {
   value = static_cast<uint64_t>(v);
 }
 
+void Config::get(const std::string& key, std::vector<uint64_t>& value) {
+  read_.insert(key);
+  const toml::node* node = find(impl_->table, key);
+  if (!node) return;
+  const std::string error = source_ + ": key '" + key + "' must be an array of integers >= 0";
+  if (!node->is_array()) throw InputError(error);
+  value.clear();
+  for (const toml::node& item : *node->as_array()) {
+    if (!item.is_integer() || item.as_integer()->get() < 0) throw InputError(error);
+    value.push_back(static_cast<uint64_t>(item.as_integer()->get()));
+  }
+}
+
 void Config::get(const std::string& key, std::vector<std::pair<int, int>>& value) {
   read_.insert(key);
   const toml::node* node = find(impl_->table, key);

@@ -25,6 +25,8 @@ class Config {
   void get(const std::string& key, int& value);
   void get(const std::string& key, bool& value);
   void get(const std::string& key, std::string& value);
+  // An array of non-negative integers (layer sizes).
+  void get(const std::string& key, std::vector<uint64_t>& value);
   // An array of [x, y] integer pairs.
   void get(const std::string& key, std::vector<std::pair<int, int>>& value);
   // Throws for any key that was never read.

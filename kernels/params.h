@@ -31,4 +31,21 @@ inline double clip_global_norm(std::span<float> values, double max_norm) {
   return norm;
 }
 
+// The same over several blocks as one vector (blocks in order, then index order).
+inline double global_norm(const std::vector<std::span<float>>& blocks) {
+  double sum = 0.0;
+  for (const auto& block : blocks)
+    for (float v : block) sum += static_cast<double>(v) * v;
+  return std::sqrt(sum);
+}
+inline double clip_global_norm(const std::vector<std::span<float>>& blocks, double max_norm) {
+  const double norm = global_norm(blocks);
+  if (norm > max_norm) {
+    const auto scale = static_cast<float>(max_norm / (norm + 1e-6));
+    for (const auto& block : blocks)
+      for (float& v : block) v *= scale;
+  }
+  return norm;
+}
+
 }  // namespace lockstep::kernels

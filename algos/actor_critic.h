@@ -1,0 +1,280 @@
+#pragma once
+// What the on-policy algorithms (PPO, A2C) share: the actor-critic networks
+// and their policy head, the environment pipeline with its normalisers, the
+// rollout storage, rollout collection and GAE. Each algorithm file then holds
+// only its config and its update.
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#include "algos/train_log.h"
+#include "engine/digest.h"
+#include "engine/rng.h"
+#include "engine/running_stats.h"
+#include "engine/thread_pool.h"
+#include "engine/wrappers.h"
+#include "kernels/distributions.h"
+#include "kernels/network.h"
+#include "kernels/optim.h"
+
+namespace lockstep::algos {
+
+// [net]: the networks' shapes, initialisation and policy head.
+struct NetConfig {
+  // Shared hidden layers feeding both heads; empty: separate actor and critic
+  // networks on the observation (CleanRL's default).
+  std::vector<size_t> trunk;
+  std::vector<size_t> actor_hidden{64, 64};  // after the trunk
+  std::vector<size_t> critic_hidden{64, 64};
+  std::string activation = "tanh";
+  // "orthogonal" (CleanRL: hidden gain sqrt 2, output gains below) or
+  // "xavier" (Glorot uniform, the book's nets; output gains below as well).
+  std::string init = "orthogonal";
+  double bias = 0.0;  // every layer's initial bias (the book: 0.05)
+  double actor_out_gain = 0.01;
+  double critic_out_gain = 1.0;
+  double critic_out_uniform = 0.0;  // > 0: value-head weights U(-a, a) (the book's A2C: 3e-3)
+  // "auto" (categorical for Discrete, gaussian for Box); "gaussian": the net
+  // gives the mean, the log-std is a state-independent parameter (CleanRL);
+  // "gaussian_sigma": the net gives mu = tanh(.) (clipped to +-(1 - 1e-6)) and
+  // sigma = softplus(.) + sigma_offset (the book's PPO).
+  std::string head = "auto";
+  double init_log_std = 0.0;  // gaussian
+  double sigma_offset = 0.1;  // gaussian_sigma
+};
+
+// The environment and its pipeline: [env], [wrappers] and the normalisers.
+struct EnvConfig {
+  std::string env_id = "CartPole-v1";
+  size_t num_envs = 8;
+  size_t shard_size = 256;        // env instances and samples per shard (never from --threads)
+  std::string physics = "exact";  // or "fast"
+  int max_episode_steps = -1;     // -1: the env's own limit
+  int action_every = 1;           // wrappers.action_every
+  double action_noise = 0.0;      // wrappers.action_noise
+  double reward_scale = 1.0;      // wrappers.reward_scale
+  std::string reward_shaping = "none";
+  // CleanRL's continuous-control normalisers (Gymnasium's NormalizeObservation
+  // and NormalizeReward, then clipping); their statistics are training state.
+  bool normalize_obs = false;
+  bool normalize_reward = false;
+  double obs_clip = 10.0;
+  double reward_clip = 10.0;
+  // Truncated episodes: add gamma * V(final observation) to the last reward
+  // (true), or treat the time limit as termination (false: CleanRL).
+  bool bootstrap_truncated = true;
+};
+// Rejects out-of-range values, naming the key; `env_id` must be registered.
+void validate(const EnvConfig& config);
+
+enum class PolicyHead { Categorical, Gaussian, GaussianSigma };
+
+class ActorCritic {
+ public:
+  ActorCritic(const NetConfig& config, const EnvSpec& spec, size_t max_batch, size_t shard_size,
+              uint64_t seed);
+
+  PolicyHead head() const { return head_; }
+  bool discrete() const { return head_ == PolicyHead::Categorical; }
+  size_t action_dim() const { return action_dim_; }  // 1 for discrete
+  // Random words one sampled action consumes (the sampling stream's stride).
+  size_t words_per_sample() const { return discrete() ? 2 : 4 * action_dim_; }
+
+  // Actor and critic on a batch of observations (rows = samples). The input
+  // is read in place: keep it until backward() is done.
+  void forward(ThreadPool& pool, const float* obs, size_t batch);
+  // The critic alone (clobbers the trunk's output, so no backward after it).
+  void forward_value(ThreadPool& pool, const float* obs, size_t batch);
+  std::span<const float> values() const;  // batch, of the last forward
+
+  // The policy head on row `row` of the last forward. Actions: one int32 per
+  // row (Categorical) or action_dim() floats.
+  template <class Action>
+  float log_prob(size_t row, const Action* action) const;
+  float entropy(size_t row) const;
+  // Draws an action (deterministic: the mode) and returns its log-probability.
+  template <class Action>
+  float sample(size_t row, RngStream& rng, bool deterministic, Action* action) const;
+  // The policy loss of one row: computes log_prob(action) and the entropy,
+  // asks coefficients(log_prob, entropy) for the loss's derivatives with
+  // respect to them, (d/d log_prob, d/d entropy), and writes the row's
+  // policy-output gradient. Rows are independent, so shards may run them in
+  // parallel; begin a batch with zero_policy_grads(batch).
+  template <class Action, class Coefficients>
+  void policy_loss_row(size_t row, const Action* action, Coefficients&& coefficients);
+  void zero_policy_grads(size_t batch);
+  std::span<float> value_grads() { return {d_value_.data(), batch_}; }
+
+  // Gradients of every parameter block from the policy and value gradients
+  // collected above.
+  void backward(ThreadPool& pool);
+
+  // Parameter blocks (trunk, actor, critic, log-std) and their gradients.
+  std::vector<std::span<float>> param_blocks();
+  std::vector<std::span<float>> grad_blocks();
+  std::vector<BufferView> state_buffers();
+  Digest128 param_digest() const;
+
+ private:
+  static constexpr size_t kMaxActions = 256;  // per-row scratch lives on the stack
+  struct GaussianRow {
+    float mean[kMaxActions], log_std[kMaxActions], std[kMaxActions];
+  };
+  const float* actor_out(size_t row) const { return actor_->output().data() + row * out_width_; }
+  void gaussian_row(size_t row, GaussianRow& g) const;
+  void log_softmax_row(size_t row, float* log_p) const;
+  static constexpr float kMuLimit = 1.0f - 1e-6f;
+
+  PolicyHead head_;
+  size_t action_dim_, out_width_;
+  float sigma_offset_;
+  std::unique_ptr<kernels::Network> trunk_, actor_, critic_;
+  std::vector<float> log_std_, log_std_grad_;
+  std::vector<float> d_log_std_rows_;  // max_batch x action_dim: summed in row order in backward
+  std::vector<float> d_policy_, d_value_;  // max_batch x out_width, max_batch
+  std::vector<float> d_trunk_;             // max_batch x trunk width
+  size_t batch_ = 0;
+};
+
+// One optimiser over several parameter blocks (elementwise, so one instance
+// per block is exactly the joint optimiser), with global-norm clipping across
+// all blocks as torch.nn.utils.clip_grad_norm_ over model.parameters().
+struct OptimizerConfig {
+  std::string kind = "adam";  // adam, rmsprop (torch style), sgd
+  double lr = 2.5e-4;
+  double final_lr = 0.0;  // with anneal_lr
+  bool anneal_lr = true;  // linear from lr to final_lr over the run (CleanRL)
+  double adam_eps = 1e-5;
+  double beta1 = 0.9, beta2 = 0.999;
+  double rmsprop_alpha = 0.99, rmsprop_eps = 1e-5;
+  double weight_decay = 0.0;   // L2 on the gradient (the book's 5e-4)
+  double max_grad_norm = 0.5;  // <= 0: no clipping
+};
+void validate(const OptimizerConfig& config, const std::string& table);
+
+class BlockOptimizer {
+ public:
+  BlockOptimizer(const OptimizerConfig& config, const std::vector<std::span<float>>& blocks,
+                 uint64_t total_updates);
+  // Clips (if configured) and steps; returns the gradient norm before clipping.
+  double step(const std::vector<std::span<float>>& params,
+              const std::vector<std::span<float>>& grads, uint64_t update);
+  double lr_at(uint64_t update) const { return schedule_.at(update); }
+  std::vector<BufferView> state_buffers();
+
+ private:
+  OptimizerConfig config_;
+  kernels::LrSchedule schedule_;
+  std::vector<kernels::Adam> adam_;
+  std::vector<kernels::RmsProp> rmsprop_;
+  std::vector<kernels::Sgd> sgd_;
+};
+
+// T steps x N instances, time-major: index [t * N + i].
+struct Rollout {
+  size_t steps = 0, envs = 0, obs_dim = 0, action_dim = 0;
+  std::vector<float> obs;            // as the policy saw them (normalised)
+  std::vector<int32_t> int_actions;  // discrete: [T][N]
+  std::vector<float> float_actions;  // continuous: [T][N][action_dim]
+  std::vector<float> log_probs;      // of the executed actions, at collection
+  std::vector<float> values;         // V(obs) at collection
+  std::vector<float> rewards;        // training rewards (+ gamma V(final) where bootstrapped)
+  std::vector<uint8_t> dones;        // the episode ended at this step
+  std::vector<float> last_values;    // [N]: V of the observation after the last step
+  std::vector<float> advantages, returns;
+  Rollout(size_t steps, size_t envs, size_t obs_dim, size_t action_dim, bool discrete);
+};
+
+// GAE(gamma, lambda) per instance, backwards in time; returns = A + V.
+// lambda = 1 gives n-step discounted returns bootstrapped from last_values.
+void compute_gae(Rollout& rollout, double gamma, double lambda, ThreadPool& pool,
+                 size_t shard_size);
+
+// The environment, its wrappers and normalisers, and the current observation.
+class OnPolicyEnv {
+ public:
+  OnPolicyEnv(const EnvConfig& config, ThreadPool& pool, uint64_t seed, bool training);
+  const EnvSpec& spec() const { return env_->spec(); }
+  size_t num_envs() const { return env_->num_envs(); }
+  void reset();
+  // Collects rollout.steps steps with the policy; `first_step` numbers the
+  // environment steps taken so far (the sampling streams' position). Finished
+  // episodes are appended to `episodes`.
+  void collect(ThreadPool& pool, ActorCritic& agent, Rollout& rollout, uint64_t first_step,
+               double gamma, std::vector<EpisodeRecord>& episodes, PhaseTimes& times);
+  // One step of the policy without learning (evaluation): forward, sample (or
+  // the mode), step; finished episodes are appended. Sampling streams:
+  // (seed, Evaluation, instance) at vector_step.
+  void act(ThreadPool& pool, ActorCritic& agent, uint64_t vector_step, bool deterministic,
+           std::vector<EpisodeRecord>& episodes);
+  std::vector<BufferView> state_buffers();
+  // Observation statistics, for evaluation with a frozen copy.
+  RunningMeanStd& obs_stats() { return obs_stats_; }
+  WrappedVectorEnv& env() { return *env_; }
+  std::span<const float> observations() const { return obs_; }  // normalised current obs
+
+ private:
+  void observe(std::span<const float> raw, bool update_stats);
+
+  EnvConfig config_;
+  uint64_t seed_;
+  bool training_;
+  std::unique_ptr<WrappedVectorEnv> env_;
+  RunningMeanStd obs_stats_, return_stats_;
+  std::vector<double> discounted_return_;  // NormalizeReward's running return per instance
+  std::vector<float> obs_;                 // N x obs_dim, normalised
+  std::vector<float> final_obs_;           // scratch: bootstrapped final observations
+  std::vector<uint32_t> final_rows_;
+  std::vector<int32_t> int_actions_;
+  std::vector<float> float_actions_;
+};
+
+template <class Action, class Coefficients>
+void ActorCritic::policy_loss_row(size_t row, const Action* action, Coefficients&& coefficients) {
+  float* d = &d_policy_[row * out_width_];
+  if constexpr (std::is_same_v<Action, int32_t>) {
+    float lp[kMaxActions], p[kMaxActions];
+    log_softmax_row(row, lp);
+    float h = 0.0f;
+    for (size_t j = 0; j < out_width_; ++j) {
+      p[j] = std::exp(lp[j]);
+      h -= p[j] * lp[j];
+    }
+    const auto [c_log_prob, c_entropy] = coefficients(lp[static_cast<size_t>(*action)], h);
+    // d log p(a) / d z_j = [j = a] - p_j;  d H / d z_j = -p_j (log p_j + H)
+    for (size_t j = 0; j < out_width_; ++j)
+      d[j] = c_log_prob * ((j == static_cast<size_t>(*action) ? 1.0f : 0.0f) - p[j]) -
+             c_entropy * p[j] * (lp[j] + h);
+  } else {
+    GaussianRow g;
+    gaussian_row(row, g);
+    // The same formulas as sample(), so a fresh policy's ratio is exactly 1.
+    const auto [c_log_prob, c_entropy] =
+        coefficients(kernels::gaussian_log_prob(g.mean, g.log_std, action, action_dim_),
+                     kernels::gaussian_entropy(g.log_std, action_dim_));
+    const float* out = actor_out(row);
+    for (size_t k = 0; k < action_dim_; ++k) {
+      const float inv_std = 1.0f / g.std[k];
+      const float z = (action[k] - g.mean[k]) * inv_std;
+      const float d_mean = c_log_prob * z * inv_std;  // d log p / d mu = z / sigma
+      const float d_log_std = c_log_prob * (z * z - 1.0f) + c_entropy;  // d log p / d log sigma
+      if (head_ == PolicyHead::Gaussian) {
+        d[k] = d_mean;
+        d_log_std_rows_[row * action_dim_ + k] = d_log_std;
+      } else {
+        const float t = std::tanh(out[k]);
+        d[k] = std::fabs(t) < kMuLimit ? d_mean * (1.0f - t * t) : 0.0f;  // the clip: no gradient
+        const float pre = out[action_dim_ + k];  // sigma = softplus(pre) + offset
+        d[action_dim_ + k] = d_log_std * inv_std / (1.0f + std::exp(-pre));
+      }
+    }
+  }
+}
+
+// Builds the wrapper options of a config (reward shaping only when training).
+WrapperOptions wrapper_options(const EnvConfig& config, uint64_t seed, bool training);
+
+}  // namespace lockstep::algos

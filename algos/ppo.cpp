@@ -1,0 +1,230 @@
+// PPO, read top to bottom: validate the config, build the env pipeline and
+// the actor-critic, then loop: collect T steps on N instances -> GAE ->
+// `epochs` passes of shuffled minibatch updates of the clipped surrogate.
+#include "algos/ppo.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include "engine/error.h"
+
+namespace lockstep::algos {
+
+void validate(const PpoConfig& c) {
+  validate(c.env);
+  validate(c.optim, "ppo");
+  auto positive = [](size_t v, const char* key) {
+    if (v < 1) throw InputError(std::string("key '") + key + "' must be at least 1");
+  };
+  positive(c.rollout_steps, "ppo.rollout_steps");
+  positive(c.epochs, "ppo.epochs");
+  positive(c.minibatches, "ppo.minibatches");
+  const uint64_t batch = c.rollout_steps * c.env.num_envs;
+  if (batch % c.minibatches != 0)
+    throw InputError("keys 'ppo.rollout_steps' x 'num_envs' (" + std::to_string(batch) +
+                     ") must be a multiple of 'ppo.minibatches' (" + std::to_string(c.minibatches) +
+                     ")");
+  if (c.total_steps < batch)
+    throw InputError("key 'total_steps' (" + std::to_string(c.total_steps) +
+                     ") must be at least one rollout, 'ppo.rollout_steps' x 'num_envs' = " +
+                     std::to_string(batch));
+  if (!(c.gamma >= 0 && c.gamma <= 1)) throw InputError("key 'ppo.gamma' must be in [0, 1]");
+  if (!(c.gae_lambda >= 0 && c.gae_lambda <= 1))
+    throw InputError("key 'ppo.gae_lambda' must be in [0, 1]");
+  if (!(c.clip > 0)) throw InputError("key 'ppo.clip' must be > 0");
+  if (!(c.vf_coef >= 0)) throw InputError("key 'ppo.vf_coef' must be >= 0");
+  if (!(c.ent_coef >= 0)) throw InputError("key 'ppo.ent_coef' must be >= 0");
+  if (!(c.target_kl >= 0)) throw InputError("key 'ppo.target_kl' must be >= 0");
+}
+
+namespace {
+const PpoConfig& checked(const PpoConfig& c) {
+  validate(c);
+  return c;
+}
+}  // namespace
+
+Ppo::Ppo(const PpoConfig& config, ThreadPool& pool)
+    : config_(checked(config)),
+      pool_(pool),
+      total_updates_(config.total_steps / steps_per_update()),
+      minibatch_(steps_per_update() / config.minibatches),
+      env_(config.env, pool, config.seed, true),
+      agent_(config.net, env_.spec(), std::max(config.env.num_envs, minibatch_),
+             config.env.shard_size, config.seed),
+      optimizer_(config.optim, agent_.param_blocks(), total_updates_),
+      rollout_(config.rollout_steps, config.env.num_envs, env_.spec().observation_space.flat_size(),
+               agent_.action_dim(), agent_.discrete()),
+      params_(agent_.param_blocks()),
+      grads_(agent_.grad_blocks()),
+      counters_{0, 0},
+      update_(counters_[0]),
+      steps_(counters_[1]),
+      order_(steps_per_update()),
+      mb_obs_(minibatch_ * rollout_.obs_dim),
+      mb_advantages_(minibatch_),
+      shard_stats_(ThreadPool::shard_count(minibatch_, config.env.shard_size)) {
+  episodes_.reserve(steps_per_update());  // at most one episode per step: never reallocates
+  env_.reset();
+}
+
+void Ppo::train(TrainObserver* observer, uint64_t until_steps) {
+  while (update_ < total_updates_ && (until_steps == 0 || steps_ < until_steps)) {
+    // 1. Rollout: T steps of N instances with the current policy.
+    episodes_.clear();
+    env_.collect(pool_, agent_, rollout_, steps_ / config_.env.num_envs, config_.gamma, episodes_,
+                 times_);
+    steps_ += steps_per_update();
+    // 2. Advantages.
+    {
+      PhaseTimer timer(times_.other);
+      compute_gae(rollout_, config_.gamma, config_.gae_lambda, pool_, config_.env.shard_size);
+    }
+    // 3. Epochs of minibatch updates.
+    UpdateStats stats = optimise();
+    ++update_;
+    stats.update = update_;
+    stats.steps = steps_;
+    if (observer) observer->on_update(stats, episodes_, times_);
+  }
+}
+
+UpdateStats Ppo::optimise() {
+  const Rollout& r = rollout_;
+  const size_t batch = steps_per_update(), m = minibatch_, d = r.obs_dim, ad = r.action_dim;
+  const size_t shard = config_.env.shard_size;
+  const auto clip = static_cast<float>(config_.clip);
+  const float inv_m = 1.0f / static_cast<float>(m);
+  UpdateStats stats;
+  stats.lr = optimizer_.lr_at(update_);
+  size_t minibatches_done = 0;
+  RngStream shuffle(config_.seed, StreamPurpose::Shuffle, static_cast<uint32_t>(update_));
+  for (size_t epoch = 0; epoch < config_.epochs; ++epoch) {
+    {
+      PhaseTimer timer(times_.other);
+      std::iota(order_.begin(), order_.end(), 0u);
+      for (size_t i = batch - 1; i > 0; --i)  // Fisher-Yates from the Philox stream
+        std::swap(order_[i], order_[shuffle.uniform_int(static_cast<uint32_t>(i + 1))]);
+    }
+    double epoch_kl = 0;
+    for (size_t mb = 0; mb < config_.minibatches; ++mb) {
+      const uint32_t* rows = &order_[mb * m];
+      {
+        PhaseTimer timer(times_.other);
+        for (size_t k = 0; k < m; ++k) {
+          std::copy_n(&r.obs[rows[k] * d], d, &mb_obs_[k * d]);
+          mb_advantages_[k] = r.advantages[rows[k]];
+        }
+        if (config_.norm_adv) {  // torch's unbiased std, as CleanRL
+          double mean = 0, var = 0;
+          for (size_t k = 0; k < m; ++k) mean += mb_advantages_[k];
+          mean /= static_cast<double>(m);
+          for (size_t k = 0; k < m; ++k)
+            var += (mb_advantages_[k] - mean) * (mb_advantages_[k] - mean);
+          const double std = std::sqrt(var / static_cast<double>(m > 1 ? m - 1 : 1));
+          for (size_t k = 0; k < m; ++k)
+            mb_advantages_[k] = static_cast<float>((mb_advantages_[k] - mean) / (std + 1e-8));
+        }
+      }
+      {
+        PhaseTimer timer(times_.forward);
+        agent_.forward(pool_, mb_obs_.data(), m);
+      }
+      {
+        // Per-sample loss gradients, one shard at a time; statistics summed per
+        // shard, then over shards in order.
+        PhaseTimer timer(times_.other);
+        agent_.zero_policy_grads(m);
+        const auto values = agent_.values();
+        const auto value_grads = agent_.value_grads();
+        pool_.for_each_shard(m, shard, [&](size_t s, size_t begin, size_t end) {
+          ShardStats st{};
+          for (size_t k = begin; k < end; ++k) {
+            const uint32_t row = rows[k];
+            const float advantage = mb_advantages_[k];
+            auto coefficients = [&](float log_prob, float entropy) {
+              const float log_ratio = log_prob - r.log_probs[row];
+              const float ratio = std::exp(log_ratio);
+              const float unclipped = -advantage * ratio;
+              const float clipped = -advantage * std::clamp(ratio, 1.0f - clip, 1.0f + clip);
+              st.policy_loss += std::max(unclipped, clipped);
+              st.entropy += entropy;
+              st.approx_kl += (ratio - 1.0f) - log_ratio;
+              st.clipped += std::fabs(ratio - 1.0f) > clip ? 1.0 : 0.0;
+              // d max(unclipped, clipped) / d log_prob: the clipped branch is flat.
+              const float d_log_prob = unclipped >= clipped ? -advantage * ratio : 0.0f;
+              return std::pair<float, float>{d_log_prob * inv_m,
+                                             -static_cast<float>(config_.ent_coef) * inv_m};
+            };
+            if (agent_.discrete())
+              agent_.policy_loss_row(k, &r.int_actions[row], coefficients);
+            else
+              agent_.policy_loss_row(k, &r.float_actions[row * ad], coefficients);
+            // Value loss 0.5 (V - R)^2, optionally clipped around the old value.
+            const float v = values[k], target = r.returns[row], old = r.values[row];
+            const float err = v - target;
+            float d_value = err;
+            double loss = 0.5 * err * err;
+            if (config_.clip_value_loss) {
+              const float v_clipped = old + std::clamp(v - old, -clip, clip);
+              const float err_clipped = v_clipped - target;
+              if (err_clipped * err_clipped > err * err) {
+                loss = 0.5 * err_clipped * err_clipped;
+                d_value = std::fabs(v - old) < clip ? err_clipped : 0.0f;
+              }
+            }
+            st.value_loss += loss;
+            value_grads[k] = static_cast<float>(config_.vf_coef) * d_value * inv_m;
+          }
+          shard_stats_[s] = st;
+        });
+        ShardStats sum{};
+        for (size_t s = 0; s < ThreadPool::shard_count(m, shard); ++s) {
+          sum.policy_loss += shard_stats_[s].policy_loss;
+          sum.value_loss += shard_stats_[s].value_loss;
+          sum.entropy += shard_stats_[s].entropy;
+          sum.approx_kl += shard_stats_[s].approx_kl;
+          sum.clipped += shard_stats_[s].clipped;
+        }
+        const double dm = static_cast<double>(m);
+        stats.policy_loss += sum.policy_loss / dm;
+        stats.value_loss += sum.value_loss / dm;
+        stats.entropy += sum.entropy / dm;
+        stats.approx_kl += sum.approx_kl / dm;
+        stats.clip_fraction += sum.clipped / dm;
+        epoch_kl += sum.approx_kl / dm;
+      }
+      {
+        PhaseTimer timer(times_.backward);
+        agent_.backward(pool_);
+      }
+      {
+        PhaseTimer timer(times_.optimizer);
+        stats.grad_norm += optimizer_.step(params_, grads_, update_);
+      }
+      ++minibatches_done;
+    }
+    if (config_.target_kl > 0 &&
+        epoch_kl / static_cast<double>(config_.minibatches) > config_.target_kl)
+      break;
+  }
+  const double n = static_cast<double>(minibatches_done);
+  stats.policy_loss /= n;
+  stats.value_loss /= n;
+  stats.entropy /= n;
+  stats.approx_kl /= n;
+  stats.clip_fraction /= n;
+  stats.grad_norm /= n;
+  return stats;
+}
+
+std::vector<BufferView> Ppo::state_buffers() {
+  std::vector<BufferView> views = agent_.state_buffers();
+  for (const BufferView& v : optimizer_.state_buffers()) views.push_back(v);
+  for (const BufferView& v : env_.state_buffers()) views.push_back(v);
+  views.push_back(view_of("counters", counters_));
+  return views;
+}
+
+}  // namespace lockstep::algos

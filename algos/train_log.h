@@ -1,0 +1,78 @@
+#pragma once
+// What a training loop reports: finished episodes, one record per update, and
+// the time spent in each phase (logging only: nothing numeric depends on it).
+#include <chrono>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+namespace lockstep::algos {
+
+struct EpisodeRecord {
+  uint64_t step;  // environment steps (all instances) when it ended
+  uint32_t instance;
+  int32_t length;
+  double episode_return;  // the environment's own return (never shaped or scaled)
+  bool terminated;        // false: truncated by the time limit
+};
+
+struct UpdateStats {
+  uint64_t update = 0;  // 1-based
+  uint64_t steps = 0;   // environment steps so far, all instances
+  double lr = 0;
+  double policy_loss = 0, value_loss = 0, entropy = 0;
+  double approx_kl = 0, clip_fraction = 0, grad_norm = 0;
+};
+
+// Seconds per phase, accumulated over a run.
+struct PhaseTimes {
+  double env = 0, forward = 0, backward = 0, optimizer = 0, other = 0;
+  double total() const { return env + forward + backward + optimizer + other; }
+};
+
+// Adds the time from construction to destruction to one phase.
+class PhaseTimer {
+ public:
+  explicit PhaseTimer(double& phase) : phase_(phase), start_(std::chrono::steady_clock::now()) {}
+  ~PhaseTimer() {
+    phase_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  }
+  PhaseTimer(const PhaseTimer&) = delete;
+  PhaseTimer& operator=(const PhaseTimer&) = delete;
+
+ private:
+  double& phase_;
+  std::chrono::steady_clock::time_point start_;
+};
+
+// Receives each update's record and the episodes that ended during it.
+class TrainObserver {
+ public:
+  virtual ~TrainObserver() = default;
+  virtual void on_update(const UpdateStats& stats, std::span<const EpisodeRecord> episodes,
+                         const PhaseTimes& times) = 0;
+};
+
+// The mean return of the last `window` episodes (Gymnasium's solved criterion).
+class ReturnWindow {
+ public:
+  explicit ReturnWindow(size_t window = 100) : values_(window, 0.0) {}
+  void add(double episode_return) {
+    values_[next_] = episode_return;
+    next_ = (next_ + 1) % values_.size();
+    count_ = count_ < values_.size() ? count_ + 1 : count_;
+  }
+  bool full() const { return count_ == values_.size(); }
+  size_t count() const { return count_; }
+  double mean() const {
+    double s = 0;
+    for (size_t k = 0; k < count_; ++k) s += values_[k];
+    return count_ ? s / static_cast<double>(count_) : 0.0;
+  }
+
+ private:
+  std::vector<double> values_;
+  size_t next_ = 0, count_ = 0;
+};
+
+}  // namespace lockstep::algos

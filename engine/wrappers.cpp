@@ -1,0 +1,108 @@
+#include "engine/wrappers.h"
+
+#include <algorithm>
+#include <cstring>
+
+#include "engine/error.h"
+#include "engine/rng.h"
+
+namespace lockstep {
+
+WrappedVectorEnv::WrappedVectorEnv(std::unique_ptr<VectorEnv> inner, const WrapperOptions& options)
+    : VectorEnv(inner->spec(), inner->num_envs(), inner->max_episode_steps()),
+      inner_(std::move(inner)),
+      options_(options),
+      episode_step_(num_envs_, 0),
+      noise_counter_(num_envs_, 0),
+      next_obs_(num_envs_ * obs_dim_) {
+  if (options_.action_every < 1) throw InputError("wrappers.action_every must be at least 1");
+  if (options_.action_noise < 0) throw InputError("wrappers.action_noise must not be negative");
+  if (options_.action_noise > 0 && spec_.action_space.is_discrete())
+    throw InputError("wrappers.action_noise needs a continuous action space; " + spec_.id +
+                     " is discrete");
+  if (spec_.action_space.is_discrete())
+    int_actions_.resize(num_envs_);
+  else
+    float_actions_.resize(num_envs_ * action_dim_);
+}
+
+void WrappedVectorEnv::copy_outputs() {
+  std::copy(inner_->observations().begin(), inner_->observations().end(), observations_.begin());
+  std::copy(inner_->final_observations().begin(), inner_->final_observations().end(),
+            final_obs_.begin());
+  std::copy(inner_->rewards().begin(), inner_->rewards().end(), rewards_.begin());
+  std::copy(inner_->terminated().begin(), inner_->terminated().end(), terminated_.begin());
+  std::copy(inner_->truncated().begin(), inner_->truncated().end(), truncated_.begin());
+  finished_.assign(inner_->finished_episodes().begin(), inner_->finished_episodes().end());
+}
+
+void WrappedVectorEnv::reset(uint64_t seed) {
+  inner_->reset(seed);
+  std::fill(episode_step_.begin(), episode_step_.end(), 0);
+  std::fill(noise_counter_.begin(), noise_counter_.end(), 0);
+  std::fill(int_actions_.begin(), int_actions_.end(), 0);
+  std::fill(float_actions_.begin(), float_actions_.end(), 0.0f);
+  copy_outputs();
+}
+
+template <class Action>
+void WrappedVectorEnv::step_impl(std::span<const Action> actions, std::vector<Action>& executed) {
+  if (actions.size() != executed.size())
+    throw InputError("expected " + std::to_string(executed.size()) + " actions, got " +
+                     std::to_string(actions.size()));
+  const size_t d = action_dim_;
+  for (size_t i = 0; i < num_envs_; ++i) {
+    if (episode_step_[i] % options_.action_every == 0)
+      std::copy_n(actions.data() + i * d, d, executed.data() + i * d);
+  }
+  if constexpr (std::is_same_v<Action, float>) {
+    if (options_.action_noise > 0) {
+      const Space& box = spec_.action_space;
+      for (size_t i = 0; i < num_envs_; ++i) {
+        RngStream noise(options_.noise_seed, StreamPurpose::ActionNoise, static_cast<uint32_t>(i),
+                        noise_counter_[i]);
+        for (size_t k = 0; k < d; ++k) {
+          const double a = executed[i * d + k] + options_.action_noise * noise.normal();
+          executed[i * d + k] = static_cast<float>(std::clamp(a, box.low[k], box.high[k]));
+        }
+        noise_counter_[i] = noise.counter;
+      }
+    }
+  }
+  inner_->step(std::span<const Action>(executed));
+  copy_outputs();
+  for (size_t i = 0; i < num_envs_; ++i)
+    episode_step_[i] = terminated_[i] || truncated_[i] ? 0 : episode_step_[i] + 1;
+  if (options_.shaping) {
+    std::copy(observations_.begin(), observations_.end(), next_obs_.begin());
+    for (size_t i = 0; i < num_envs_; ++i)
+      if (terminated_[i] || truncated_[i])
+        std::memcpy(&next_obs_[i * obs_dim_], &final_obs_[i * obs_dim_], obs_dim_ * sizeof(float));
+    options_.shaping(num_envs_, obs_dim_, next_obs_.data(), rewards_.data());
+  }
+  if (options_.reward_scale != 1.0)
+    for (double& r : rewards_) r *= options_.reward_scale;
+}
+
+void WrappedVectorEnv::step(std::span<const int32_t> actions) {
+  if (int_actions_.empty())
+    throw InputError(spec_.id + " takes continuous actions, got discrete ones");
+  step_impl(actions, int_actions_);
+}
+
+void WrappedVectorEnv::step(std::span<const float> actions) {
+  if (float_actions_.empty())
+    throw InputError(spec_.id + " takes discrete actions, got continuous ones");
+  step_impl(actions, float_actions_);
+}
+
+std::vector<BufferView> WrappedVectorEnv::state_buffers() {
+  std::vector<BufferView> views = inner_->state_buffers();
+  if (!int_actions_.empty()) views.push_back(view_of("held_action", int_actions_));
+  if (!float_actions_.empty()) views.push_back(view_of("held_action", float_actions_));
+  views.push_back(view_of("wrapper_episode_step", episode_step_));
+  views.push_back(view_of("action_noise_counter", noise_counter_));
+  return views;
+}
+
+}  // namespace lockstep

@@ -1,0 +1,67 @@
+#pragma once
+// Generic VectorEnv wrappers, usable by any algorithm: the book's exploration
+// and reward tricks, applied to a whole batch at once.
+//   - action_every K: the agent's action is taken only on steps 0, K, 2K, ...
+//     of an episode and held in between (the book's "a new action every 8
+//     steps");
+//   - action_noise sigma: Gaussian noise added to continuous actions on every
+//     step, then clipped to the action space's bounds;
+//   - reward shaping: a batch function of the next observation (the final one
+//     where an episode ended) that rewrites the rewards;
+//   - reward_scale: rewards multiplied by a constant (the book's rewards / 100).
+// The rewards the wrapper outputs are the training rewards; the episode
+// statistics (finished_episodes) stay those of the unwrapped environment, so
+// logs and reward thresholds always mean the environment's true return.
+// executed_*_actions() are the actions the inner environment received; an
+// algorithm stores those in its rollout.
+#include <memory>
+#include <vector>
+
+#include "engine/vector_env.h"
+
+namespace lockstep {
+
+// rewards[i] for n instances, from next_obs[i * obs_dim ...] (already the final
+// observation where an episode ended).
+using RewardShaping = void (*)(size_t n, size_t obs_dim, const float* next_obs, double* rewards);
+
+struct WrapperOptions {
+  int action_every = 1;
+  double action_noise = 0.0;
+  double reward_scale = 1.0;
+  RewardShaping shaping = nullptr;
+  uint64_t noise_seed = 0;
+  bool active() const {
+    return action_every != 1 || action_noise != 0.0 || reward_scale != 1.0 || shaping != nullptr;
+  }
+};
+
+class WrappedVectorEnv final : public VectorEnv {
+ public:
+  WrappedVectorEnv(std::unique_ptr<VectorEnv> inner, const WrapperOptions& options);
+
+  void reset(uint64_t seed) override;
+  void step(std::span<const int32_t> actions) override;
+  void step(std::span<const float> actions) override;
+  std::vector<BufferView> state_buffers() override;
+
+  // True when the executed actions can differ from the agent's.
+  bool changes_actions() const { return options_.action_every != 1 || options_.action_noise > 0; }
+  std::span<const int32_t> executed_int_actions() const { return int_actions_; }
+  std::span<const float> executed_float_actions() const { return float_actions_; }
+
+ private:
+  template <class Action>
+  void step_impl(std::span<const Action> actions, std::vector<Action>& executed);
+  void copy_outputs();
+
+  std::unique_ptr<VectorEnv> inner_;
+  WrapperOptions options_;
+  std::vector<int32_t> int_actions_;
+  std::vector<float> float_actions_;
+  std::vector<int32_t> episode_step_;    // steps since the instance's last reset
+  std::vector<uint64_t> noise_counter_;  // words used of each instance's noise stream
+  std::vector<float> next_obs_;          // scratch: the observation after the step
+};
+
+}  // namespace lockstep

@@ -14,7 +14,11 @@ set(LOCKSTEP_ISA "x86-64-v3" CACHE STRING "Target ISA passed to -march (x86-64, 
 option(LOCKSTEP_WERROR "Treat warnings as errors" ON)
 option(LOCKSTEP_BUILD_BENCH "Build the Google Benchmark binaries" ON)
 
-set(LOCKSTEP_FP_FLAGS "-ffp-contract=off -fno-fast-math")
+set(LOCKSTEP_FP_FLAGS "-ffp-contract=off -fno-fast-math; kernels, algos: -fno-math-errno")
+# Networks and training loops: sqrt without the errno branch, so loops such as
+# Adam's vectorise. It changes no result (IEEE sqrt is correctly rounded either
+# way); envs/ keeps plain libm calls for Gymnasium parity.
+set(LOCKSTEP_NUMERIC_FLAGS -fno-math-errno)
 add_compile_options(-march=${LOCKSTEP_ISA} -ffp-contract=off -fno-fast-math -Wall -Wextra)
 if(LOCKSTEP_WERROR)
   add_compile_options(-Werror)

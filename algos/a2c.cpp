@@ -59,7 +59,7 @@ void A2c::train(TrainObserver* observer, uint64_t until_steps) {
                  times_);
     steps_ += steps_per_update();
     {
-      PhaseTimer timer(times_.other);
+      PhaseTimer timer(times_.advantages);
       compute_gae(rollout_, config_.gamma, config_.gae_lambda, pool_, config_.env.shard_size);
     }
     UpdateStats stats = optimise();
@@ -77,7 +77,7 @@ UpdateStats A2c::optimise() {
   UpdateStats stats;
   stats.lr = optimizer_.lr_at(update_);
   {
-    PhaseTimer timer(times_.other);
+    PhaseTimer timer(times_.advantages);
     if (config_.norm_adv) {
       double mean = 0, var = 0;
       for (float a : r.advantages) mean += a;
@@ -92,7 +92,7 @@ UpdateStats A2c::optimise() {
     agent_.forward(pool_, r.obs.data(), batch);  // the rollout is the batch: no gather
   }
   {
-    PhaseTimer timer(times_.other);
+    PhaseTimer timer(times_.loss);
     agent_.zero_policy_grads(batch);
     const auto values = agent_.values();
     const auto value_grads = agent_.value_grads();

@@ -35,6 +35,9 @@ void validate(const EnvConfig& c) {
   if (c.action_noise > 0 && info.spec.action_space.is_discrete())
     throw InputError("key 'wrappers.action_noise' needs continuous actions; " + c.env_id +
                      " is discrete");
+  if (c.clip_actions && info.spec.action_space.is_discrete())
+    throw InputError("key 'wrappers.clip_actions' needs continuous actions; " + c.env_id +
+                     " is discrete");
   if (!std::isfinite(c.reward_scale) || c.reward_scale == 0)
     throw InputError("key 'wrappers.reward_scale' must be a finite non-zero number");
   envs::find_reward_shaping(c.reward_shaping, c.env_id);
@@ -62,6 +65,7 @@ WrapperOptions wrapper_options(const EnvConfig& c, uint64_t seed, bool training)
   WrapperOptions w;
   w.action_every = c.action_every;
   w.action_noise = training ? c.action_noise : 0.0;
+  w.clip_actions = c.clip_actions;
   w.reward_scale = training ? c.reward_scale : 1.0;
   w.shaping = training ? envs::find_reward_shaping(c.reward_shaping, c.env_id) : nullptr;
   w.noise_seed = seed;
@@ -72,7 +76,9 @@ WrapperOptions wrapper_options(const EnvConfig& c, uint64_t seed, bool training)
 
 ActorCritic::ActorCritic(const NetConfig& c, const EnvSpec& spec, size_t max_batch,
                          size_t shard_size, uint64_t seed)
-    : sigma_offset_(static_cast<float>(c.sigma_offset)) {
+    : sigma_offset_(static_cast<float>(c.sigma_offset)),
+      max_batch_(max_batch),
+      shard_size_(shard_size) {
   const bool discrete_env = spec.action_space.is_discrete();
   if (c.head == "auto")
     head_ = discrete_env ? PolicyHead::Categorical : PolicyHead::Gaussian;
@@ -158,24 +164,33 @@ ActorCritic::ActorCritic(const NetConfig& c, const EnvSpec& spec, size_t max_bat
   d_value_.resize(max_batch);
 }
 
-void ActorCritic::forward(ThreadPool& pool, const float* obs, size_t batch) {
+// The trunk, actor and critic of a shard run one after the other in the same
+// shard (rows are independent): one parallel region per pass, not three.
+void ActorCritic::forward_parts(ThreadPool& pool, const float* obs, size_t batch, bool policy,
+                                bool value) {
   batch_ = batch;
   const float* features = obs;
   if (trunk_) {
-    trunk_->forward(pool, obs, batch);
+    trunk_->begin_forward(obs, batch);
     features = trunk_->output().data();
   }
-  actor_->forward(pool, features, batch);
-  critic_->forward(pool, features, batch);
+  if (policy) actor_->begin_forward(features, batch);
+  if (value) critic_->begin_forward(features, batch);
+  pool.for_each_shard(batch, shard_size_, [&](size_t, size_t begin, size_t end) {
+    if (trunk_) trunk_->forward_rows(begin, end);
+    if (policy) actor_->forward_rows(begin, end);
+    if (value) critic_->forward_rows(begin, end);
+  });
 }
 
+void ActorCritic::forward(ThreadPool& pool, const float* obs, size_t batch) {
+  forward_parts(pool, obs, batch, true, true);
+}
 void ActorCritic::forward_value(ThreadPool& pool, const float* obs, size_t batch) {
-  const float* features = obs;
-  if (trunk_) {
-    trunk_->forward(pool, obs, batch);
-    features = trunk_->output().data();
-  }
-  critic_->forward(pool, features, batch);
+  forward_parts(pool, obs, batch, false, true);
+}
+void ActorCritic::forward_policy(ThreadPool& pool, const float* obs, size_t batch) {
+  forward_parts(pool, obs, batch, true, false);
 }
 
 std::span<const float> ActorCritic::values() const {
@@ -264,16 +279,36 @@ void ActorCritic::backward(ThreadPool& pool) {
       for (size_t k = 0; k < action_dim_; ++k)
         log_std_grad_[k] += d_log_std_rows_[r * action_dim_ + k];
   }
-  if (!trunk_) {
-    actor_->backward(pool, d_policy_.data());
-    critic_->backward(pool, d_value_.data());
-    return;
-  }
-  actor_->backward(pool, d_policy_.data(), true);
-  critic_->backward(pool, d_value_.data(), true);
-  const auto a = actor_->input_grad(), v = critic_->input_grad();
-  for (size_t i = 0; i < a.size(); ++i) d_trunk_[i] = a[i] + v[i];
-  trunk_->backward(pool, d_trunk_.data());
+  const bool trunk = trunk_ != nullptr;
+  actor_->begin_backward(d_policy_.data(), trunk);
+  critic_->begin_backward(d_value_.data(), trunk);
+  if (trunk) trunk_->begin_backward(d_trunk_.data(), false);
+  pool.for_each_shard(batch_, shard_size_, [&](size_t shard, size_t begin, size_t end) {
+    actor_->backward_rows(shard, begin, end);
+    critic_->backward_rows(shard, begin, end);
+    if (!trunk) return;
+    // The trunk's output feeds both heads: its gradient is the sum of theirs.
+    const size_t width = actor_->input_size();
+    const float* a = actor_->input_grad().data();
+    const float* v = critic_->input_grad().data();
+    for (size_t i = begin * width; i < end * width; ++i) d_trunk_[i] = a[i] + v[i];
+    trunk_->backward_rows(shard, begin, end);
+  });
+  // Every network's partial gradients summed in shard order, over one index
+  // space of all their parameters cut into fixed chunks.
+  kernels::Network* nets[3] = {trunk_.get(), actor_.get(), critic_.get()};
+  size_t total = 0;
+  for (auto* net : nets) total += net ? net->num_params() : 0;
+  pool.for_each_shard(total, 4096, [&](size_t, size_t begin, size_t end) {
+    size_t offset = 0;
+    for (auto* net : nets) {
+      if (!net) continue;
+      const size_t n = net->num_params();
+      const size_t lo = std::max(begin, offset), hi = std::min(end, offset + n);
+      if (lo < hi) net->reduce_grads(lo - offset, hi - offset);
+      offset += n;
+    }
+  });
 }
 
 std::vector<std::span<float>> ActorCritic::param_blocks() {
@@ -461,11 +496,10 @@ void OnPolicyEnv::collect(ThreadPool& pool, ActorCritic& agent, Rollout& r,
     std::copy(obs_.begin(), obs_.end(), obs_t);
     {
       PhaseTimer timer(times.forward);
-      agent.forward(pool, obs_t, n);
+      agent.forward_policy(pool, obs_t, n);
     }
     {
-      PhaseTimer timer(times.other);
-      std::copy_n(agent.values().begin(), n, &r.values[t * n]);
+      PhaseTimer timer(times.sampling);
       for (size_t i = 0; i < n; ++i) {
         RngStream rng(seed_, StreamPurpose::Sample, static_cast<uint32_t>(i), vector_step * words);
         r.log_probs[t * n + i] = discrete ? agent.sample(i, rng, false, &int_actions_[i])
@@ -479,7 +513,7 @@ void OnPolicyEnv::collect(ThreadPool& pool, ActorCritic& agent, Rollout& r,
       else
         env_->step(std::span<const float>(float_actions_));
     }
-    PhaseTimer timer(times.other);
+    PhaseTimer timer(times.sampling);
     // The executed actions go into the rollout, with their log-probabilities
     // when a wrapper changed them.
     if (discrete) {
@@ -531,7 +565,15 @@ void OnPolicyEnv::collect(ThreadPool& pool, ActorCritic& agent, Rollout& r,
           {(vector_step + 1) * n, e.instance, e.length, e.episode_return, e.terminated});
     observe(env_->observations(), training_);
   }
+  // V of every rollout observation, in batches as large as the agent takes
+  // (the critic is unchanged during collection), then of the next observation.
   PhaseTimer timer(times.forward);
+  const size_t rows = r.steps * n, chunk = agent.max_batch();
+  for (size_t begin = 0; begin < rows; begin += chunk) {
+    const size_t count = std::min(chunk, rows - begin);
+    agent.forward_value(pool, &r.obs[begin * d], count);
+    std::copy_n(agent.values().begin(), count, &r.values[begin]);
+  }
   agent.forward_value(pool, obs_.data(), n);
   std::copy_n(agent.values().begin(), n, r.last_values.begin());
 }
@@ -540,7 +582,7 @@ void OnPolicyEnv::act(ThreadPool& pool, ActorCritic& agent, uint64_t vector_step
                       bool deterministic, std::vector<EpisodeRecord>& episodes) {
   const size_t n = num_envs(), ad = env_->action_dim();
   const uint64_t words = agent.words_per_sample();
-  agent.forward(pool, obs_.data(), n);
+  agent.forward_policy(pool, obs_.data(), n);
   for (size_t i = 0; i < n; ++i) {
     RngStream rng(seed_, StreamPurpose::Evaluation, static_cast<uint32_t>(i), vector_step * words);
     if (agent.discrete())

@@ -55,6 +55,7 @@ struct EnvConfig {
   int max_episode_steps = -1;     // -1: the env's own limit
   int action_every = 1;           // wrappers.action_every
   double action_noise = 0.0;      // wrappers.action_noise
+  bool clip_actions = false;      // wrappers.clip_actions (CleanRL's ClipAction)
   double reward_scale = 1.0;      // wrappers.reward_scale
   std::string reward_shaping = "none";
   // CleanRL's continuous-control normalisers (Gymnasium's NormalizeObservation
@@ -88,6 +89,9 @@ class ActorCritic {
   void forward(ThreadPool& pool, const float* obs, size_t batch);
   // The critic alone (clobbers the trunk's output, so no backward after it).
   void forward_value(ThreadPool& pool, const float* obs, size_t batch);
+  // The actor alone, for acting (values() then stale; no backward after it).
+  void forward_policy(ThreadPool& pool, const float* obs, size_t batch);
+  size_t max_batch() const { return max_batch_; }
   std::span<const float> values() const;  // batch, of the last forward
 
   // The policy head on row `row` of the last forward. Actions: one int32 per
@@ -125,12 +129,14 @@ class ActorCritic {
   };
   const float* actor_out(size_t row) const { return actor_->output().data() + row * out_width_; }
   void gaussian_row(size_t row, GaussianRow& g) const;
+  void forward_parts(ThreadPool& pool, const float* obs, size_t batch, bool policy, bool value);
   void log_softmax_row(size_t row, float* log_p) const;
   static constexpr float kMuLimit = 1.0f - 1e-6f;
 
   PolicyHead head_;
   size_t action_dim_, out_width_;
   float sigma_offset_;
+  size_t max_batch_, shard_size_;
   std::unique_ptr<kernels::Network> trunk_, actor_, critic_;
   std::vector<float> log_std_, log_std_grad_;
   std::vector<float> d_log_std_rows_;  // max_batch x action_dim: summed in row order in backward

@@ -78,7 +78,7 @@ void Ppo::train(TrainObserver* observer, uint64_t until_steps) {
     steps_ += steps_per_update();
     // 2. Advantages.
     {
-      PhaseTimer timer(times_.other);
+      PhaseTimer timer(times_.advantages);
       compute_gae(rollout_, config_.gamma, config_.gae_lambda, pool_, config_.env.shard_size);
     }
     // 3. Epochs of minibatch updates.
@@ -102,7 +102,7 @@ UpdateStats Ppo::optimise() {
   RngStream shuffle(config_.seed, StreamPurpose::Shuffle, static_cast<uint32_t>(update_));
   for (size_t epoch = 0; epoch < config_.epochs; ++epoch) {
     {
-      PhaseTimer timer(times_.other);
+      PhaseTimer timer(times_.shuffle);
       std::iota(order_.begin(), order_.end(), 0u);
       for (size_t i = batch - 1; i > 0; --i)  // Fisher-Yates from the Philox stream
         std::swap(order_[i], order_[shuffle.uniform_int(static_cast<uint32_t>(i + 1))]);
@@ -111,7 +111,7 @@ UpdateStats Ppo::optimise() {
     for (size_t mb = 0; mb < config_.minibatches; ++mb) {
       const uint32_t* rows = &order_[mb * m];
       {
-        PhaseTimer timer(times_.other);
+        PhaseTimer timer(times_.shuffle);
         for (size_t k = 0; k < m; ++k) {
           std::copy_n(&r.obs[rows[k] * d], d, &mb_obs_[k * d]);
           mb_advantages_[k] = r.advantages[rows[k]];
@@ -134,7 +134,7 @@ UpdateStats Ppo::optimise() {
       {
         // Per-sample loss gradients, one shard at a time; statistics summed per
         // shard, then over shards in order.
-        PhaseTimer timer(times_.other);
+        PhaseTimer timer(times_.loss);
         agent_.zero_policy_grads(m);
         const auto values = agent_.values();
         const auto value_grads = agent_.value_grads();

@@ -26,8 +26,14 @@ struct UpdateStats {
 
 // Seconds per phase, accumulated over a run.
 struct PhaseTimes {
-  double env = 0, forward = 0, backward = 0, optimizer = 0, other = 0;
-  double total() const { return env + forward + backward + optimizer + other; }
+  double env = 0;         // VectorEnv::step
+  double forward = 0;     // network forward passes (collection and training)
+  double backward = 0;    // network backward passes
+  double optimizer = 0;   // clipping and optimiser steps
+  double sampling = 0;    // drawing actions, rewards, normalisers, bootstrapping
+  double advantages = 0;  // GAE / returns, advantage normalisation
+  double shuffle = 0;     // minibatch permutations and gathers
+  double loss = 0;        // per-sample loss gradients and statistics
 };
 
 // Adds the time from construction to destruction to one phase.

@@ -9,8 +9,8 @@ struct TrainOptions {
   std::string config_path;
   std::vector<std::string> overrides;  // --set key=value
   int threads = 0;
-  std::string out;      // run folder; default runs/<config file stem>
-  long long seed = -1;  // --seed; -1: the config's
+  std::string out;             // run folder; default runs/<config file stem>
+  long long seed = -1;         // --seed; -1: the config's
   long long total_steps = -1;  // --total-steps; -1: the config's
   std::string json_summary;    // --json-summary FILE
 };

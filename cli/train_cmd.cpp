@@ -39,6 +39,7 @@ void read_env(io::Config& config, algos::EnvConfig& c) {
   config.get("env.bootstrap_truncated", c.bootstrap_truncated);
   config.get("wrappers.action_every", c.action_every);
   config.get("wrappers.action_noise", c.action_noise);
+  config.get("wrappers.clip_actions", c.clip_actions);
   config.get("wrappers.reward_scale", c.reward_scale);
   config.get("wrappers.reward_shaping", c.reward_shaping);
 }
@@ -369,31 +370,38 @@ int bench_on_policy(const std::string& name, AlgoConfig c, const BenchTrainOptio
   algo.train(nullptr);
   const double wall = std::chrono::duration<double>(Clock::now() - start).count();
   const algos::PhaseTimes& after = algo.times();
-  const double env = after.env - before.env, forward = after.forward - before.forward,
-               backward = after.backward - before.backward,
-               optimizer = after.optimizer - before.optimizer;
-  const double other = wall - env - forward - backward - optimizer;
+  const std::pair<const char*, double> phases[] = {
+      {"env", after.env - before.env},
+      {"forward", after.forward - before.forward},
+      {"backward", after.backward - before.backward},
+      {"optimizer", after.optimizer - before.optimizer},
+      {"sampling", after.sampling - before.sampling},
+      {"advantages", after.advantages - before.advantages},
+      {"shuffle", after.shuffle - before.shuffle},
+      {"loss", after.loss - before.loss}};
+  double timed = 0;
+  for (const auto& [phase, seconds] : phases) timed += seconds;
   const double steps = static_cast<double>(per_update * o.updates);
   const double sps = steps / wall;
   if (o.json) {
     std::printf(
         "{\"algo\": \"%s\", \"env_id\": \"%s\", \"num_envs\": %zu, \"threads\": %d, \"updates\": "
-        "%zu, \"steps\": %.0f, \"wall_seconds\": %.4f, \"steps_per_s\": %.1f, \"share\": "
-        "{\"env\": %.4f, \"forward\": %.4f, \"backward\": %.4f, \"optimizer\": %.4f, \"other\": "
-        "%.4f}, \"load_avg\": \"%s\"}\n",
+        "%zu, \"steps\": %.0f, \"wall_seconds\": %.4f, \"steps_per_s\": %.1f, \"share\": {",
         name.c_str(), c.env.env_id.c_str(), c.env.num_envs, pool.threads(), o.updates, steps, wall,
-        sps, env / wall, forward / wall, backward / wall, optimizer / wall, other / wall,
-        load_average().c_str());
+        sps);
+    for (const auto& [phase, seconds] : phases)
+      std::printf("\"%s\": %.4f, ", phase, seconds / wall);
+    std::printf("\"untimed\": %.4f}, \"load_avg\": \"%s\"}\n", (wall - timed) / wall,
+                load_average().c_str());
   } else {
     std::printf("%s on %s: %zu instances, %d threads, %zu updates after %zu warm-up\n",
                 name.c_str(), c.env.env_id.c_str(), c.env.num_envs, pool.threads(), o.updates,
                 o.warmup_updates);
-    std::printf("  %.4g steps/s (%.0f steps in %.3f s), load average %s\n", sps, steps, wall,
+    std::printf("  %.4g steps/s (%.0f steps in %.3f s), load average %s\n  time:", sps, steps, wall,
                 load_average().c_str());
-    std::printf(
-        "  time: env %.1f%%, forward %.1f%%, backward %.1f%%, optimizer %.1f%%, other %.1f%%\n",
-        100 * env / wall, 100 * forward / wall, 100 * backward / wall, 100 * optimizer / wall,
-        100 * other / wall);
+    for (const auto& [phase, seconds] : phases)
+      std::printf(" %s %.1f%%,", phase, 100 * seconds / wall);
+    std::printf(" untimed %.1f%%\n", 100 * (wall - timed) / wall);
   }
   return 0;
 }

@@ -48,11 +48,12 @@ class RunningMeanStd {
   }
 
   // (x - mean) / sqrt(var + eps), clipped to [-clip, clip] (clip <= 0: none).
-  void normalize(float* values, size_t rows, double clip, double eps = 1e-8) const {
+  void normalize(float* values, size_t rows, double clip, double eps = 1e-8) {
     const size_t d = dim();
+    for (size_t k = 0; k < d; ++k) batch_var_[k] = std::sqrt(var_[k] + eps);  // scratch: the scale
     for (size_t r = 0; r < rows; ++r)
       for (size_t k = 0; k < d; ++k) {
-        double z = (static_cast<double>(values[r * d + k]) - mean_[k]) / std::sqrt(var_[k] + eps);
+        double z = (static_cast<double>(values[r * d + k]) - mean_[k]) / batch_var_[k];
         if (clip > 0) z = std::fmin(std::fmax(z, -clip), clip);
         values[r * d + k] = static_cast<float>(z);
       }

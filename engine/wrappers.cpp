@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <type_traits>
 
 #include "engine/error.h"
 #include "engine/rng.h"
@@ -24,6 +25,7 @@ WrappedVectorEnv::WrappedVectorEnv(std::unique_ptr<VectorEnv> inner, const Wrapp
     int_actions_.resize(num_envs_);
   else
     float_actions_.resize(num_envs_ * action_dim_);
+  if (options_.clip_actions) clipped_actions_.resize(float_actions_.size());
 }
 
 void WrappedVectorEnv::copy_outputs() {
@@ -69,7 +71,20 @@ void WrappedVectorEnv::step_impl(std::span<const Action> actions, std::vector<Ac
       }
     }
   }
-  inner_->step(std::span<const Action>(executed));
+  if constexpr (std::is_same_v<Action, float>) {
+    if (options_.clip_actions) {
+      const Space& box = spec_.action_space;
+      for (size_t i = 0; i < num_envs_; ++i)
+        for (size_t k = 0; k < d; ++k)
+          clipped_actions_[i * d + k] = static_cast<float>(
+              std::clamp(static_cast<double>(executed[i * d + k]), box.low[k], box.high[k]));
+      inner_->step(std::span<const float>(clipped_actions_));
+    } else {
+      inner_->step(std::span<const float>(executed));
+    }
+  } else {
+    inner_->step(std::span<const Action>(executed));
+  }
   copy_outputs();
   for (size_t i = 0; i < num_envs_; ++i)
     episode_step_[i] = terminated_[i] || truncated_[i] ? 0 : episode_step_[i] + 1;

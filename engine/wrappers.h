@@ -6,6 +6,10 @@
 //     steps");
 //   - action_noise sigma: Gaussian noise added to continuous actions on every
 //     step, then clipped to the action space's bounds;
+//   - clip_actions: continuous actions clipped to the action space's bounds on
+//     their way to the environment (Gymnasium's ClipAction, as CleanRL); the
+//     executed actions reported stay the unclipped ones the agent drew, whose
+//     log-probability the algorithm uses;
 //   - reward shaping: a batch function of the next observation (the final one
 //     where an episode ended) that rewrites the rewards;
 //   - reward_scale: rewards multiplied by a constant (the book's rewards / 100).
@@ -28,11 +32,13 @@ using RewardShaping = void (*)(size_t n, size_t obs_dim, const float* next_obs, 
 struct WrapperOptions {
   int action_every = 1;
   double action_noise = 0.0;
+  bool clip_actions = false;
   double reward_scale = 1.0;
   RewardShaping shaping = nullptr;
   uint64_t noise_seed = 0;
   bool active() const {
-    return action_every != 1 || action_noise != 0.0 || reward_scale != 1.0 || shaping != nullptr;
+    return action_every != 1 || action_noise != 0.0 || clip_actions || reward_scale != 1.0 ||
+           shaping != nullptr;
   }
 };
 
@@ -59,6 +65,7 @@ class WrappedVectorEnv final : public VectorEnv {
   WrapperOptions options_;
   std::vector<int32_t> int_actions_;
   std::vector<float> float_actions_;
+  std::vector<float> clipped_actions_;   // what the inner env gets with clip_actions
   std::vector<int32_t> episode_step_;    // steps since the instance's last reset
   std::vector<uint64_t> noise_counter_;  // words used of each instance's noise stream
   std::vector<float> next_obs_;          // scratch: the observation after the step

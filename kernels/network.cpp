@@ -75,7 +75,9 @@ void activate_block(float* y, size_t n, Activation act, float offset) {
 // y = f(x W + b) for `rows` rows.
 void fused_linear(const float* x, const float* w, const float* bias, float* y, size_t rows,
                   size_t depth, size_t units, Activation act, float offset) {
-  for (size_t r = 0; r < rows; ++r) std::copy(bias, bias + units, y + r * units);
+  const auto n = static_cast<Eigen::Index>(units);
+  Map(y, rows, units).rowwise() =
+      Eigen::Map<const Eigen::RowVectorXf>(bias, n);  // inline, no memmove
   Map(y, rows, units).noalias() += ConstMap(x, rows, depth) * ConstMap(w, depth, units);
   activate_block(y, rows * units, act, offset);
 }
@@ -272,6 +274,15 @@ void Network::forward_impl(ThreadPool& pool, const In* input, size_t batch) {
                       [&](size_t, size_t begin, size_t end) { forward_shard(input, begin, end); });
 }
 
+void Network::begin_forward(const float* input, size_t batch) {
+  if (batch == 0 || batch > max_batch_)
+    throw InputError(spec_.name + ": batch " + std::to_string(batch) + " is outside [1, " +
+                     std::to_string(max_batch_) + "]");
+  batch_ = batch;
+  input_is_uint8_ = false;
+  input_ = input;
+}
+
 // im2col of samples [begin, end) of an NHWC image batch into `cols`, which
 // points at sample `begin`'s first row (row = (sample - begin) * positions +
 // oy * out_w + ox; column = (ky * k + kx) * C + c).
@@ -313,10 +324,14 @@ void Network::forward_shard(const In* input, size_t begin, size_t end) {
                L.spec.stride, begin, end, 1.0f, cols);
       x = cols;
     } else if (l == 0) {
-      float* copy = input_copy_.data() + begin * input_size_;
-      for (size_t k = 0; k < n * input_size_; ++k)
-        copy[k] = static_cast<float>(input[begin * input_size_ + k]) * scale;
-      x = copy;
+      if constexpr (std::is_same_v<In, float>) {
+        x = input + begin * input_size_;  // read in place
+      } else {
+        float* copy = input_copy_.data() + begin * input_size_;
+        for (size_t k = 0; k < n * input_size_; ++k)
+          copy[k] = static_cast<float>(input[begin * input_size_ + k]) * scale;
+        x = copy;
+      }
     } else {
       x = outputs_[l - 1].data() + begin * L.in_width;
     }
@@ -326,22 +341,29 @@ void Network::forward_shard(const In* input, size_t begin, size_t end) {
   }
 }
 
-void Network::backward(ThreadPool& pool, const float* d_output, bool want_input_grad) {
+void Network::begin_backward(const float* d_output, bool want_input_grad) {
   if (batch_ == 0) throw InputError(spec_.name + ": backward before forward");
   if (want_input_grad && input_is_uint8_)
     throw InputError(spec_.name + ": no input gradient for uint8 input");
   d_output_ = d_output;
+  want_input_grad_ = want_input_grad;
+}
+
+void Network::reduce_grads(size_t begin, size_t end) {
   const size_t shards = ThreadPool::shard_count(batch_, shard_size_);
+  for (size_t i = begin; i < end; ++i) grads_[i] = partial_[0][i];
+  for (size_t s = 1; s < shards; ++s)
+    for (size_t i = begin; i < end; ++i) grads_[i] += partial_[s][i];
+}
+
+void Network::backward(ThreadPool& pool, const float* d_output, bool want_input_grad) {
+  begin_backward(d_output, want_input_grad);
   pool.for_each_shard(batch_, shard_size_, [&](size_t shard, size_t begin, size_t end) {
     backward_shard(shard, begin, end, want_input_grad);
   });
-  // grads = sum of the shards' partials, in shard order for every parameter;
-  // parallel over parameter ranges, so the order never depends on threads.
-  pool.for_each_shard(params_.size(), 4096, [&](size_t, size_t begin, size_t end) {
-    for (size_t i = begin; i < end; ++i) grads_[i] = partial_[0][i];
-    for (size_t s = 1; s < shards; ++s)
-      for (size_t i = begin; i < end; ++i) grads_[i] += partial_[s][i];
-  });
+  // Parallel over parameter ranges, so the order never depends on threads.
+  pool.for_each_shard(params_.size(), 4096,
+                      [&](size_t, size_t begin, size_t end) { reduce_grads(begin, end); });
 }
 
 void Network::backward_shard(size_t shard, size_t begin, size_t end, bool want_input_grad) {

@@ -86,6 +86,20 @@ class Network {
   void backward(ThreadPool& pool, const float* d_output, bool want_input_grad = false);
   std::span<const float> input_grad() const;
 
+  // The shard-level pieces of forward() and backward() (float input), for a
+  // caller that runs several networks in one shard loop, i.e. one parallel
+  // region instead of one per network. Call begin_forward, then forward_rows
+  // for every shard of the batch; begin_backward, then backward_rows for
+  // every shard, then reduce_grads over every range of [0, num_params()).
+  void begin_forward(const float* input, size_t batch);
+  void forward_rows(size_t begin, size_t end) { forward_shard(input_, begin, end); }
+  void begin_backward(const float* d_output, bool want_input_grad);
+  void backward_rows(size_t shard, size_t begin, size_t end) {
+    backward_shard(shard, begin, end, want_input_grad_);
+  }
+  // grads()[begin, end) = the sum of the shards' partials, in shard order.
+  void reduce_grads(size_t begin, size_t end);
+
   // Forward-mode product: tangent = J v, the derivative of the last forward's
   // output along the parameter direction v (num_params()). batch x output_size().
   void jvp(ThreadPool& pool, std::span<const float> direction, std::span<float> tangent);
@@ -128,6 +142,7 @@ class Network {
   std::vector<Buffer> scratch_;   // per shard: dcols / tangent cols
   size_t batch_ = 0;
   bool input_is_uint8_ = false;
+  bool want_input_grad_ = false;
   const float* input_ = nullptr;     // the last forward's float input
   const float* d_output_ = nullptr;  // the current backward's output gradient
 };

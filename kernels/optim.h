@@ -46,17 +46,22 @@ class Adam {
                one_minus_b2 = static_cast<float>(1.0 - config_.beta2),
                eps = static_cast<float>(config_.eps), wd = static_cast<float>(config_.weight_decay),
                decay = static_cast<float>(1.0 - lr * config_.weight_decay);
-    for (size_t i = 0; i < params.size(); ++i) {
-      float g = grads[i];
-      if (config_.decoupled)
-        params[i] *= decay;
-      else if (wd != 0.0f)
-        g += wd * params[i];
-      m_[i] += b1 * (g - m_[i]);  // exp_avg.lerp_(grad, 1 - beta1)
-      v_[i] =
-          v_[i] * b2 + one_minus_b2 * g * g;  // exp_avg_sq.mul_(beta2).addcmul_(g, g, 1 - beta2)
-      const float denom = std::sqrt(v_[i]) / bias2_sqrt + eps;
-      params[i] += -step_size * (m_[i] / denom);  // addcdiv_(exp_avg, denom, -step_size)
+    // One branch-free loop over restrict pointers, so it vectorises; the
+    // per-element operations (and so the bits) are those of the scalar form.
+    float* __restrict p = params.data();
+    const float* __restrict grad = grads.data();
+    float* __restrict m = m_.data();
+    float* __restrict v = v_.data();
+    const size_t n = params.size();
+    if (config_.decoupled)
+      for (size_t i = 0; i < n; ++i) p[i] *= decay;
+    const float l2 = config_.decoupled ? 0.0f : wd;
+    for (size_t i = 0; i < n; ++i) {
+      const float g = l2 != 0.0f ? grad[i] + l2 * p[i] : grad[i];
+      m[i] += b1 * (g - m[i]);                  // exp_avg.lerp_(grad, 1 - beta1)
+      v[i] = v[i] * b2 + one_minus_b2 * g * g;  // exp_avg_sq.mul_(beta2).addcmul_(g, g, 1 - beta2)
+      const float denom = std::sqrt(v[i]) / bias2_sqrt + eps;
+      p[i] += -step_size * (m[i] / denom);  // addcdiv_(exp_avg, denom, -step_size)
     }
   }
   uint64_t steps() const { return t_[0]; }

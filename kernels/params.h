@@ -13,11 +13,22 @@ inline void polyak_update(std::span<const float> online, std::span<float> target
   for (size_t i = 0; i < target.size(); ++i) target[i] = tau * online[i] + (1.0f - tau) * target[i];
 }
 
-// The global L2 norm, summed in index order in double (one fixed order).
+// Sum of squares in double over four interleaved lanes (element i goes to lane
+// i mod 4), combined as (l0 + l1) + (l2 + l3): one fixed order, and four
+// independent add chains instead of one.
+inline void add_squares(std::span<const float> values, double lanes[4]) {
+  size_t i = 0;
+  for (; i + 4 <= values.size(); i += 4)
+    for (size_t k = 0; k < 4; ++k) lanes[k] += static_cast<double>(values[i + k]) * values[i + k];
+  for (size_t k = 0; i < values.size(); ++i, ++k)
+    lanes[k] += static_cast<double>(values[i]) * values[i];
+}
+
+// The global L2 norm.
 inline double global_norm(std::span<const float> values) {
-  double sum = 0.0;
-  for (float v : values) sum += static_cast<double>(v) * v;
-  return std::sqrt(sum);
+  double lanes[4] = {0, 0, 0, 0};
+  add_squares(values, lanes);
+  return std::sqrt((lanes[0] + lanes[1]) + (lanes[2] + lanes[3]));
 }
 
 // Scales values so their global norm is at most max_norm (PyTorch's
@@ -33,10 +44,9 @@ inline double clip_global_norm(std::span<float> values, double max_norm) {
 
 // The same over several blocks as one vector (blocks in order, then index order).
 inline double global_norm(const std::vector<std::span<float>>& blocks) {
-  double sum = 0.0;
-  for (const auto& block : blocks)
-    for (float v : block) sum += static_cast<double>(v) * v;
-  return std::sqrt(sum);
+  double lanes[4] = {0, 0, 0, 0};
+  for (const auto& block : blocks) add_squares(block, lanes);
+  return std::sqrt((lanes[0] + lanes[1]) + (lanes[2] + lanes[3]));
 }
 inline double clip_global_norm(const std::vector<std::span<float>>& blocks, double max_norm) {
   const double norm = global_norm(blocks);

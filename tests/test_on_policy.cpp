@@ -1,0 +1,420 @@
+// PPO and A2C: the policy heads' gradients, GAE, the normalisers and
+// wrappers, and determinism of whole training runs over thread counts.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "algos/a2c.h"
+#include "algos/ppo.h"
+#include "engine/digest.h"
+#include "engine/error.h"
+#include "engine/running_stats.h"
+#include "engine/wrappers.h"
+#include "envs/registry.h"
+#include "envs/shaping.h"
+
+using namespace lockstep;
+using namespace lockstep::algos;
+
+namespace {
+
+// --- Policy heads through the whole network: backward vs central differences ---
+
+// loss = sum_r a log pi(action_r | obs_r) + b H(pi(. | obs_r)) + c V(obs_r)
+template <class Action>
+double head_loss(ActorCritic& ac, ThreadPool& pool, const std::vector<float>& obs, size_t batch,
+                 const std::vector<Action>& actions, double a, double b, double c) {
+  ac.forward(pool, obs.data(), batch);
+  double loss = 0;
+  const size_t ad = actions.size() / batch;
+  for (size_t r = 0; r < batch; ++r)
+    loss += a * ac.log_prob(r, &actions[r * ad]) + b * ac.entropy(r) + c * ac.values()[r];
+  return loss;
+}
+
+template <class Action>
+void check_head_gradients(const NetConfig& net, const char* env_id,
+                          const std::vector<Action>& actions) {
+  ThreadPool pool(2);
+  const EnvSpec& spec = envs::find_env(env_id).spec;
+  const size_t batch = 6, obs_dim = spec.observation_space.flat_size();
+  ActorCritic ac(net, spec, batch, 2, 11);
+  std::vector<float> obs(batch * obs_dim);
+  RngStream rng(3, StreamPurpose::Test, 0);
+  for (float& x : obs) x = rng.uniform_float() * 2.0f - 1.0f;
+  const double a = 0.7, b = -0.3, c = 0.5;
+  const size_t ad = actions.size() / batch;
+  ac.forward(pool, obs.data(), batch);
+  ac.zero_policy_grads(batch);
+  for (size_t r = 0; r < batch; ++r) {
+    ac.policy_loss_row(r, &actions[r * ad], [&](float, float) {
+      return std::pair<float, float>{static_cast<float>(a), static_cast<float>(b)};
+    });
+    ac.value_grads()[r] = static_cast<float>(c);
+  }
+  ac.backward(pool);
+  const auto params = ac.param_blocks();
+  const auto grads = ac.grad_blocks();
+  size_t checked = 0;
+  for (size_t blk = 0; blk < params.size(); ++blk)
+    for (size_t i = 0; i < params[blk].size(); i += 2) {
+      const float saved = params[blk][i];
+      const float h = 2e-3f * std::max(1.0f, std::fabs(saved));
+      params[blk][i] = saved + h;
+      const double up = head_loss(ac, pool, obs, batch, actions, a, b, c);
+      params[blk][i] = saved - h;
+      const double down = head_loss(ac, pool, obs, batch, actions, a, b, c);
+      params[blk][i] = saved;
+      const double numeric = (up - down) / (2.0 * h);
+      EXPECT_NEAR(grads[blk][i], numeric, 2e-2 * std::max(1.0, std::fabs(numeric)))
+          << env_id << " block " << blk << " parameter " << i;
+      ++checked;
+    }
+  EXPECT_GT(checked, 35u);
+}
+
+TEST(OnPolicy, CategoricalHeadGradientsMatchDifferences) {
+  NetConfig net;
+  net.actor_hidden = {8};
+  net.critic_hidden = {8};
+  net.actor_out_gain = 1.0;
+  check_head_gradients<int32_t>(net, "CartPole-v1", {0, 1, 1, 0, 1, 0});
+}
+
+TEST(OnPolicy, SharedTrunkGradientsMatchDifferences) {
+  NetConfig net;
+  net.trunk = {8, 6};
+  net.actor_hidden = {};
+  net.critic_hidden = {};
+  net.activation = "elu";
+  net.init = "xavier";
+  net.bias = 0.05;
+  net.actor_out_gain = 1.0;
+  net.critic_out_uniform = 3e-3;
+  check_head_gradients<int32_t>(net, "Acrobot-v1", {0, 1, 2, 2, 1, 0});
+}
+
+TEST(OnPolicy, GaussianLogStdHeadGradientsMatchDifferences) {
+  NetConfig net;
+  net.actor_hidden = {8};
+  net.critic_hidden = {8};
+  net.actor_out_gain = 1.0;
+  net.init_log_std = -0.4;
+  check_head_gradients<float>(net, "Pendulum-v1", {0.3f, -1.2f, 2.0f, 0.1f, -0.5f, 1.5f});
+}
+
+TEST(OnPolicy, BookSigmaHeadGradientsMatchDifferences) {
+  NetConfig net;
+  net.actor_hidden = {8};
+  net.critic_hidden = {8};
+  net.activation = "relu";
+  net.init = "xavier";
+  net.bias = 0.05;
+  net.actor_out_gain = 1.0;
+  net.head = "gaussian_sigma";
+  check_head_gradients<float>(net, "MountainCarContinuous-v0",
+                              {0.3f, -0.9f, 0.5f, 0.1f, -0.2f, 0.8f});
+}
+
+TEST(OnPolicy, HeadMustFitTheActionSpace) {
+  NetConfig net;
+  net.head = "gaussian";
+  EXPECT_THROW(ActorCritic(net, envs::find_env("CartPole-v1").spec, 4, 4, 1), InputError);
+  net.head = "categorical";
+  EXPECT_THROW(ActorCritic(net, envs::find_env("Pendulum-v1").spec, 4, 4, 1), InputError);
+}
+
+// A sampled action's log-probability equals the head's log_prob of it, and
+// sample frequencies follow the softmax.
+TEST(OnPolicy, SamplingFollowsThePolicy) {
+  ThreadPool pool(1);
+  NetConfig net;
+  net.actor_hidden = {4};
+  net.actor_out_gain = 3.0;
+  const EnvSpec& spec = envs::find_env("Acrobot-v1").spec;
+  ActorCritic ac(net, spec, 1, 1, 5);
+  const std::vector<float> obs = {0.2f, -0.4f, 0.9f, 0.1f, 0.3f, -0.7f};
+  ac.forward(pool, obs.data(), 1);
+  std::vector<double> counts(3, 0.0);
+  const int draws = 60000;
+  for (int k = 0; k < draws; ++k) {
+    RngStream rng(1, StreamPurpose::Test, 0, static_cast<uint64_t>(k) * 2);
+    int32_t a = -1;
+    const float lp = ac.sample(0, rng, false, &a);
+    ASSERT_FLOAT_EQ(lp, ac.log_prob(0, &a));
+    counts[static_cast<size_t>(a)] += 1;
+  }
+  for (int32_t a = 0; a < 3; ++a)
+    EXPECT_NEAR(counts[static_cast<size_t>(a)] / draws, std::exp(ac.log_prob(0, &a)), 0.01);
+}
+
+// --- GAE -------------------------------------------------------------------------------------
+
+TEST(OnPolicy, GaeMatchesTheRecursionByHand) {
+  ThreadPool pool(2);
+  Rollout r(3, 2, 1, 1, true);
+  r.rewards = {1, 0, 2, 1, 3, -1};  // [t][i]
+  r.values = {0.5f, 0.2f, 0.1f, 0.4f, 0.3f, 0.6f};
+  r.dones = {0, 0, 1, 0, 0, 1};  // instance 0 ends at t = 1, instance 1 at t = 2
+  r.last_values = {0.9f, 0.7f};
+  const double g = 0.9, l = 0.8;
+  compute_gae(r, g, l, pool, 1);
+  // Instance 0: t2 bootstraps from last_values; t1 ended; t0 continues into t1.
+  const double d02 = 3 + g * 0.9 - 0.3, d01 = 2 + 0 - 0.1, d00 = 1 + g * 0.1 - 0.5;
+  const double a02 = d02, a01 = d01, a00 = d00 + g * l * a01;
+  // Instance 1: t2 ended; t1 and t0 continue.
+  const double d12 = -1 - 0.6, d11 = 1 + g * 0.6 - 0.4, d10 = 0 + g * 0.4 - 0.2;
+  const double a12 = d12, a11 = d11 + g * l * a12, a10 = d10 + g * l * a11;
+  const double expected[6] = {a00, a10, a01, a11, a02, a12};
+  for (size_t k = 0; k < 6; ++k) {
+    EXPECT_NEAR(r.advantages[k], expected[k], 1e-6) << k;
+    EXPECT_NEAR(r.returns[k], expected[k] + r.values[k], 1e-6) << k;
+  }
+}
+
+// --- Normalisers and wrappers ---------------------------------------------------------------
+
+TEST(OnPolicy, RunningMeanStdMergesBatchesLikeOneBatch) {
+  RunningMeanStd stats(2);
+  std::vector<double> all;
+  RngStream rng(9, StreamPurpose::Test, 1);
+  for (int batch = 0; batch < 5; ++batch) {
+    std::vector<double> x(2 * 7);
+    for (double& v : x) v = rng.normal() * 3 + 1;
+    stats.update(x.data(), 7);
+    all.insert(all.end(), x.begin(), x.end());
+  }
+  for (size_t k = 0; k < 2; ++k) {
+    double mean = 0, var = 0;
+    for (size_t r = 0; r < 35; ++r) mean += all[r * 2 + k];
+    mean /= 35;
+    for (size_t r = 0; r < 35; ++r) var += (all[r * 2 + k] - mean) * (all[r * 2 + k] - mean);
+    var /= 35;
+    EXPECT_NEAR(stats.mean()[k], mean, 1e-4);  // the initial count of 1e-4 pulls slightly
+    EXPECT_NEAR(stats.var()[k], var, 1e-3 * var);
+  }
+}
+
+TEST(OnPolicy, WrapperHoldsActionsShapesAndScalesRewardsButLogsTrueReturns) {
+  ThreadPool pool(1);
+  VectorEnvOptions options;
+  options.num_envs = 2;
+  WrapperOptions w;
+  w.action_every = 3;
+  w.reward_scale = 0.5;
+  w.shaping = envs::book_mountain_car_shaping;
+  WrappedVectorEnv env(envs::make_vector_env("MountainCarContinuous-v0", options, pool), w);
+  auto reference = envs::make_vector_env("MountainCarContinuous-v0", options, pool);
+  env.reset(4);
+  reference->reset(4);
+  for (int t = 0; t < 7; ++t) {
+    const std::vector<float> a = {static_cast<float>(t) * 0.1f, -0.5f};
+    env.step(std::span<const float>(a));
+    const float held = static_cast<float>(t / 3 * 3) * 0.1f;  // taken at t = 0, 3, 6
+    EXPECT_FLOAT_EQ(env.executed_float_actions()[0], held) << t;
+    reference->step(env.executed_float_actions());
+    for (size_t i = 0; i < 2; ++i) {
+      double shaped = reference->rewards()[i];
+      envs::book_mountain_car_shaping(1, 2, &reference->observations()[i * 2], &shaped);
+      EXPECT_DOUBLE_EQ(env.rewards()[i], 0.5 * shaped);
+      EXPECT_EQ(env.observations()[i * 2], reference->observations()[i * 2]);
+    }
+  }
+  // Episode statistics stay those of the unwrapped environment.
+  VectorEnvOptions one;
+  one.num_envs = 1;
+  one.max_episode_steps = 5;
+  WrappedVectorEnv short_env(envs::make_vector_env("MountainCarContinuous-v0", one, pool), w);
+  auto short_ref = envs::make_vector_env("MountainCarContinuous-v0", one, pool);
+  short_env.reset(1);
+  short_ref->reset(1);
+  const float push = 0.3f;
+  for (int t = 0; t < 5; ++t) {
+    short_env.step(std::span<const float>(&push, 1));
+    short_ref->step(std::span<const float>(&push, 1));
+  }
+  ASSERT_EQ(short_env.finished_episodes().size(), 1u);
+  EXPECT_EQ(short_env.finished_episodes()[0].episode_return,
+            short_ref->finished_episodes()[0].episode_return);
+}
+
+TEST(OnPolicy, BookShapingFollowsTheBooksTerms) {
+  const float next_obs[] = {0.2f, 0.05f, -0.8f, -0.01f};
+  double rewards[] = {-0.1, 0.0};
+  envs::book_mountain_car_shaping(2, 2, next_obs, rewards);
+  const double p = 0.2f, v = 0.05f, q = -0.8f;
+  EXPECT_DOUBLE_EQ(rewards[0], -0.1 + 5 * (p + 0.4) + 100 * p + 4000 * (v - 0.02));
+  EXPECT_DOUBLE_EQ(rewards[1], 5 * (-0.7 - q));
+}
+
+// --- Whole runs: identical bits for any thread count ----------------------------------------
+
+struct RunOutput {
+  Digest128 digest;
+  std::vector<EpisodeRecord> episodes;
+  std::vector<UpdateStats> updates;
+};
+
+class Recorder final : public TrainObserver {
+ public:
+  explicit Recorder(RunOutput& out) : out_(out) {}
+  void on_update(const UpdateStats& u, std::span<const EpisodeRecord> e,
+                 const PhaseTimes&) override {
+    out_.updates.push_back(u);
+    out_.episodes.insert(out_.episodes.end(), e.begin(), e.end());
+  }
+
+ private:
+  RunOutput& out_;
+};
+
+template <class Algo, class Config>
+RunOutput run(const Config& config, int threads) {
+  ThreadPool pool(threads);
+  Algo algo(config, pool);
+  RunOutput out;
+  Recorder recorder(out);
+  algo.train(&recorder);
+  // The full training state, not only the parameters.
+  Hasher h;
+  for (const BufferView& b : algo.state_buffers()) h.update(b.data, b.count * dtype_size(b.dtype));
+  out.digest = h.finish();
+  return out;
+}
+
+template <class Algo, class Config>
+void expect_same_for_any_threads(const Config& config) {
+  const RunOutput one = run<Algo>(config, 1);
+  ASSERT_FALSE(one.updates.empty());
+  for (int threads : {2, 4}) {
+    const RunOutput other = run<Algo>(config, threads);
+    EXPECT_EQ(other.digest, one.digest) << threads << " threads";
+    ASSERT_EQ(other.episodes.size(), one.episodes.size()) << threads << " threads";
+    for (size_t k = 0; k < one.episodes.size(); ++k) {
+      EXPECT_EQ(other.episodes[k].step, one.episodes[k].step);
+      EXPECT_EQ(other.episodes[k].instance, one.episodes[k].instance);
+      EXPECT_EQ(other.episodes[k].episode_return, one.episodes[k].episode_return);
+    }
+    for (size_t k = 0; k < one.updates.size(); ++k) {
+      EXPECT_EQ(other.updates[k].policy_loss, one.updates[k].policy_loss);
+      EXPECT_EQ(other.updates[k].value_loss, one.updates[k].value_loss);
+      EXPECT_EQ(other.updates[k].grad_norm, one.updates[k].grad_norm);
+    }
+  }
+}
+
+TEST(OnPolicy, PpoDiscreteIsBitIdenticalForAnyThreadCount) {
+  PpoConfig c;
+  c.env.env_id = "CartPole-v1";
+  c.env.num_envs = 40;
+  c.env.shard_size = 16;  // 3 shards of instances, several of samples
+  c.rollout_steps = 32;
+  c.total_steps = 40 * 32 * 4;
+  c.seed = 3;
+  expect_same_for_any_threads<Ppo>(c);
+}
+
+TEST(OnPolicy, PpoContinuousWithNormalisersIsBitIdenticalForAnyThreadCount) {
+  PpoConfig c;
+  c.env.env_id = "Pendulum-v1";
+  c.env.num_envs = 24;
+  c.env.shard_size = 8;
+  c.env.normalize_obs = c.env.normalize_reward = true;
+  c.env.max_episode_steps = 50;  // truncations, bootstrapped
+  c.rollout_steps = 40;
+  c.minibatches = 6;
+  c.total_steps = 24 * 40 * 3;
+  c.target_kl = 0.5;
+  expect_same_for_any_threads<Ppo>(c);
+}
+
+TEST(OnPolicy, BookPpoWithWrappersIsBitIdenticalForAnyThreadCount) {
+  PpoConfig c;
+  c.env.env_id = "MountainCarContinuous-v0";
+  c.env.num_envs = 20;
+  c.env.shard_size = 8;
+  c.env.action_every = 8;
+  c.env.action_noise = 0.1;
+  c.env.reward_shaping = "book_mountain_car";
+  c.net.activation = "relu";
+  c.net.init = "xavier";
+  c.net.head = "gaussian_sigma";
+  c.rollout_steps = 32;
+  c.minibatches = 1;
+  c.epochs = 10;
+  c.total_steps = 20 * 32 * 3;
+  expect_same_for_any_threads<Ppo>(c);
+}
+
+TEST(OnPolicy, A2cDiscreteWithTrunkIsBitIdenticalForAnyThreadCount) {
+  A2cConfig c;
+  c.env.env_id = "CartPole-v1";
+  c.env.num_envs = 48;
+  c.env.shard_size = 16;
+  c.env.reward_scale = 0.01;
+  c.net.trunk = {32, 16};
+  c.net.actor_hidden = {};
+  c.net.critic_hidden = {};
+  c.net.activation = "elu";
+  c.optim.kind = "adam";
+  c.optim.weight_decay = 5e-4;
+  c.rollout_steps = 25;
+  c.total_steps = 48 * 25 * 6;
+  expect_same_for_any_threads<A2c>(c);
+}
+
+TEST(OnPolicy, A2cContinuousIsBitIdenticalForAnyThreadCount) {
+  A2cConfig c;
+  c.env.env_id = "Pendulum-v1";
+  c.env.num_envs = 24;
+  c.env.shard_size = 8;
+  c.env.normalize_obs = true;
+  c.gae_lambda = 0.95;
+  c.norm_adv = true;
+  c.rollout_steps = 10;
+  c.total_steps = 24 * 10 * 5;
+  expect_same_for_any_threads<A2c>(c);
+}
+
+// The first update of a fresh policy: the probability ratio is exactly 1, so
+// nothing is clipped and the approximate KL is 0 before the first step.
+TEST(OnPolicy, PpoFirstMinibatchSeesRatioOne) {
+  PpoConfig c;
+  c.env.env_id = "CartPole-v1";
+  c.env.num_envs = 8;
+  c.rollout_steps = 16;
+  c.epochs = 1;
+  c.minibatches = 1;
+  c.total_steps = 8 * 16;
+  RunOutput out = run<Ppo>(c, 1);
+  ASSERT_EQ(out.updates.size(), 1u);
+  EXPECT_EQ(out.updates[0].clip_fraction, 0.0);
+  EXPECT_EQ(out.updates[0].approx_kl, 0.0);
+}
+
+TEST(OnPolicy, BadConfigsNameTheKey) {
+  auto message = [](auto&& fn) -> std::string {
+    try {
+      fn();
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "no error";
+  };
+  PpoConfig c;
+  c.optim.lr = -1;
+  EXPECT_NE(message([&] { validate(c); }).find("ppo.lr"), std::string::npos);
+  c = PpoConfig{};
+  c.env.num_envs = 0;
+  EXPECT_NE(message([&] { validate(c); }).find("num_envs"), std::string::npos);
+  c = PpoConfig{};
+  c.minibatches = 3;
+  c.env.num_envs = 5;
+  c.rollout_steps = 7;
+  EXPECT_NE(message([&] { validate(c); }).find("ppo.minibatches"), std::string::npos);
+  c = PpoConfig{};
+  c.env.env_id = "CartPole-v9";
+  EXPECT_NE(message([&] { validate(c); }).find("CartPole-v9"), std::string::npos);
+}
+
+}  // namespace

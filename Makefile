@@ -40,16 +40,21 @@ build: deps
 test: build
 	ctest --preset $(PRESET) -j $(JOBS)
 
+# The main job: PPO on CartPole-v1 with the default preset, then its summary.
 demo: build
 	$(LOCKSTEP) --version
-	$(LOCKSTEP) envs
-	$(LOCKSTEP) bench env CartPole-v1 --num-envs 4096 --threads $(JOBS) --steps 2000
+	$(LOCKSTEP) train configs/ppo/cartpole.toml --out runs/demo_ppo_cartpole --json-summary runs/demo_ppo_cartpole.json
+	@cat runs/demo_ppo_cartpole.json
+	$(LOCKSTEP) eval runs/demo_ppo_cartpole --episodes 100 --deterministic
 
 bench: build
 	$(BUILD_DIR)/bin/bench_envs --benchmark_counters_tabular=true
 	$(BUILD_DIR)/bin/bench_kernels --benchmark_counters_tabular=true
 	$(LOCKSTEP) bench kernels --threads 1
 	$(LOCKSTEP) bench kernels --threads 2
+	$(LOCKSTEP) bench train configs/ppo/cartpole_cleanrl.toml --set num_envs=1024 --threads 1
+	$(LOCKSTEP) bench train configs/ppo/cartpole_cleanrl.toml --set num_envs=1024 --threads 2
+	$(LOCKSTEP) bench train configs/ppo/pendulum_fast.toml --threads 2 --updates 30
 	@for env in CartPole-v1 Pendulum-v1 Acrobot-v1; do \
 	  for phys in exact fast; do for t in 1 2; do \
 	    $(LOCKSTEP) bench env $$env --num-envs 4096 --threads $$t --steps 2000 --physics $$phys --json; \

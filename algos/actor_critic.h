@@ -242,11 +242,19 @@ template <class Action, class Coefficients>
 void ActorCritic::policy_loss_row(size_t row, const Action* action, Coefficients&& coefficients) {
   float* d = &d_policy_[row * out_width_];
   if constexpr (std::is_same_v<Action, int32_t>) {
+    // log_softmax as kernels::log_softmax computes it (the same log-probs as
+    // sample()), keeping the exponentials for the probabilities.
     float lp[kMaxActions], p[kMaxActions];
-    log_softmax_row(row, lp);
+    const float* z = actor_out(row);
+    float m = z[0];
+    for (size_t j = 1; j < out_width_; ++j) m = std::max(m, z[j]);
+    float sum = 0.0f;
+    for (size_t j = 0; j < out_width_; ++j) sum += (p[j] = std::exp(z[j] - m));
+    const float log_sum = std::log(sum);
     float h = 0.0f;
     for (size_t j = 0; j < out_width_; ++j) {
-      p[j] = std::exp(lp[j]);
+      lp[j] = (z[j] - m) - log_sum;
+      p[j] /= sum;
       h -= p[j] * lp[j];
     }
     const auto [c_log_prob, c_entropy] = coefficients(lp[static_cast<size_t>(*action)], h);

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <optional>
 #include <sstream>
 
@@ -276,7 +277,9 @@ int train_on_policy(const std::string& algo_name, const AlgoConfig& c, io::Confi
   fs::create_directories(tmp);
   try {
     ThreadPool pool(options.threads);
-    Algo algo(c, pool);
+    std::unique_ptr<Algo> built;
+    in_file(config, [&] { built = std::make_unique<Algo>(c, pool); });
+    Algo& algo = *built;
     const EnvSpec& spec = algo.env().spec();
     std::printf("training %s on %s: %zu instances x %zu steps per update, %llu steps, %d threads\n",
                 algo_name.c_str(), spec.id.c_str(), c.env.num_envs, c.rollout_steps,

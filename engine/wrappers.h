@@ -4,8 +4,10 @@
 //   - action_every K: the agent's action is taken only on steps 0, K, 2K, ...
 //     of an episode and held in between (the book's "a new action every 8
 //     steps");
-//   - action_noise sigma: Gaussian noise added to continuous actions on every
-//     step, then clipped to the action space's bounds;
+//   - action_noise sigma: Gaussian noise added to the executed continuous
+//     action on every step, then clipped to the action space's bounds; between
+//     new actions it accumulates (a random walk from the held action), as the
+//     book's loop `a += 0.1 * randn(); a = clip(a)` does;
 //   - clip_actions: continuous actions clipped to the action space's bounds on
 //     their way to the environment (Gymnasium's ClipAction, as CleanRL); the
 //     executed actions reported stay the unclipped ones the agent drew, whose

@@ -86,3 +86,60 @@ cli_test(train.custom_layout 0 "10/10 agents reach the goal"
          train ${CONFIGS}/book/sarsa_gridworld.toml --set num_envs=10 --set tabular.episodes=3000
          "--set=tabular.obstacles=[[2,0],[2,1],[6,1],[6,2]]" --out ${CMAKE_CURRENT_BINARY_DIR}/runs/layout)
 cli_test(bad.show_missing_run 2 "no such run folder" show ${CMAKE_CURRENT_BINARY_DIR}/runs/none)
+
+# Learning: the presets train to their targets through the command line, three
+# seeds each, sized to seconds (label "learning").
+set(CHECK_TRAINING ${CMAKE_CURRENT_SOURCE_DIR}/check_training.py)
+function(learning_test name config)
+  foreach(seed 1 2 3)
+    add_test(NAME learning.${name}.seed${seed}
+             COMMAND python3 ${CHECK_TRAINING} ${LOCKSTEP} ${CONFIGS}/${config} --seed ${seed} ${ARGN})
+    set_tests_properties(learning.${name}.seed${seed} PROPERTIES LABELS learning TIMEOUT 300)
+  endforeach()
+endfunction()
+learning_test(ppo_cartpole ppo/cartpole.toml --min-return 475)
+learning_test(ppo_acrobot ppo/acrobot.toml --min-return -100)
+learning_test(ppo_pendulum ppo/pendulum.toml --min-return -250)
+learning_test(ppo_pendulum_fast ppo/pendulum_fast.toml --min-return -200)
+learning_test(ppo_mountaincar_continuous ppo/mountaincar_continuous.toml
+              --eval-min-return 90 --eval-min-terminated 0.9)
+learning_test(a2c_cartpole a2c/cartpole.toml --min-return 475)
+
+# PPO / A2C through the command line.
+set(NO_RUN ${CMAKE_CURRENT_SOURCE_DIR}/expect_no_run.sh)
+set(RUNS ${CMAKE_CURRENT_BINARY_DIR}/runs)
+function(bad_train_test name pattern)
+  add_test(NAME cli.bad_train.${name} COMMAND ${NO_RUN} ${RUNS}/bad_${name} 2 ${pattern}
+           ${LOCKSTEP} train ${ARGN} --out ${RUNS}/bad_${name})
+  set_tests_properties(cli.bad_train.${name} PROPERTIES LABELS cli TIMEOUT 60)
+endfunction()
+bad_train_test(syntax "syntax_error.toml:4:.*TOML syntax error" ${DATA}/bad/syntax_error.toml)
+bad_train_test(unknown_key "cartpole.toml: unknown key 'ppo.learning_rate'"
+               ${CONFIGS}/ppo/cartpole.toml --set ppo.learning_rate=1e-3)
+bad_train_test(wrong_type "cartpole.toml: key 'ppo.lr' must be a number, got string"
+               ${CONFIGS}/ppo/cartpole.toml --set ppo.lr=fast)
+bad_train_test(negative_lr "cartpole.toml: key 'ppo.lr' must be > 0"
+               ${CONFIGS}/ppo/cartpole.toml --set ppo.lr=-0.001)
+bad_train_test(zero_envs "cartpole.toml: key 'num_envs' must be at least 1"
+               ${CONFIGS}/ppo/cartpole.toml --set num_envs=0)
+bad_train_test(unknown_env "cartpole.toml: .*unknown env id 'CartPole-v9'"
+               ${CONFIGS}/ppo/cartpole.toml --set env_id=CartPole-v9)
+bad_train_test(continuous_on_discrete "cartpole.toml: key .net.head.: a Gaussian policy needs continuous actions. CartPole-v1"
+               ${CONFIGS}/ppo/cartpole.toml --set net.head=gaussian)
+bad_train_test(a2c_negative_gamma "cartpole.toml: key 'a2c.gamma' must be in \\[0, 1\\]"
+               ${CONFIGS}/a2c/cartpole.toml --set a2c.gamma=-0.5)
+bad_train_test(missing_config "no_such.toml: cannot open file" ${CONFIGS}/ppo/no_such.toml)
+
+cli_test(train.ppo_summary 0 "reward threshold 500 reached|parameter digest [0-9a-f]{32}"
+         train ${CONFIGS}/ppo/cartpole.toml --total-steps 20480 --out ${RUNS}/ppo_short --threads 2)
+cli_test(bench_train_json 0 "\"steps_per_s\": [0-9.]+, \"share\": \\{\"env\""
+         bench train ${CONFIGS}/ppo/cartpole.toml --warmup 1 --updates 2 --json)
+cli_test(bad.eval_missing_run 2 "no_such_run: no such run folder" eval ${RUNS}/no_such_run)
+# The book's PPO preset (one instance, the book's shaping) is sensitive to the
+# seed: at the book's budget 3 of seeds 1-9 reach the flag in >= 90% of
+# evaluation episodes (see configs/book/ppo_mountaincar_continuous.toml). This
+# is a regression check of one documented seed, not a claim for every seed.
+add_test(NAME learning.book_ppo_mountaincar_continuous.seed1
+         COMMAND python3 ${CHECK_TRAINING} ${LOCKSTEP} ${CONFIGS}/book/ppo_mountaincar_continuous.toml
+                 --seed 1 --set total_steps=250000 --eval-min-terminated 0.9)
+set_tests_properties(learning.book_ppo_mountaincar_continuous.seed1 PROPERTIES LABELS learning TIMEOUT 300)

@@ -11,19 +11,7 @@
 namespace lockstep::algos {
 
 void validate(const A2cConfig& c) {
-  validate(c.env);
-  validate(c.optim, "a2c");
-  if (c.rollout_steps < 1) throw InputError("key 'a2c.rollout_steps' must be at least 1");
-  const uint64_t batch = c.rollout_steps * c.env.num_envs;
-  if (c.total_steps < batch)
-    throw InputError("key 'total_steps' (" + std::to_string(c.total_steps) +
-                     ") must be at least one rollout, 'a2c.rollout_steps' x 'num_envs' = " +
-                     std::to_string(batch));
-  if (!(c.gamma >= 0 && c.gamma <= 1)) throw InputError("key 'a2c.gamma' must be in [0, 1]");
-  if (!(c.gae_lambda >= 0 && c.gae_lambda <= 1))
-    throw InputError("key 'a2c.gae_lambda' must be in [0, 1]");
-  if (!(c.vf_coef >= 0)) throw InputError("key 'a2c.vf_coef' must be >= 0");
-  if (!(c.ent_coef >= 0)) throw InputError("key 'a2c.ent_coef' must be >= 0");
+  validate(static_cast<const OnPolicyConfig&>(c), "a2c");
 }
 
 namespace {
@@ -35,68 +23,39 @@ const A2cConfig& checked(const A2cConfig& c) {
 
 A2c::A2c(const A2cConfig& config, ThreadPool& pool)
     : config_(checked(config)),
-      pool_(pool),
-      total_updates_(config.total_steps / steps_per_update()),
-      env_(config.env, pool, config.seed, true),
-      agent_(config.net, env_.spec(), steps_per_update(), config.env.shard_size, config.seed),
-      optimizer_(config.optim, agent_.param_blocks(), total_updates_),
-      rollout_(config.rollout_steps, config.env.num_envs, env_.spec().observation_space.flat_size(),
-               agent_.action_dim(), agent_.discrete()),
-      params_(agent_.param_blocks()),
-      grads_(agent_.grad_blocks()),
-      counters_{0, 0},
-      update_(counters_[0]),
-      steps_(counters_[1]),
-      shard_stats_(ThreadPool::shard_count(steps_per_update(), config.env.shard_size)) {
-  episodes_.reserve(steps_per_update());
-  env_.reset();
-}
+      run_(config, pool, config.steps_per_update()),  // the whole rollout is one batch
+      shard_stats_(ThreadPool::shard_count(config.steps_per_update(), config.env.shard_size)) {}
 
 void A2c::train(TrainObserver* observer, uint64_t until_steps) {
-  while (update_ < total_updates_ && (until_steps == 0 || steps_ < until_steps)) {
-    episodes_.clear();
-    env_.collect(pool_, agent_, rollout_, steps_ / config_.env.num_envs, config_.gamma, episodes_,
-                 times_);
-    steps_ += steps_per_update();
-    {
-      PhaseTimer timer(times_.advantages);
-      compute_gae(rollout_, config_.gamma, config_.gae_lambda, pool_, config_.env.shard_size);
-    }
-    UpdateStats stats = optimise();
-    ++update_;
-    stats.update = update_;
-    stats.steps = steps_;
-    if (observer) observer->on_update(stats, episodes_, times_);
+  while (run_.more(until_steps)) {
+    run_.collect();                     // n steps on N instances, then returns / GAE
+    run_.report(optimise(), observer);  // one gradient step on the whole batch
   }
 }
 
 UpdateStats A2c::optimise() {
-  Rollout& r = rollout_;
+  Rollout& r = run_.rollout;
+  ActorCritic& agent = run_.agent;
+  ThreadPool& pool = run_.pool;
+  PhaseTimes& times = run_.times;
   const size_t batch = steps_per_update(), shard = config_.env.shard_size, ad = r.action_dim;
   const float scale = config_.sum_losses ? 1.0f : 1.0f / static_cast<float>(batch);
   UpdateStats stats;
-  stats.lr = optimizer_.lr_at(update_);
+  stats.lr = run_.optimizer.lr_at(run_.update());
   {
-    PhaseTimer timer(times_.advantages);
-    if (config_.norm_adv) {
-      double mean = 0, var = 0;
-      for (float a : r.advantages) mean += a;
-      mean /= static_cast<double>(batch);
-      for (float a : r.advantages) var += (a - mean) * (a - mean);
-      const double std = std::sqrt(var / static_cast<double>(batch > 1 ? batch - 1 : 1));
-      for (float& a : r.advantages) a = static_cast<float>((a - mean) / (std + 1e-8));
-    }
+    PhaseTimer timer(times.advantages);
+    if (config_.norm_adv) normalize_advantages(r.advantages.data(), batch);
   }
   {
-    PhaseTimer timer(times_.forward);
-    agent_.forward(pool_, r.obs.data(), batch);  // the rollout is the batch: no gather
+    PhaseTimer timer(times.forward);
+    agent.forward(pool, r.obs.data(), batch);  // the rollout is the batch: no gather
   }
   {
-    PhaseTimer timer(times_.loss);
-    agent_.zero_policy_grads(batch);
-    const auto values = agent_.values();
-    const auto value_grads = agent_.value_grads();
-    pool_.for_each_shard(batch, shard, [&](size_t s, size_t begin, size_t end) {
+    PhaseTimer timer(times.loss);
+    agent.zero_policy_grads(batch);
+    const auto values = agent.values();
+    const auto value_grads = agent.value_grads();
+    pool.for_each_shard(batch, shard, [&](size_t s, size_t begin, size_t end) {
       ShardStats st{};
       for (size_t k = begin; k < end; ++k) {
         const float advantage = r.advantages[k];
@@ -106,10 +65,10 @@ UpdateStats A2c::optimise() {
           return std::pair<float, float>{-advantage * scale,
                                          -static_cast<float>(config_.ent_coef) * scale};
         };
-        if (agent_.discrete())
-          agent_.policy_loss_row(k, &r.int_actions[k], coefficients);
+        if (agent.discrete())
+          agent.policy_loss_row(k, &r.int_actions[k], coefficients);
         else
-          agent_.policy_loss_row(k, &r.float_actions[k * ad], coefficients);
+          agent.policy_loss_row(k, &r.float_actions[k * ad], coefficients);
         const float err = values[k] - r.returns[k];
         st.value_loss += 0.5 * err * err;
         value_grads[k] = static_cast<float>(config_.vf_coef) * err * scale;
@@ -127,22 +86,14 @@ UpdateStats A2c::optimise() {
     stats.entropy /= n;
   }
   {
-    PhaseTimer timer(times_.backward);
-    agent_.backward(pool_);
+    PhaseTimer timer(times.backward);
+    agent.backward(pool);
   }
   {
-    PhaseTimer timer(times_.optimizer);
-    stats.grad_norm = optimizer_.step(params_, grads_, update_);
+    PhaseTimer timer(times.optimizer);
+    stats.grad_norm = run_.optimizer.step(run_.params, run_.grads, run_.update());
   }
   return stats;
-}
-
-std::vector<BufferView> A2c::state_buffers() {
-  std::vector<BufferView> views = agent_.state_buffers();
-  for (const BufferView& v : optimizer_.state_buffers()) views.push_back(v);
-  for (const BufferView& v : env_.state_buffers()) views.push_back(v);
-  views.push_back(view_of("counters", counters_));
-  return views;
 }
 
 }  // namespace lockstep::algos

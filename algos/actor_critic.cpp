@@ -405,6 +405,73 @@ std::vector<BufferView> BlockOptimizer::state_buffers() {
   return views;
 }
 
+// --- The shared half of an on-policy update ------------------------------------------------
+
+void validate(const OnPolicyConfig& c, const std::string& t) {
+  validate(c.env);
+  validate(c.optim, t);
+  if (c.rollout_steps < 1) throw InputError("key '" + t + ".rollout_steps' must be at least 1");
+  if (c.total_steps < c.steps_per_update())
+    throw InputError("key 'total_steps' (" + std::to_string(c.total_steps) +
+                     ") must be at least one rollout, '" + t +
+                     ".rollout_steps' x 'num_envs' = " + std::to_string(c.steps_per_update()));
+  if (!(c.gamma >= 0 && c.gamma <= 1)) throw InputError("key '" + t + ".gamma' must be in [0, 1]");
+  if (!(c.gae_lambda >= 0 && c.gae_lambda <= 1))
+    throw InputError("key '" + t + ".gae_lambda' must be in [0, 1]");
+  if (!(c.vf_coef >= 0)) throw InputError("key '" + t + ".vf_coef' must be >= 0");
+  if (!(c.ent_coef >= 0)) throw InputError("key '" + t + ".ent_coef' must be >= 0");
+}
+
+void normalize_advantages(float* values, size_t n) {
+  double mean = 0, var = 0;
+  for (size_t k = 0; k < n; ++k) mean += values[k];
+  mean /= static_cast<double>(n);
+  for (size_t k = 0; k < n; ++k) var += (values[k] - mean) * (values[k] - mean);
+  const double std = std::sqrt(var / static_cast<double>(n > 1 ? n - 1 : 1));
+  for (size_t k = 0; k < n; ++k) values[k] = static_cast<float>((values[k] - mean) / (std + 1e-8));
+}
+
+OnPolicyRun::OnPolicyRun(const OnPolicyConfig& c, ThreadPool& pool_, size_t max_batch)
+    : config(c),
+      pool(pool_),
+      total_updates(c.total_steps / c.steps_per_update()),
+      env(c.env, pool_, c.seed, true),
+      agent(c.net, env.spec(), max_batch, c.env.shard_size, c.seed),
+      optimizer(c.optim, agent.param_blocks(), total_updates),
+      rollout(c.rollout_steps, c.env.num_envs, env.spec().observation_space.flat_size(),
+              agent.action_dim(), agent.discrete()),
+      params(agent.param_blocks()),
+      grads(agent.grad_blocks()) {
+  episodes.reserve(c.steps_per_update());  // at most one episode per step: never reallocates
+  env.reset();
+}
+
+bool OnPolicyRun::more(uint64_t until_steps) const {
+  return update() < total_updates && (until_steps == 0 || steps() < until_steps);
+}
+
+void OnPolicyRun::collect() {
+  episodes.clear();
+  env.collect(pool, agent, rollout, steps() / config.env.num_envs, config.gamma, episodes, times);
+  counters[1] += config.steps_per_update();
+  PhaseTimer timer(times.advantages);
+  compute_gae(rollout, config.gamma, config.gae_lambda, pool, config.env.shard_size);
+}
+
+void OnPolicyRun::report(UpdateStats stats, TrainObserver* observer) {
+  stats.update = ++counters[0];
+  stats.steps = steps();
+  if (observer) observer->on_update(stats, episodes, times);
+}
+
+std::vector<BufferView> OnPolicyRun::state_buffers() {
+  std::vector<BufferView> views = agent.state_buffers();
+  for (const BufferView& v : optimizer.state_buffers()) views.push_back(v);
+  for (const BufferView& v : env.state_buffers()) views.push_back(v);
+  views.push_back(view_of("counters", counters));
+  return views;
+}
+
 // --- Rollout and GAE -----------------------------------------------------------------------
 
 Rollout::Rollout(size_t steps_, size_t envs_, size_t obs_dim_, size_t action_dim_, bool discrete)

@@ -288,6 +288,57 @@ void ActorCritic::policy_loss_row(size_t row, const Action* action, Coefficients
   }
 }
 
+// What the PPO and A2C configs share: the top level, [env], [wrappers], [net]
+// and the common keys of the algorithm's table.
+struct OnPolicyConfig {
+  EnvConfig env;
+  NetConfig net;
+  OptimizerConfig optim;           // in the algorithm's table: lr, anneal_lr, ...
+  uint64_t total_steps = 500'000;  // environment steps over all instances
+  uint64_t seed = 1;
+  size_t rollout_steps = 128;  // T: steps per instance per update
+  double gamma = 0.99;
+  double gae_lambda = 0.95;  // 1: n-step discounted returns
+  double vf_coef = 0.5;      // weight of 0.5 (V - R)^2
+  double ent_coef = 0.01;    // entropy bonus
+  bool norm_adv = true;      // normalise advantages (PPO: per minibatch)
+  uint64_t steps_per_update() const { return rollout_steps * env.num_envs; }
+};
+// Rejects out-of-range values, naming the key (`table`: "ppo" or "a2c").
+void validate(const OnPolicyConfig& config, const std::string& table);
+
+// (x - mean) / (std + 1e-8) with torch's unbiased std, as CleanRL, in double.
+void normalize_advantages(float* values, size_t n);
+
+// The state of an on-policy run and the half of each update that PPO and A2C
+// share: collect a rollout with the current policy, then its advantages.
+struct OnPolicyRun {
+  OnPolicyRun(const OnPolicyConfig& config, ThreadPool& pool, size_t max_batch);
+  // Another update to run before total_steps (or until_steps, if non-zero)?
+  bool more(uint64_t until_steps) const;
+  // T steps on N instances, then GAE; `episodes` holds the episodes that ended.
+  void collect();
+  // Counts the update and hands it to the observer (may be null).
+  void report(UpdateStats stats, TrainObserver* observer);
+  uint64_t update() const { return counters[0]; }  // updates done
+  uint64_t steps() const { return counters[1]; }   // environment steps done
+  // Everything needed to continue exactly: parameters, optimiser, environments,
+  // normalisers, counters.
+  std::vector<BufferView> state_buffers();
+
+  const OnPolicyConfig config;
+  ThreadPool& pool;
+  const uint64_t total_updates;
+  OnPolicyEnv env;
+  ActorCritic agent;
+  BlockOptimizer optimizer;
+  Rollout rollout;
+  std::vector<std::span<float>> params, grads;  // the agent's blocks
+  std::vector<EpisodeRecord> episodes;          // of the current update
+  PhaseTimes times;
+  std::vector<uint64_t> counters{0, 0};  // {update, steps}: a buffer, for checkpoints
+};
+
 // Builds the wrapper options of a config (reward shaping only when training).
 WrapperOptions wrapper_options(const EnvConfig& config, uint64_t seed, bool training);
 

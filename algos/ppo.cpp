@@ -12,29 +12,14 @@
 namespace lockstep::algos {
 
 void validate(const PpoConfig& c) {
-  validate(c.env);
-  validate(c.optim, "ppo");
-  auto positive = [](size_t v, const char* key) {
-    if (v < 1) throw InputError(std::string("key '") + key + "' must be at least 1");
-  };
-  positive(c.rollout_steps, "ppo.rollout_steps");
-  positive(c.epochs, "ppo.epochs");
-  positive(c.minibatches, "ppo.minibatches");
-  const uint64_t batch = c.rollout_steps * c.env.num_envs;
-  if (batch % c.minibatches != 0)
-    throw InputError("keys 'ppo.rollout_steps' x 'num_envs' (" + std::to_string(batch) +
-                     ") must be a multiple of 'ppo.minibatches' (" + std::to_string(c.minibatches) +
-                     ")");
-  if (c.total_steps < batch)
-    throw InputError("key 'total_steps' (" + std::to_string(c.total_steps) +
-                     ") must be at least one rollout, 'ppo.rollout_steps' x 'num_envs' = " +
-                     std::to_string(batch));
-  if (!(c.gamma >= 0 && c.gamma <= 1)) throw InputError("key 'ppo.gamma' must be in [0, 1]");
-  if (!(c.gae_lambda >= 0 && c.gae_lambda <= 1))
-    throw InputError("key 'ppo.gae_lambda' must be in [0, 1]");
+  validate(static_cast<const OnPolicyConfig&>(c), "ppo");
+  if (c.epochs < 1) throw InputError("key 'ppo.epochs' must be at least 1");
+  if (c.minibatches < 1) throw InputError("key 'ppo.minibatches' must be at least 1");
+  if (c.steps_per_update() % c.minibatches != 0)
+    throw InputError("keys 'ppo.rollout_steps' x 'num_envs' (" +
+                     std::to_string(c.steps_per_update()) + ") must be a multiple of " +
+                     "'ppo.minibatches' (" + std::to_string(c.minibatches) + ")");
   if (!(c.clip > 0)) throw InputError("key 'ppo.clip' must be > 0");
-  if (!(c.vf_coef >= 0)) throw InputError("key 'ppo.vf_coef' must be >= 0");
-  if (!(c.ent_coef >= 0)) throw InputError("key 'ppo.ent_coef' must be >= 0");
   if (!(c.target_kl >= 0)) throw InputError("key 'ppo.target_kl' must be >= 0");
 }
 
@@ -47,62 +32,36 @@ const PpoConfig& checked(const PpoConfig& c) {
 
 Ppo::Ppo(const PpoConfig& config, ThreadPool& pool)
     : config_(checked(config)),
-      pool_(pool),
-      total_updates_(config.total_steps / steps_per_update()),
-      minibatch_(steps_per_update() / config.minibatches),
-      env_(config.env, pool, config.seed, true),
-      agent_(config.net, env_.spec(), std::max(config.env.num_envs, minibatch_),
-             config.env.shard_size, config.seed),
-      optimizer_(config.optim, agent_.param_blocks(), total_updates_),
-      rollout_(config.rollout_steps, config.env.num_envs, env_.spec().observation_space.flat_size(),
-               agent_.action_dim(), agent_.discrete()),
-      params_(agent_.param_blocks()),
-      grads_(agent_.grad_blocks()),
-      counters_{0, 0},
-      update_(counters_[0]),
-      steps_(counters_[1]),
-      order_(steps_per_update()),
-      mb_obs_(minibatch_ * rollout_.obs_dim),
+      minibatch_(config.steps_per_update() / config.minibatches),
+      run_(config, pool, std::max(config.env.num_envs, minibatch_)),
+      order_(config.steps_per_update()),
+      mb_obs_(minibatch_ * run_.rollout.obs_dim),
       mb_advantages_(minibatch_),
-      shard_stats_(ThreadPool::shard_count(minibatch_, config.env.shard_size)) {
-  episodes_.reserve(steps_per_update());  // at most one episode per step: never reallocates
-  env_.reset();
-}
+      shard_stats_(ThreadPool::shard_count(minibatch_, config.env.shard_size)) {}
 
 void Ppo::train(TrainObserver* observer, uint64_t until_steps) {
-  while (update_ < total_updates_ && (until_steps == 0 || steps_ < until_steps)) {
-    // 1. Rollout: T steps of N instances with the current policy.
-    episodes_.clear();
-    env_.collect(pool_, agent_, rollout_, steps_ / config_.env.num_envs, config_.gamma, episodes_,
-                 times_);
-    steps_ += steps_per_update();
-    // 2. Advantages.
-    {
-      PhaseTimer timer(times_.advantages);
-      compute_gae(rollout_, config_.gamma, config_.gae_lambda, pool_, config_.env.shard_size);
-    }
-    // 3. Epochs of minibatch updates.
-    UpdateStats stats = optimise();
-    ++update_;
-    stats.update = update_;
-    stats.steps = steps_;
-    if (observer) observer->on_update(stats, episodes_, times_);
+  while (run_.more(until_steps)) {
+    run_.collect();                     // 1. rollout of T steps on N instances, then GAE
+    run_.report(optimise(), observer);  // 2. epochs of minibatch updates
   }
 }
 
 UpdateStats Ppo::optimise() {
-  const Rollout& r = rollout_;
+  const Rollout& r = run_.rollout;
+  ActorCritic& agent = run_.agent;
+  ThreadPool& pool = run_.pool;
+  PhaseTimes& times = run_.times;
   const size_t batch = steps_per_update(), m = minibatch_, d = r.obs_dim, ad = r.action_dim;
   const size_t shard = config_.env.shard_size;
   const auto clip = static_cast<float>(config_.clip);
   const float inv_m = 1.0f / static_cast<float>(m);
   UpdateStats stats;
-  stats.lr = optimizer_.lr_at(update_);
+  stats.lr = run_.optimizer.lr_at(run_.update());
   size_t minibatches_done = 0;
-  RngStream shuffle(config_.seed, StreamPurpose::Shuffle, static_cast<uint32_t>(update_));
+  RngStream shuffle(config_.seed, StreamPurpose::Shuffle, static_cast<uint32_t>(run_.update()));
   for (size_t epoch = 0; epoch < config_.epochs; ++epoch) {
     {
-      PhaseTimer timer(times_.shuffle);
+      PhaseTimer timer(times.shuffle);
       std::iota(order_.begin(), order_.end(), 0u);
       for (size_t i = batch - 1; i > 0; --i)  // Fisher-Yates from the Philox stream
         std::swap(order_[i], order_[shuffle.uniform_int(static_cast<uint32_t>(i + 1))]);
@@ -111,34 +70,25 @@ UpdateStats Ppo::optimise() {
     for (size_t mb = 0; mb < config_.minibatches; ++mb) {
       const uint32_t* rows = &order_[mb * m];
       {
-        PhaseTimer timer(times_.shuffle);
+        PhaseTimer timer(times.shuffle);
         for (size_t k = 0; k < m; ++k) {
           std::copy_n(&r.obs[rows[k] * d], d, &mb_obs_[k * d]);
           mb_advantages_[k] = r.advantages[rows[k]];
         }
-        if (config_.norm_adv) {  // torch's unbiased std, as CleanRL
-          double mean = 0, var = 0;
-          for (size_t k = 0; k < m; ++k) mean += mb_advantages_[k];
-          mean /= static_cast<double>(m);
-          for (size_t k = 0; k < m; ++k)
-            var += (mb_advantages_[k] - mean) * (mb_advantages_[k] - mean);
-          const double std = std::sqrt(var / static_cast<double>(m > 1 ? m - 1 : 1));
-          for (size_t k = 0; k < m; ++k)
-            mb_advantages_[k] = static_cast<float>((mb_advantages_[k] - mean) / (std + 1e-8));
-        }
+        if (config_.norm_adv) normalize_advantages(mb_advantages_.data(), m);
       }
       {
-        PhaseTimer timer(times_.forward);
-        agent_.forward(pool_, mb_obs_.data(), m);
+        PhaseTimer timer(times.forward);
+        agent.forward(pool, mb_obs_.data(), m);
       }
       {
         // Per-sample loss gradients, one shard at a time; statistics summed per
         // shard, then over shards in order.
-        PhaseTimer timer(times_.loss);
-        agent_.zero_policy_grads(m);
-        const auto values = agent_.values();
-        const auto value_grads = agent_.value_grads();
-        pool_.for_each_shard(m, shard, [&](size_t s, size_t begin, size_t end) {
+        PhaseTimer timer(times.loss);
+        agent.zero_policy_grads(m);
+        const auto values = agent.values();
+        const auto value_grads = agent.value_grads();
+        pool.for_each_shard(m, shard, [&](size_t s, size_t begin, size_t end) {
           ShardStats st{};
           for (size_t k = begin; k < end; ++k) {
             const uint32_t row = rows[k];
@@ -157,10 +107,10 @@ UpdateStats Ppo::optimise() {
               return std::pair<float, float>{d_log_prob * inv_m,
                                              -static_cast<float>(config_.ent_coef) * inv_m};
             };
-            if (agent_.discrete())
-              agent_.policy_loss_row(k, &r.int_actions[row], coefficients);
+            if (agent.discrete())
+              agent.policy_loss_row(k, &r.int_actions[row], coefficients);
             else
-              agent_.policy_loss_row(k, &r.float_actions[row * ad], coefficients);
+              agent.policy_loss_row(k, &r.float_actions[row * ad], coefficients);
             // Value loss 0.5 (V - R)^2, optionally clipped around the old value.
             const float v = values[k], target = r.returns[row], old = r.values[row];
             const float err = v - target;
@@ -196,12 +146,12 @@ UpdateStats Ppo::optimise() {
         epoch_kl += sum.approx_kl / dm;
       }
       {
-        PhaseTimer timer(times_.backward);
-        agent_.backward(pool_);
+        PhaseTimer timer(times.backward);
+        agent.backward(pool);
       }
       {
-        PhaseTimer timer(times_.optimizer);
-        stats.grad_norm += optimizer_.step(params_, grads_, update_);
+        PhaseTimer timer(times.optimizer);
+        stats.grad_norm += run_.optimizer.step(run_.params, run_.grads, run_.update());
       }
       ++minibatches_done;
     }
@@ -217,14 +167,6 @@ UpdateStats Ppo::optimise() {
   stats.clip_fraction /= n;
   stats.grad_norm /= n;
   return stats;
-}
-
-std::vector<BufferView> Ppo::state_buffers() {
-  std::vector<BufferView> views = agent_.state_buffers();
-  for (const BufferView& v : optimizer_.state_buffers()) views.push_back(v);
-  for (const BufferView& v : env_.state_buffers()) views.push_back(v);
-  views.push_back(view_of("counters", counters_));
-  return views;
 }
 
 }  // namespace lockstep::algos

@@ -8,22 +8,13 @@
 
 namespace lockstep::algos {
 
-struct PpoConfig {
-  EnvConfig env;                   // env_id, num_envs, [env], [wrappers]
-  NetConfig net;                   // [net]
-  OptimizerConfig optim;           // [ppo]: lr, anneal_lr, adam_eps, max_grad_norm, ...
-  uint64_t total_steps = 500'000;  // environment steps over all instances
-  uint64_t seed = 1;
-  size_t rollout_steps = 128;  // T: steps per instance per update
-  size_t epochs = 4;           // passes over the rollout per update
-  size_t minibatches = 4;      // per epoch; T * N must divide evenly
-  double gamma = 0.99;
-  double gae_lambda = 0.95;
+// [ppo], besides the shared keys of OnPolicyConfig (CleanRL's defaults:
+// lr 2.5e-4 annealed, 128 steps, GAE(0.99, 0.95), entropy 0.01).
+struct PpoConfig : OnPolicyConfig {
+  size_t epochs = 4;            // passes over the rollout per update
+  size_t minibatches = 4;       // per epoch; T * N must divide evenly
   double clip = 0.2;            // surrogate clipping epsilon
   bool clip_value_loss = true;  // value clipping with the same epsilon
-  double vf_coef = 0.5;         // weight of 0.5 * (V - R)^2
-  double ent_coef = 0.01;       // entropy bonus
-  bool norm_adv = true;         // normalise advantages per minibatch
   double target_kl = 0.0;       // > 0: stop the epochs once approx KL exceeds it
 };
 // Rejects out-of-range values, naming the key.
@@ -37,32 +28,21 @@ class Ppo {
   // reporting each to the observer (may be null).
   void train(TrainObserver* observer, uint64_t until_steps = 0);
 
-  uint64_t steps() const { return steps_; }
-  uint64_t updates() const { return update_; }
-  uint64_t total_updates() const { return total_updates_; }
-  uint64_t steps_per_update() const { return config_.rollout_steps * config_.env.num_envs; }
-  ActorCritic& agent() { return agent_; }
-  OnPolicyEnv& env() { return env_; }
-  const PhaseTimes& times() const { return times_; }
-  // Everything needed to continue exactly: parameters, optimiser, environments,
-  // normalisers, counters.
-  std::vector<BufferView> state_buffers();
+  uint64_t steps() const { return run_.steps(); }
+  uint64_t updates() const { return run_.update(); }
+  uint64_t total_updates() const { return run_.total_updates; }
+  uint64_t steps_per_update() const { return config_.steps_per_update(); }
+  ActorCritic& agent() { return run_.agent; }
+  OnPolicyEnv& env() { return run_.env; }
+  const PhaseTimes& times() const { return run_.times; }
+  std::vector<BufferView> state_buffers() { return run_.state_buffers(); }
 
  private:
   UpdateStats optimise();
 
   PpoConfig config_;
-  ThreadPool& pool_;
-  uint64_t total_updates_;
   size_t minibatch_;
-  OnPolicyEnv env_;
-  ActorCritic agent_;
-  BlockOptimizer optimizer_;
-  Rollout rollout_;
-  std::vector<std::span<float>> params_, grads_;  // the agent's blocks
-  std::vector<uint64_t> counters_;                // {update, steps}: state for checkpoints
-  uint64_t& update_;
-  uint64_t& steps_;
+  OnPolicyRun run_;
   // Preallocated minibatch buffers.
   std::vector<uint32_t> order_;
   std::vector<float> mb_obs_, mb_advantages_;
@@ -70,8 +50,6 @@ class Ppo {
     double policy_loss, value_loss, entropy, approx_kl, clipped;
   };
   std::vector<ShardStats> shard_stats_;
-  std::vector<EpisodeRecord> episodes_;
-  PhaseTimes times_;
 };
 
 }  // namespace lockstep::algos

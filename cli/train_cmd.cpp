@@ -84,23 +84,28 @@ void in_file(const io::Config& config, Fn&& fn) {
   }
 }
 
-algos::PpoConfig read_ppo(io::Config& config) {
-  algos::PpoConfig c;
+// The keys PPO and A2C share; `t` is the algorithm's table.
+void read_on_policy(io::Config& config, const std::string& t, algos::OnPolicyConfig& c) {
   read_env(config, c.env);
   read_net(config, c.net);
   config.get("total_steps", c.total_steps);
   config.get("seed", c.seed);
-  read_optimizer(config, "ppo", c.optim);
-  config.get("ppo.rollout_steps", c.rollout_steps);
+  read_optimizer(config, t, c.optim);
+  config.get(t + ".rollout_steps", c.rollout_steps);
+  config.get(t + ".gamma", c.gamma);
+  config.get(t + ".gae_lambda", c.gae_lambda);
+  config.get(t + ".vf_coef", c.vf_coef);
+  config.get(t + ".ent_coef", c.ent_coef);
+  config.get(t + ".norm_adv", c.norm_adv);
+}
+
+algos::PpoConfig read_ppo(io::Config& config) {
+  algos::PpoConfig c;
+  read_on_policy(config, "ppo", c);
   config.get("ppo.epochs", c.epochs);
   config.get("ppo.minibatches", c.minibatches);
-  config.get("ppo.gamma", c.gamma);
-  config.get("ppo.gae_lambda", c.gae_lambda);
   config.get("ppo.clip", c.clip);
   config.get("ppo.clip_value_loss", c.clip_value_loss);
-  config.get("ppo.vf_coef", c.vf_coef);
-  config.get("ppo.ent_coef", c.ent_coef);
-  config.get("ppo.norm_adv", c.norm_adv);
   config.get("ppo.target_kl", c.target_kl);
   config.finish();
   in_file(config, [&] { algos::validate(c); });
@@ -109,17 +114,7 @@ algos::PpoConfig read_ppo(io::Config& config) {
 
 algos::A2cConfig read_a2c(io::Config& config) {
   algos::A2cConfig c;
-  read_env(config, c.env);
-  read_net(config, c.net);
-  config.get("total_steps", c.total_steps);
-  config.get("seed", c.seed);
-  read_optimizer(config, "a2c", c.optim);
-  config.get("a2c.rollout_steps", c.rollout_steps);
-  config.get("a2c.gamma", c.gamma);
-  config.get("a2c.gae_lambda", c.gae_lambda);
-  config.get("a2c.vf_coef", c.vf_coef);
-  config.get("a2c.ent_coef", c.ent_coef);
-  config.get("a2c.norm_adv", c.norm_adv);
+  read_on_policy(config, "a2c", c);
   config.get("a2c.sum_losses", c.sum_losses);
   config.finish();
   in_file(config, [&] { algos::validate(c); });
@@ -428,22 +423,16 @@ int eval_command(const EvalOptions& o) {
   if (o.episodes < 1) throw InputError("--episodes must be at least 1");
   io::Config config = io::Config::load((run / "config.toml").string(), {});
   const std::string algo = read_algo(config);
-  algos::EnvConfig env_config;
-  algos::NetConfig net;
-  uint64_t seed = 0;
-  if (algo == "ppo") {
-    const auto c = read_ppo(config);
-    env_config = c.env;
-    net = c.net;
-    seed = c.seed;
-  } else if (algo == "a2c") {
-    const auto c = read_a2c(config);
-    env_config = c.env;
-    net = c.net;
-    seed = c.seed;
-  } else {
+  algos::OnPolicyConfig c;
+  if (algo == "ppo")
+    c = read_ppo(config);
+  else if (algo == "a2c")
+    c = read_a2c(config);
+  else
     throw InputError(o.run_dir + ": eval runs ppo and a2c runs; use `lockstep show` for tabular");
-  }
+  algos::EnvConfig env_config = c.env;
+  const algos::NetConfig& net = c.net;
+  const uint64_t seed = c.seed;
   // Fresh seeds: a reset and sampling seed the training never used.
   const uint64_t eval_seed =
       o.seed >= 0 ? static_cast<uint64_t>(o.seed) : seed ^ 0x9E3779B97F4A7C15ull;

@@ -32,14 +32,8 @@ class A2c {
   A2c(const A2cConfig& config, ThreadPool& pool);
   void train(TrainObserver* observer, uint64_t until_steps = 0);
 
-  uint64_t steps() const { return run_.steps(); }
-  uint64_t updates() const { return run_.update(); }
-  uint64_t total_updates() const { return run_.total_updates; }
-  uint64_t steps_per_update() const { return config_.steps_per_update(); }
-  ActorCritic& agent() { return run_.agent; }
-  OnPolicyEnv& env() { return run_.env; }
-  const PhaseTimes& times() const { return run_.times; }
-  std::vector<BufferView> state_buffers() { return run_.state_buffers(); }
+  // The run's state: environments, agent, optimiser, counters, timings.
+  OnPolicyRun& run() { return run_; }
 
  private:
   UpdateStats optimise();

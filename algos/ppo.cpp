@@ -51,7 +51,7 @@ UpdateStats Ppo::optimise() {
   ActorCritic& agent = run_.agent;
   ThreadPool& pool = run_.pool;
   PhaseTimes& times = run_.times;
-  const size_t batch = steps_per_update(), m = minibatch_, d = r.obs_dim, ad = r.action_dim;
+  const size_t batch = config_.steps_per_update(), m = minibatch_, d = r.obs_dim, ad = r.action_dim;
   const size_t shard = config_.env.shard_size;
   const auto clip = static_cast<float>(config_.clip);
   const float inv_m = 1.0f / static_cast<float>(m);

@@ -275,18 +275,18 @@ int train_on_policy(const std::string& algo_name, const AlgoConfig& c, io::Confi
     std::unique_ptr<Algo> built;
     in_file(config, [&] { built = std::make_unique<Algo>(c, pool); });
     Algo& algo = *built;
-    const EnvSpec& spec = algo.env().spec();
+    const EnvSpec& spec = algo.run().env.spec();
     std::printf("training %s on %s: %zu instances x %zu steps per update, %llu steps, %d threads\n",
                 algo_name.c_str(), spec.id.c_str(), c.env.num_envs, c.rollout_steps,
-                static_cast<unsigned long long>(algo.total_updates() * algo.steps_per_update()),
+                static_cast<unsigned long long>(algo.run().total_updates * c.steps_per_update()),
                 pool.threads());
     std::fflush(stdout);
     std::ofstream episodes_csv(tmp / "episodes.csv"), updates_csv(tmp / "updates.csv");
-    Progress progress(algo.total_updates() * algo.steps_per_update(), spec.reward_threshold,
+    Progress progress(algo.run().total_updates * c.steps_per_update(), spec.reward_threshold,
                       &episodes_csv, &updates_csv, false);
     algo.train(&progress);
     const double wall = progress.seconds();
-    const std::string digest = algo.agent().param_digest().hex();
+    const std::string digest = algo.run().agent.param_digest().hex();
 
     write_text(tmp / "config.toml", config.resolved());
     io::H5Writer state((tmp / "final.h5").string());
@@ -295,7 +295,7 @@ int train_on_policy(const std::string& algo_name, const AlgoConfig& c, io::Confi
     state.attribute("isa", build_info::kIsa);
     state.attribute("fp_flags", build_info::kFpFlags);
     state.attribute("config", config.resolved());
-    state.write("state", algo.state_buffers());
+    state.write("state", algo.run().state_buffers());
     state.commit();
     const std::string summary =
         summary_json(algo_name, spec.id, c.seed, pool.threads(), progress, wall, digest);
@@ -363,11 +363,11 @@ int bench_on_policy(const std::string& name, AlgoConfig c, const BenchTrainOptio
   ThreadPool pool(o.threads);
   Algo algo(c, pool);
   algo.train(nullptr, per_update * o.warmup_updates);
-  const algos::PhaseTimes before = algo.times();
+  const algos::PhaseTimes before = algo.run().times;
   const auto start = Clock::now();
   algo.train(nullptr);
   const double wall = std::chrono::duration<double>(Clock::now() - start).count();
-  const algos::PhaseTimes& after = algo.times();
+  const algos::PhaseTimes& after = algo.run().times;
   const std::pair<const char*, double> phases[] = {
       {"env", after.env - before.env},
       {"forward", after.forward - before.forward},

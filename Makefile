@@ -43,7 +43,7 @@ test: build
 # The main job: PPO on CartPole-v1 with the default preset, then its summary.
 demo: build
 	$(LOCKSTEP) --version
-	$(LOCKSTEP) train configs/ppo/cartpole.toml --out runs/demo_ppo_cartpole --json-summary runs/demo_ppo_cartpole.json
+	$(LOCKSTEP) train configs/ppo/cartpole.toml --out runs/demo_ppo_cartpole --force --json-summary runs/demo_ppo_cartpole.json
 	@cat runs/demo_ppo_cartpole.json
 	$(LOCKSTEP) eval runs/demo_ppo_cartpole --episodes 100 --deterministic
 

@@ -27,7 +27,7 @@ A2c::A2c(const A2cConfig& config, ThreadPool& pool)
       shard_stats_(ThreadPool::shard_count(config.steps_per_update(), config.env.shard_size)) {}
 
 void A2c::train(TrainObserver* observer, uint64_t until_steps) {
-  while (run_.more(until_steps)) {
+  while (run_.more(until_steps) && !(observer && observer->stop_requested())) {
     run_.collect();                     // n steps on N instances, then returns / GAE
     run_.report(optimise(), observer);  // one gradient step on the whole batch
   }

@@ -461,6 +461,7 @@ void OnPolicyRun::collect() {
 void OnPolicyRun::report(UpdateStats stats, TrainObserver* observer) {
   stats.update = ++counters[0];
   stats.steps = steps();
+  stats.digest = state_digest();
   if (observer) observer->on_update(stats, episodes, times);
 }
 
@@ -470,6 +471,29 @@ std::vector<BufferView> OnPolicyRun::state_buffers() {
   for (const BufferView& v : env.state_buffers()) views.push_back(v);
   views.push_back(view_of("counters", counters));
   return views;
+}
+
+StateDigest OnPolicyRun::state_digest() {
+  if (digest_views_.empty()) {  // once: the buffers never move after construction
+    auto part = [](const std::string& name, int otherwise) {
+      const bool rng = name.find("counter") != std::string::npos ||
+                       name.find("seed") != std::string::npos;
+      return rng ? 4 : otherwise;
+    };
+    for (const BufferView& b : agent.state_buffers()) digest_views_.push_back({b, part(b.name, 1)});
+    for (const BufferView& b : optimizer.state_buffers())
+      digest_views_.push_back({b, part(b.name, 2)});
+    for (const BufferView& b : env.state_buffers()) digest_views_.push_back({b, part(b.name, 3)});
+    digest_views_.push_back({view_of("counters", counters), 4});
+  }
+  Hasher parts[5];  // total, parameters, optimiser, environment, rng
+  for (const auto& [b, part] : digest_views_) {
+    const size_t bytes = b.count * dtype_size(b.dtype);
+    parts[0].update(b.data, bytes);
+    parts[part].update(b.data, bytes);
+  }
+  return {parts[0].finish(), parts[1].finish(), parts[2].finish(), parts[3].finish(),
+          parts[4].finish()};
 }
 
 // --- Rollout and GAE -----------------------------------------------------------------------

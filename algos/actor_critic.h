@@ -325,6 +325,9 @@ struct OnPolicyRun {
   // Everything needed to continue exactly: parameters, optimiser, environments,
   // normalisers, counters.
   std::vector<BufferView> state_buffers();
+  // Its digest, whole and by part (random-stream positions: every buffer
+  // named *counter* or *seed*).
+  StateDigest state_digest();
 
   const OnPolicyConfig config;
   ThreadPool& pool;
@@ -337,6 +340,9 @@ struct OnPolicyRun {
   std::vector<EpisodeRecord> episodes;          // of the current update
   PhaseTimes times;
   std::vector<uint64_t> counters{0, 0};  // {update, steps}: a buffer, for checkpoints
+
+ private:
+  std::vector<std::pair<BufferView, int>> digest_views_;  // buffer, part (1-4)
 };
 
 // Builds the wrapper options of a config (reward shaping only when training).

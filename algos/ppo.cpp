@@ -40,7 +40,7 @@ Ppo::Ppo(const PpoConfig& config, ThreadPool& pool)
       shard_stats_(ThreadPool::shard_count(minibatch_, config.env.shard_size)) {}
 
 void Ppo::train(TrainObserver* observer, uint64_t until_steps) {
-  while (run_.more(until_steps)) {
+  while (run_.more(until_steps) && !(observer && observer->stop_requested())) {
     run_.collect();                     // 1. rollout of T steps on N instances, then GAE
     run_.report(optimise(), observer);  // 2. epochs of minibatch updates
   }

@@ -3,6 +3,8 @@
 // the time spent in each phase (logging only: nothing numeric depends on it).
 #include <chrono>
 #include <cstdint>
+
+#include "engine/digest.h"
 #include <span>
 #include <vector>
 
@@ -16,12 +18,21 @@ struct EpisodeRecord {
   bool terminated;        // false: truncated by the time limit
 };
 
+// The run's state after an update, hashed (XXH3-128) as a whole and by part;
+// the chain of these is what `verify` compares.
+struct StateDigest {
+  Digest128 total, parameters, optimizer, environment, rng;
+  bool operator==(const StateDigest&) const = default;
+};
+
 struct UpdateStats {
   uint64_t update = 0;  // 1-based
   uint64_t steps = 0;   // environment steps so far, all instances
   double lr = 0;
   double policy_loss = 0, value_loss = 0, entropy = 0;
   double approx_kl = 0, clip_fraction = 0, grad_norm = 0;
+  StateDigest digest;  // of the state after this update
+  double wall_seconds = 0;  // since the run started (logging only; set by the caller)
 };
 
 // Seconds per phase, accumulated over a run.
@@ -57,6 +68,8 @@ class TrainObserver {
   virtual ~TrainObserver() = default;
   virtual void on_update(const UpdateStats& stats, std::span<const EpisodeRecord> episodes,
                          const PhaseTimes& times) = 0;
+  // Asked after every update: true ends the training loop there (SIGINT).
+  virtual bool stop_requested() { return false; }
 };
 
 // The mean return of the last `window` episodes (Gymnasium's solved criterion).

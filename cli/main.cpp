@@ -244,6 +244,33 @@ int run(int argc, char** argv) {
   train->add_option("--json-summary", train_options.json_summary,
                     "also write the summary as one JSON object to FILE");
 
+  train->add_option("--checkpoint-every", train_options.checkpoint_every,
+                    "checkpoint every K updates (default: a tenth of the run)");
+  train->add_flag("--force", train_options.force, "replace an existing run folder");
+
+  ResumeOptions resume_options;
+  auto* resume =
+      app.add_subcommand("resume", "continue a run from its newest (or a named) checkpoint");
+  resume->add_option("RUN_DIR", resume_options.run_dir, "run folder")->required();
+  resume->add_option("--from", resume_options.from, "checkpoint name, e.g. step_40960");
+  resume->add_option("--until-step", resume_options.until_step, "stop at this environment step");
+  resume->add_option("--threads", resume_options.threads, "threads (0: all cores)");
+  resume->add_option("--checkpoint-every", resume_options.checkpoint_every, "updates");
+  resume->add_option("--json-summary", resume_options.json_summary, "write the summary as JSON");
+
+  VerifyOptions verify_options;
+  auto* verify = app.add_subcommand(
+      "verify", "re-run a run from its stored config and seed; compare digests update by update");
+  verify->add_option("RUN_DIR", verify_options.run_dir, "run folder")->required();
+  verify->add_option("--until-step", verify_options.until_step, "check up to this step");
+  verify->add_option("--from-checkpoint", verify_options.from_checkpoint,
+                     "start from a checkpoint (step_N) instead of the seed");
+  verify->add_option("--threads", verify_options.threads, "threads (0: all cores)");
+
+  std::string inspect_path;
+  auto* inspect = app.add_subcommand("inspect", "summarise a lockstep HDF5 file");
+  inspect->add_option("FILE", inspect_path, "run.h5, a checkpoint or a dataset")->required();
+
   BenchTrainOptions bench_train_options;
   auto* bench_train = bench->add_subcommand(
       "train", "a short timed training run: steps/s and the share of each phase");
@@ -295,6 +322,9 @@ int run(int argc, char** argv) {
     return cmd_envcheck(check_env, check_file, check_physics, check_numpy, check_threads);
   if (*train) return train_command(train_options);
   if (*eval) return eval_command(eval_options);
+  if (*resume) return resume_command(resume_options);
+  if (*verify) return verify_command(verify_options);
+  if (*inspect) return inspect_command(inspect_path);
   if (*bench_train) return bench_train_command(bench_train_options);
   if (*show) return show_command(show_dir, show_agent, show_json);
   if (*bench_kernels) return cmd_bench_kernels(kernel_threads, kernel_seconds, kernel_json);

@@ -4,15 +4,20 @@
 
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <sstream>
+#include <thread>
+#include <utility>
 
 #include "algos/a2c.h"
 #include "algos/ppo.h"
+#include "cli/run_files.h"
 #include "engine/build_info.h"
 #include "engine/error.h"
 #include "envs/registry.h"
@@ -149,58 +154,54 @@ std::string duration(double seconds) {
 
 // --- Progress, logs and the summary ---------------------------------------------------------
 
+volatile std::sig_atomic_t interrupted = 0;
+extern "C" void on_sigint(int) {
+  interrupted = 1;
+}
+
+// Logs every update into the run's log, shows progress, tracks the reward
+// threshold, and calls `after_update` (checkpoints) after each update.
 class Progress final : public algos::TrainObserver {
  public:
-  Progress(uint64_t total_steps, std::optional<double> threshold, std::ostream* episodes_csv,
-           std::ostream* updates_csv, bool quiet)
+  Progress(uint64_t total_steps, std::optional<double> threshold, RunLog& log,
+           std::function<void(const algos::UpdateStats&)> after_update, bool quiet)
       : total_(total_steps),
         threshold_(threshold),
-        episodes_csv_(episodes_csv),
-        updates_csv_(updates_csv),
+        log_(log),
+        after_update_(std::move(after_update)),
         tty_(isatty(STDOUT_FILENO) != 0),
         quiet_(quiet),
         start_(Clock::now()),
         last_print_(start_) {
-    if (episodes_csv_) *episodes_csv_ << "step,instance,return,length,terminated\n";
-    if (updates_csv_)
-      *updates_csv_ << "update,step,lr,policy_loss,value_loss,entropy,approx_kl,clip_fraction,"
-                       "grad_norm,mean_return_100,sps\n";
+    // A resumed run continues the log it was checkpointed with.
+    wall_offset_ = log_.updates.empty() ? 0.0 : log_.updates.back().wall_seconds;
+    size_t next_update = 0;
+    for (const auto& e : log_.episodes) {
+      while (next_update < log_.updates.size() && log_.updates[next_update].steps < e.step)
+        ++next_update;
+      const double wall =
+          next_update < log_.updates.size() ? log_.updates[next_update].wall_seconds : 0.0;
+      add_episode(e, wall);
+    }
   }
 
-  void on_update(const algos::UpdateStats& u, std::span<const algos::EpisodeRecord> episodes,
+  void on_update(const algos::UpdateStats& update, std::span<const algos::EpisodeRecord> episodes,
                  const algos::PhaseTimes&) override {
-    const double now = seconds();
+    const double now = wall_offset_ + seconds();
     for (const auto& e : episodes) {
-      window_.add(e.episode_return);
-      ++episodes_;
-      if (episodes_csv_) {
-        char line[128];
-        std::snprintf(line, sizeof line, "%llu,%u,%.17g,%d,%d\n",
-                      static_cast<unsigned long long>(e.step), e.instance, e.episode_return,
-                      e.length, e.terminated ? 1 : 0);
-        *episodes_csv_ << line;
-      }
-      if (threshold_ && !steps_to_threshold_ && window_.full() && window_.mean() >= *threshold_) {
-        steps_to_threshold_ = e.step;
-        seconds_to_threshold_ = now;
-      }
+      log_.episodes.push_back(e);
+      add_episode(e, now);
     }
-    steps_ = u.steps;
-    const double sps = now > 0 ? static_cast<double>(u.steps) / now : 0.0;
-    if (updates_csv_) {
-      char line[320];
-      std::snprintf(line, sizeof line, "%llu,%llu,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%s,%.1f\n",
-                    static_cast<unsigned long long>(u.update),
-                    static_cast<unsigned long long>(u.steps), u.lr, u.policy_loss, u.value_loss,
-                    u.entropy, u.approx_kl, u.clip_fraction, u.grad_norm,
-                    window_.count() ? std::to_string(window_.mean()).c_str() : "", sps);
-      *updates_csv_ << line;
-    }
+    algos::UpdateStats u = update;
+    u.wall_seconds = now;
+    log_.updates.push_back(u);
+    if (after_update_) after_update_(u);
     if (quiet_) return;
     const bool last = u.steps >= total_;
     const double since = std::chrono::duration<double>(Clock::now() - last_print_).count();
     if (!last && since < (tty_ ? 0.1 : 5.0)) return;
     last_print_ = Clock::now();
+    const double sps = static_cast<double>(u.steps - first_steps()) / std::max(seconds(), 1e-9);
     const double eta = sps > 0 ? static_cast<double>(total_ - std::min(total_, u.steps)) / sps : 0;
     char ret[32] = "-";
     if (window_.count()) std::snprintf(ret, sizeof ret, "%.1f", window_.mean());
@@ -211,29 +212,43 @@ class Progress final : public algos::TrainObserver {
                 duration(now).c_str(), duration(eta).c_str(), tty_ && !last ? "" : "\n");
     std::fflush(stdout);
   }
+  bool stop_requested() override { return interrupted != 0; }
 
   double seconds() const { return std::chrono::duration<double>(Clock::now() - start_).count(); }
-  uint64_t steps() const { return steps_; }
-  uint64_t episodes() const { return episodes_; }
+  double wall() const { return wall_offset_ + seconds(); }
+  uint64_t steps() const { return log_.updates.empty() ? 0 : log_.updates.back().steps; }
+  uint64_t episodes() const { return log_.episodes.size(); }
   const algos::ReturnWindow& window() const { return window_; }
   std::optional<uint64_t> steps_to_threshold() const { return steps_to_threshold_; }
   double seconds_to_threshold() const { return seconds_to_threshold_; }
+  void set_first_steps(uint64_t steps) { first_steps_ = steps; }
 
  private:
+  uint64_t first_steps() const { return first_steps_; }
+  void add_episode(const algos::EpisodeRecord& e, double wall) {
+    window_.add(e.episode_return);
+    if (threshold_ && !steps_to_threshold_ && window_.full() && window_.mean() >= *threshold_) {
+      steps_to_threshold_ = e.step;
+      seconds_to_threshold_ = wall;
+    }
+  }
+
   uint64_t total_;
   std::optional<double> threshold_;
-  std::ostream* episodes_csv_;
-  std::ostream* updates_csv_;
+  RunLog& log_;
+  std::function<void(const algos::UpdateStats&)> after_update_;
   bool tty_, quiet_;
   Clock::time_point start_, last_print_;
+  double wall_offset_ = 0;
+  uint64_t first_steps_ = 0;
   algos::ReturnWindow window_{100};
-  uint64_t steps_ = 0, episodes_ = 0;
   std::optional<uint64_t> steps_to_threshold_;
   double seconds_to_threshold_ = 0;
 };
 
 std::string summary_json(const std::string& algo, const std::string& env_id, uint64_t seed,
-                         int threads, const Progress& p, double wall, const std::string& digest) {
+                         int threads, const Progress& p, const std::string& digest) {
+  const double wall = p.wall();
   std::ostringstream out;
   out.precision(10);
   out << "{\"algo\": \"" << algo << "\", \"env_id\": \"" << env_id << "\", \"seed\": " << seed
@@ -255,77 +270,154 @@ std::string summary_json(const std::string& algo, const std::string& env_id, uin
 }
 
 void write_text(const fs::path& path, const std::string& text) {
-  std::ofstream out(path);
-  out << text;
-  if (!out.flush()) throw InputError(path.string() + ": cannot write");
+  const fs::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream out(tmp);
+    out << text;
+    if (!out.flush()) throw InputError(path.string() + ": cannot write");
+  }
+  fs::rename(tmp, path);
 }
 
-// Trains an on-policy algorithm (Ppo or A2c) and writes its run folder.
+struct SessionOptions {
+  fs::path run;
+  int threads = 0;
+  uint64_t checkpoint_every = 0;  // updates; 0: a tenth of the run
+  uint64_t until_step = 0;        // 0: the config's total_steps
+  std::string json_summary;
+  std::string resume_from;  // a checkpoint path: resume instead of starting
+};
+
+// Trains (or resumes) an on-policy algorithm in its run folder: checkpoints
+// every `checkpoint_every` updates and at the end, run.h5 rewritten with each.
 template <class Algo, class AlgoConfig>
-int train_on_policy(const std::string& algo_name, const AlgoConfig& c, io::Config& config,
-                    const TrainOptions& options) {
-  const fs::path run = options.out.empty() ? fs::path("runs") / fs::path(options.config_path).stem()
-                                           : fs::path(options.out);
-  // Everything is written under a temporary name and renamed at the end: a
-  // failed or interrupted run never leaves a half-written run folder.
-  const fs::path tmp = run.string() + ".tmp-" + std::to_string(::getpid());
-  fs::create_directories(tmp);
-  try {
-    ThreadPool pool(options.threads);
-    std::unique_ptr<Algo> built;
-    in_file(config, [&] { built = std::make_unique<Algo>(c, pool); });
-    Algo& algo = *built;
-    const EnvSpec& spec = algo.run().env.spec();
+int run_session(const std::string& algo_name, const AlgoConfig& c, const std::string& config_text,
+                const io::Config& config, const SessionOptions& o) {
+  ThreadPool pool(o.threads);
+  std::unique_ptr<Algo> built;
+  in_file(config, [&] { built = std::make_unique<Algo>(c, pool); });
+  algos::OnPolicyRun& run = built->run();
+  const EnvSpec& spec = run.env.spec();
+  RunLog log;
+  if (!o.resume_from.empty()) {
+    const io::H5Reader checkpoint(o.resume_from);
+    if (file_kind(checkpoint) != "lockstep checkpoint")
+      throw InputError(o.resume_from + ": not a checkpoint");
+    checkpoint.read("state", run.state_buffers());
+    log = read_log(checkpoint);
+    if (log.updates.size() != run.update())
+      throw InputError(o.resume_from + ": its log has " + std::to_string(log.updates.size()) +
+                       " updates, its state " + std::to_string(run.update()));
+    std::printf("resuming %s on %s from %s (update %llu, step %llu), %d threads\n",
+                algo_name.c_str(), spec.id.c_str(), o.resume_from.c_str(),
+                static_cast<unsigned long long>(run.update()),
+                static_cast<unsigned long long>(run.steps()), pool.threads());
+  } else {
+    fs::create_directories(o.run / "checkpoints");
+    write_text(o.run / "config.toml", config_text);
     std::printf("training %s on %s: %zu instances x %zu steps per update, %llu steps, %d threads\n",
                 algo_name.c_str(), spec.id.c_str(), c.env.num_envs, c.rollout_steps,
-                static_cast<unsigned long long>(algo.run().total_updates * c.steps_per_update()),
+                static_cast<unsigned long long>(run.total_updates * c.steps_per_update()),
                 pool.threads());
-    std::fflush(stdout);
-    std::ofstream episodes_csv(tmp / "episodes.csv"), updates_csv(tmp / "updates.csv");
-    Progress progress(algo.run().total_updates * c.steps_per_update(), spec.reward_threshold,
-                      &episodes_csv, &updates_csv, false);
-    algo.train(&progress);
-    const double wall = progress.seconds();
-    const std::string digest = algo.run().agent.param_digest().hex();
-
-    write_text(tmp / "config.toml", config.resolved());
-    io::H5Writer state((tmp / "final.h5").string());
-    state.attribute("lockstep_version", build_info::kVersion);
-    state.attribute("git_commit", build_info::kGitCommit);
-    state.attribute("isa", build_info::kIsa);
-    state.attribute("fp_flags", build_info::kFpFlags);
-    state.attribute("config", config.resolved());
-    state.write("state", algo.run().state_buffers());
-    state.commit();
-    const std::string summary =
-        summary_json(algo_name, spec.id, c.seed, pool.threads(), progress, wall, digest);
-    write_text(tmp / "summary.json", summary + "\n");
-    episodes_csv.close();
-    updates_csv.close();
-    if (fs::exists(run)) fs::remove_all(run);
-    fs::rename(tmp, run);
-
-    std::printf("done: %llu steps in %.2f s (%.3g SPS)\n",
-                static_cast<unsigned long long>(progress.steps()), wall,
-                static_cast<double>(progress.steps()) / wall);
-    if (progress.window().count())
-      std::printf("  mean return of the last %zu episodes: %.2f\n", progress.window().count(),
-                  progress.window().mean());
-    if (spec.reward_threshold) {
-      if (progress.steps_to_threshold())
-        std::printf("  reward threshold %g reached at step %llu (%.2f s)\n", *spec.reward_threshold,
-                    static_cast<unsigned long long>(*progress.steps_to_threshold()),
-                    progress.seconds_to_threshold());
-      else
-        std::printf("  reward threshold %g not reached\n", *spec.reward_threshold);
+  }
+  std::fflush(stdout);
+  const RunInfo info{algo_name, config_text, c.seed, pool.threads()};
+  const uint64_t every =
+      o.checkpoint_every ? o.checkpoint_every : std::max<uint64_t>(1, run.total_updates / 10);
+  // Checkpoints are written by a background thread from a snapshot of the
+  // state and the logs, so training waits only for the copy (and for the
+  // previous write, if it is still going). One HDF5 user at a time.
+  uint64_t checkpointed = run.update(), checkpoints = 0;
+  double checkpoint_seconds = 0;  // training-thread time spent on checkpoints (logging only)
+  std::thread writer;
+  std::exception_ptr writer_error;
+  auto wait_for_writer = [&] {
+    if (writer.joinable()) writer.join();
+    if (writer_error) std::rethrow_exception(std::exchange(writer_error, nullptr));
+  };
+  auto checkpoint = [&] {
+    const auto start = Clock::now();
+    wait_for_writer();
+    struct Snapshot {
+      std::vector<std::vector<uint8_t>> bytes;
+      std::vector<BufferView> views;
+      RunLog log;
+      uint64_t update, steps;
+    };
+    auto snap = std::make_shared<Snapshot>();
+    for (const BufferView& b : run.state_buffers()) {
+      const auto* p = static_cast<const uint8_t*>(b.data);
+      snap->bytes.emplace_back(p, p + b.count * dtype_size(b.dtype));
+      snap->views.push_back({b.name, b.dtype, snap->bytes.back().data(), b.count});
     }
-    std::printf("  parameter digest %s\n  run folder: %s\n", digest.c_str(), run.string().c_str());
-    if (!options.json_summary.empty()) write_text(options.json_summary, summary + "\n");
+    snap->log = log;
+    snap->update = run.update();
+    snap->steps = run.steps();
+    writer = std::thread([snap, &info, &o, &writer_error] {
+      try {
+        const fs::path path = checkpoint_path(o.run, snap->steps);
+        write_checkpoint(path, info, snap->views, snap->log, snap->update, snap->steps);
+        write_run_file(o.run / "run.h5", info, snap->log, path.filename().string());
+      } catch (...) {
+        writer_error = std::current_exception();
+      }
+    });
+    checkpointed = run.update();
+    ++checkpoints;
+    checkpoint_seconds += std::chrono::duration<double>(Clock::now() - start).count();
+  };
+  const uint64_t total_steps = run.total_updates * c.steps_per_update();
+  Progress progress(
+      o.until_step ? std::min(o.until_step, total_steps) : total_steps, spec.reward_threshold, log,
+      [&](const algos::UpdateStats& u) {
+        if (u.update % every == 0) checkpoint();
+      },
+      false);
+  const uint64_t start_steps = run.steps();
+  progress.set_first_steps(start_steps);
+  interrupted = 0;
+  std::signal(SIGINT, on_sigint);
+  try {
+    built->train(&progress, o.until_step);
   } catch (...) {
-    std::error_code ignored;
-    fs::remove_all(tmp, ignored);
+    if (writer.joinable()) writer.join();
     throw;
   }
+  std::signal(SIGINT, SIG_DFL);
+  if (checkpointed != run.update()) checkpoint();
+  wait_for_writer();
+  const std::string digest = run.agent.param_digest().hex();
+  if (interrupted) {
+    std::printf(
+        "\ninterrupted at step %llu: checkpoint written; continue with `lockstep resume %s`\n",
+        static_cast<unsigned long long>(run.steps()), o.run.c_str());
+    return 130;
+  }
+  const std::string summary =
+      summary_json(algo_name, spec.id, c.seed, pool.threads(), progress, digest);
+  write_text(o.run / "summary.json", summary + "\n");
+  const double wall = progress.seconds();
+  const uint64_t session_steps = run.steps() - start_steps;
+  std::printf("done: %llu steps (%llu in this session, %.2f s, %.3g SPS)\n",
+              static_cast<unsigned long long>(run.steps()),
+              static_cast<unsigned long long>(session_steps), wall,
+              static_cast<double>(session_steps) / wall);
+  std::printf("  %llu checkpoints (every %llu updates) took %.3f s, %.2f%% of the session\n",
+              static_cast<unsigned long long>(checkpoints), static_cast<unsigned long long>(every),
+              checkpoint_seconds, 100.0 * checkpoint_seconds / wall);
+  if (progress.window().count())
+    std::printf("  mean return of the last %zu episodes: %.2f\n", progress.window().count(),
+                progress.window().mean());
+  if (spec.reward_threshold) {
+    if (progress.steps_to_threshold())
+      std::printf("  reward threshold %g reached at step %llu (%.2f s)\n", *spec.reward_threshold,
+                  static_cast<unsigned long long>(*progress.steps_to_threshold()),
+                  progress.seconds_to_threshold());
+    else
+      std::printf("  reward threshold %g not reached\n", *spec.reward_threshold);
+  }
+  std::printf("  parameter digest %s\n  run folder: %s\n", digest.c_str(), o.run.c_str());
+  if (!o.json_summary.empty()) write_text(o.json_summary, summary + "\n");
   return 0;
 }
 
@@ -335,6 +427,16 @@ std::vector<std::string> with_cli_overrides(const TrainOptions& options) {
   if (options.total_steps >= 0)
     overrides.push_back("total_steps=" + std::to_string(options.total_steps));
   return overrides;
+}
+
+// Dispatches a parsed config to its algorithm's session.
+int start_session(io::Config& config, const std::string& algo, const SessionOptions& o) {
+  if (algo == "ppo") {
+    const auto c = read_ppo(config);
+    return run_session<algos::Ppo>("ppo", c, config.resolved(), config, o);
+  }
+  const auto c = read_a2c(config);
+  return run_session<algos::A2c>("a2c", c, config.resolved(), config, o);
 }
 
 }  // namespace
@@ -348,8 +450,48 @@ int train_command(const TrainOptions& options) {
     tabular.seed = tabular.total_steps = -1;  // now overrides
     return train_tabular_command(tabular);
   }
-  if (algo == "ppo") return train_on_policy<algos::Ppo>("ppo", read_ppo(config), config, options);
-  return train_on_policy<algos::A2c>("a2c", read_a2c(config), config, options);
+  SessionOptions o;
+  o.run = options.out.empty() ? fs::path("runs") / fs::path(options.config_path).stem()
+                              : fs::path(options.out);
+  o.threads = options.threads;
+  o.checkpoint_every = options.checkpoint_every;
+  o.json_summary = options.json_summary;
+  // Validate everything before anything is written.
+  {
+    io::Config probe = io::Config::load(options.config_path, with_cli_overrides(options));
+    read_algo(probe);
+    if (algo == "ppo")
+      read_ppo(probe);
+    else
+      read_a2c(probe);
+  }
+  if (fs::exists(o.run)) {
+    if (!options.force)
+      throw InputError(o.run.string() +
+                       ": already exists (resume it with `lockstep resume`, or pass --force to "
+                       "replace it)");
+    fs::remove_all(o.run);
+  }
+  return start_session(config, algo, o);
+}
+
+int resume_command(const ResumeOptions& r) {
+  const fs::path run(r.run_dir);
+  const fs::path checkpoint = find_checkpoint(run, r.from);
+  const io::H5Reader file(checkpoint.string());
+  if (file_kind(file) != "lockstep checkpoint")
+    throw InputError(checkpoint.string() + ": not a checkpoint");
+  const std::string text = file.attribute("config");
+  io::Config config = io::Config::parse(text, checkpoint.string() + " (stored config)");
+  const std::string algo = read_algo(config);
+  SessionOptions o;
+  o.run = run;
+  o.threads = r.threads;
+  o.checkpoint_every = r.checkpoint_every;
+  o.until_step = r.until_step;
+  o.json_summary = r.json_summary;
+  o.resume_from = checkpoint.string();
+  return start_session(config, algo, o);
 }
 
 // --- bench train ----------------------------------------------------------------------------
@@ -415,6 +557,163 @@ int bench_train_command(const BenchTrainOptions& o) {
   throw InputError(o.config_path + ": bench train runs ppo and a2c configs; this one is " + algo);
 }
 
+// --- verify ----------------------------------------------------------------------------------
+
+namespace {
+
+// Compares each update's state digest with the stored chain; stops at the
+// first difference or at the end of the chain.
+class ChainCheck final : public algos::TrainObserver {
+ public:
+  explicit ChainCheck(const std::vector<algos::UpdateStats>& chain) : chain_(chain) {}
+  void on_update(const algos::UpdateStats& u, std::span<const algos::EpisodeRecord>,
+                 const algos::PhaseTimes&) override {
+    const size_t k = static_cast<size_t>(u.update - 1);
+    if (k >= chain_.size()) return;
+    if (!(u.digest == chain_[k].digest)) {
+      first_bad_ = u.update;
+      bad_digest_ = u.digest;
+    }
+    last_ = u.update;
+  }
+  bool stop_requested() override { return first_bad_ != 0 || last_ >= chain_.size(); }
+  uint64_t first_bad() const { return first_bad_; }
+  uint64_t last() const { return last_; }
+  const algos::StateDigest& bad_digest() const { return bad_digest_; }
+
+ private:
+  const std::vector<algos::UpdateStats>& chain_;
+  uint64_t first_bad_ = 0, last_ = 0;
+  algos::StateDigest bad_digest_;
+};
+
+std::string differing_parts(const algos::StateDigest& a, const algos::StateDigest& b) {
+  std::string parts;
+  auto add = [&](const char* name, const Digest128& x, const Digest128& y) {
+    if (!(x == y)) parts += std::string(parts.empty() ? "" : ", ") + name;
+  };
+  add("parameters", a.parameters, b.parameters);
+  add("optimizer", a.optimizer, b.optimizer);
+  add("environment", a.environment, b.environment);
+  add("rng", a.rng, b.rng);
+  return parts.empty() ? "the whole-state digest only" : parts;
+}
+
+template <class Algo, class AlgoConfig>
+int verify_session(const AlgoConfig& c, const io::Config& config, const RunLog& stored,
+                   const VerifyOptions& o, const fs::path& run_dir) {
+  ThreadPool pool(o.threads);
+  std::unique_ptr<Algo> built;
+  in_file(config, [&] { built = std::make_unique<Algo>(c, pool); });
+  algos::OnPolicyRun& run = built->run();
+  std::vector<algos::UpdateStats> chain = stored.updates;
+  if (o.until_step)
+    while (!chain.empty() && chain.back().steps > o.until_step) chain.pop_back();
+  uint64_t start = 0;
+  if (!o.from_checkpoint.empty()) {
+    const fs::path path = find_checkpoint(run_dir, o.from_checkpoint);
+    const io::H5Reader checkpoint(path.string());
+    if (file_kind(checkpoint) != "lockstep checkpoint")
+      throw InputError(path.string() + ": not a checkpoint");
+    checkpoint.read("state", run.state_buffers());
+    start = run.update();
+    if (start == 0 || start > stored.updates.size())
+      throw InputError(path.string() + ": its update " + std::to_string(start) +
+                       " is not in the run's digest chain");
+    const algos::StateDigest loaded = run.state_digest();
+    if (!(loaded == stored.updates[start - 1].digest)) {
+      std::printf("checkpoint %s does not match the run: update %llu differs (%s)\n",
+                  path.filename().c_str(), static_cast<unsigned long long>(start),
+                  differing_parts(loaded, stored.updates[start - 1].digest).c_str());
+      return 1;
+    }
+  }
+  if (start >= chain.size()) {
+    std::printf("reproduced 0 updates (nothing after update %llu to check)\n",
+                static_cast<unsigned long long>(start));
+    return 0;
+  }
+  ChainCheck check(chain);
+  built->train(&check);
+  if (check.first_bad()) {
+    const auto& want = chain[check.first_bad() - 1].digest;
+    std::printf("update %llu differs from the run (%s): digest %s, stored %s\n",
+                static_cast<unsigned long long>(check.first_bad()),
+                differing_parts(check.bad_digest(), want).c_str(),
+                check.bad_digest().total.hex().c_str(), want.total.hex().c_str());
+    return 1;
+  }
+  if (check.last() < chain.size()) {
+    std::printf("the run's chain has %zu updates, the re-run stopped after %llu\n", chain.size(),
+                static_cast<unsigned long long>(check.last()));
+    return 1;
+  }
+  std::printf("reproduced %llu updates (%llu to %llu) with %d threads\n",
+              static_cast<unsigned long long>(chain.size() - start),
+              static_cast<unsigned long long>(start + 1),
+              static_cast<unsigned long long>(chain.size()), pool.threads());
+  return 0;
+}
+
+}  // namespace
+
+int verify_command(const VerifyOptions& o) {
+  const fs::path run(o.run_dir);
+  if (!fs::is_directory(run)) throw InputError(o.run_dir + ": no such run folder");
+  const io::H5Reader file((run / "run.h5").string());
+  if (file_kind(file) != "lockstep run") throw InputError(file.path() + ": not a run file");
+  const RunLog stored = read_log(file);
+  io::Config config = io::Config::parse(file.attribute("config"), file.path() + " (stored config)");
+  const std::string algo = read_algo(config);
+  if (algo == "ppo") return verify_session<algos::Ppo>(read_ppo(config), config, stored, o, run);
+  if (algo == "a2c") return verify_session<algos::A2c>(read_a2c(config), config, stored, o, run);
+  throw InputError(file.path() + ": verify runs ppo and a2c runs");
+}
+
+// --- inspect ---------------------------------------------------------------------------------
+
+namespace {
+void list_members(const io::H5Reader& f, const std::string& group, int depth) {
+  for (const auto& [name, kind] : f.members(group)) {
+    const std::string path = group.empty() ? name : group + "/" + name;
+    if (kind == "group") {
+      std::printf("  %*s%s/\n", 2 * depth, "", name.c_str());
+      list_members(f, path, depth + 1);
+      continue;
+    }
+    std::string shape;
+    for (uint64_t d : f.dims(path)) shape += (shape.empty() ? "" : " x ") + std::to_string(d);
+    std::printf("  %*s%-28s [%s]\n", 2 * depth, "", name.c_str(), shape.c_str());
+  }
+}
+}  // namespace
+
+int inspect_command(const std::string& path) {
+  const io::H5Reader f(path);
+  const std::string kind = f.has_attribute("", "kind") ? f.attribute("kind") : "HDF5 file";
+  std::printf("%s: %s\n", path.c_str(), kind.c_str());
+  for (const char* name : {"lockstep_version", "git_commit", "isa", "fp_flags", "algo", "seed",
+                           "threads", "update", "updates", "steps", "last_checkpoint"})
+    if (f.has_attribute("", name)) std::printf("  %-16s %s\n", name, f.attribute(name).c_str());
+  if (f.has("episodes/step"))
+    std::printf("  %-16s %llu\n", "episodes",
+                static_cast<unsigned long long>(f.dims("episodes/step")[0]));
+  if (f.has_attribute("", "config")) {
+    io::Config config = io::Config::parse(f.attribute("config"), path + " (stored config)");
+    std::string env_id;
+    uint64_t num_envs = 0, total_steps = 0;
+    config.get("env_id", env_id);
+    config.get("num_envs", num_envs);
+    config.get("total_steps", total_steps);
+    std::printf("  %-16s %s, %llu instances, %llu steps\n", "config", env_id.c_str(),
+                static_cast<unsigned long long>(num_envs),
+                static_cast<unsigned long long>(total_steps));
+  }
+  std::printf("  datasets:\n");
+  list_members(f, "", 1);
+  return 0;
+}
+
 // --- eval -----------------------------------------------------------------------------------
 
 int eval_command(const EvalOptions& o) {
@@ -440,7 +739,7 @@ int eval_command(const EvalOptions& o) {
   ThreadPool pool(o.threads);
   algos::OnPolicyEnv env(env_config, pool, eval_seed, false);
   algos::ActorCritic agent(net, env.spec(), o.episodes, env_config.shard_size, seed);
-  const io::H5Reader state((run / "final.h5").string());
+  const io::H5Reader state(find_checkpoint(run).string());
   state.read("state", agent.state_buffers());
   if (env_config.normalize_obs) {
     std::vector<BufferView> stats;

@@ -10,6 +10,26 @@ namespace lockstep::cli {
 // Dispatches on the config's `algo` key: tabular, ppo, a2c.
 int train_command(const TrainOptions& options);
 
+struct ResumeOptions {
+  std::string run_dir;
+  std::string from;  // step_N (default: the newest checkpoint)
+  uint64_t until_step = 0;
+  int threads = 0;
+  uint64_t checkpoint_every = 0;
+  std::string json_summary;
+};
+int resume_command(const ResumeOptions& options);
+
+struct VerifyOptions {
+  std::string run_dir;
+  uint64_t until_step = 0;
+  std::string from_checkpoint;
+  int threads = 0;
+};
+int verify_command(const VerifyOptions& options);
+
+int inspect_command(const std::string& path);
+
 struct BenchTrainOptions {
   std::string config_path;
   std::vector<std::string> overrides;

@@ -73,17 +73,9 @@ void collect_keys(const toml::table& table, const std::string& prefix,
 
 }  // namespace
 
-Config Config::load(const std::string& path, const std::vector<std::string>& overrides) {
-  auto impl = std::make_unique<Impl>();
-  try {
-    impl->table = toml::parse_file(path);
-  } catch (const toml::parse_error& e) {
-    const auto& where = e.source().begin;
-    if (e.description().find("File could not be opened") != std::string_view::npos)
-      throw InputError(path + ": cannot open file");
-    throw InputError(path + ":" + std::to_string(where.line) + ":" + std::to_string(where.column) +
-                     ": TOML syntax error: " + std::string(e.description()));
-  }
+namespace {
+
+void apply_overrides(toml::table& table, const std::vector<std::string>& overrides) {
   for (const std::string& assignment : overrides) {
     const size_t eq = assignment.find('=');
     if (eq == std::string::npos || eq == 0)
@@ -96,10 +88,42 @@ Config Config::load(const std::string& path, const std::vector<std::string>& ove
       parsed = toml::table{{"v", text}};  // a bare word: a string
     }
     std::string leaf;
-    toml::table& parent = parent_of(impl->table, key, leaf, true, "--set");
+    toml::table& parent = parent_of(table, key, leaf, true, "--set");
     parent.insert_or_assign(leaf, *parsed.get("v"));
   }
+}
+
+std::string syntax_error(const std::string& source, const toml::parse_error& e) {
+  const auto& where = e.source().begin;
+  return source + ":" + std::to_string(where.line) + ":" + std::to_string(where.column) +
+         ": TOML syntax error: " + std::string(e.description());
+}
+
+}  // namespace
+
+Config Config::load(const std::string& path, const std::vector<std::string>& overrides) {
+  auto impl = std::make_unique<Impl>();
+  try {
+    impl->table = toml::parse_file(path);
+  } catch (const toml::parse_error& e) {
+    if (e.description().find("File could not be opened") != std::string_view::npos)
+      throw InputError(path + ": cannot open file");
+    throw InputError(syntax_error(path, e));
+  }
+  apply_overrides(impl->table, overrides);
   return Config(path, std::move(impl));
+}
+
+Config Config::parse(const std::string& text, const std::string& source,
+                     const std::vector<std::string>& overrides) {
+  auto impl = std::make_unique<Impl>();
+  try {
+    impl->table = toml::parse(text, source);
+  } catch (const toml::parse_error& e) {
+    throw InputError(syntax_error(source, e));
+  }
+  apply_overrides(impl->table, overrides);
+  return Config(source, std::move(impl));
 }
 
 #define LOCKSTEP_CONFIG_GET(Type, Check, Convert, Name)                                       \

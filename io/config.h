@@ -16,6 +16,9 @@ class Config {
   // Parses the file, then applies each "dotted.key=value" (value in TOML
   // syntax; a bare word is taken as a string).
   static Config load(const std::string& path, const std::vector<std::string>& overrides);
+  // The same from TOML text (a run file's stored config); `source` names it in errors.
+  static Config parse(const std::string& text, const std::string& source,
+                      const std::vector<std::string>& overrides = {});
   ~Config();
   Config(Config&&) noexcept;
 

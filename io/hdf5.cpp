@@ -1,9 +1,13 @@
 #include "io/hdf5.h"
 
+#include <fcntl.h>
 #include <hdf5.h>
+#include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <stdexcept>
 
 #include "engine/error.h"
 
@@ -40,11 +44,24 @@ struct QuietErrors {
 };
 const QuietErrors quiet;
 
+// Property lists that make the same content give the same bytes: no object
+// modification times, link creation order not tracked.
+hid_t dataset_properties() {
+  const hid_t p = H5Pcreate(H5P_DATASET_CREATE);
+  H5Pset_obj_track_times(p, 0);
+  return p;
+}
+hid_t group_properties() {
+  const hid_t p = H5Pcreate(H5P_GROUP_CREATE);
+  H5Pset_obj_track_times(p, 0);
+  return p;
+}
+
 }  // namespace
 
 H5Writer::H5Writer(std::string path) : path_(std::move(path)), tmp_(path_ + ".tmp") {
   file_ = H5Fcreate(tmp_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-  if (file_ < 0) throw InputError(tmp_ + ": cannot create HDF5 file");
+  if (file_ < 0) throw InputError(tmp_ + ": cannot create HDF5 file (is the folder writable?)");
 }
 
 H5Writer::~H5Writer() {
@@ -54,105 +71,213 @@ H5Writer::~H5Writer() {
   }
 }
 
-void H5Writer::write(const std::string& group, const BufferView& b) {
-  const std::string name = join(group, b.name);
-  const hid_t links = H5Pcreate(H5P_LINK_CREATE);
-  H5Pset_create_intermediate_group(links, 1);
-  const hsize_t dims[1] = {static_cast<hsize_t>(b.count)};
-  const hid_t space = H5Screate_simple(1, dims, nullptr);
-  const hid_t type = native_type(b.dtype);
-  const hid_t set = H5Dcreate2(file_, name.c_str(), type, space, links, H5P_DEFAULT, H5P_DEFAULT);
+void H5Writer::create_group(const std::string& path) {
+  // Parents first, each without timestamps.
+  size_t slash = 0;
+  while (true) {
+    slash = path.find('/', slash + 1);
+    const std::string prefix = path.substr(0, slash);
+    if (H5Lexists(file_, prefix.c_str(), H5P_DEFAULT) <= 0) {
+      const hid_t gcpl = group_properties();
+      const hid_t g = H5Gcreate2(file_, prefix.c_str(), H5P_DEFAULT, gcpl, H5P_DEFAULT);
+      H5Pclose(gcpl);
+      if (g < 0) throw std::runtime_error(tmp_ + ": cannot create group " + prefix);
+      H5Gclose(g);
+    }
+    if (slash == std::string::npos) break;
+  }
+}
+
+void H5Writer::write_array(const std::string& path, Dtype dtype, const void* data,
+                           const std::vector<uint64_t>& dims, bool extendible) {
+  const size_t slash = path.rfind('/');
+  if (slash != std::string::npos && slash > 0) create_group(path.substr(0, slash));
+  std::vector<hsize_t> shape(dims.begin(), dims.end()), max = shape, chunk = shape;
+  const hid_t dcpl = dataset_properties();
+  if (extendible) {
+    max[0] = H5S_UNLIMITED;
+    // Chunks of at most about 64 KiB along the first axis (small arrays: one chunk).
+    hsize_t row = dtype_size(dtype);
+    for (size_t k = 1; k < shape.size(); ++k) row *= std::max<hsize_t>(shape[k], 1);
+    chunk[0] =
+        std::clamp<hsize_t>(shape[0], 1, std::max<hsize_t>(65536 / std::max<hsize_t>(row, 1), 1));
+    for (size_t k = 1; k < chunk.size(); ++k) chunk[k] = std::max<hsize_t>(chunk[k], 1);
+    H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data());
+  }
+  const hid_t space = H5Screate_simple(static_cast<int>(shape.size()), shape.data(),
+                                       extendible ? max.data() : nullptr);
+  const hid_t type = native_type(dtype);
+  const hid_t set = H5Dcreate2(file_, path.c_str(), type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
   herr_t status = set < 0 ? -1 : 0;
-  if (set >= 0 && b.count > 0) status = H5Dwrite(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, b.data);
+  size_t count = 1;
+  for (uint64_t d : dims) count *= d;
+  if (set >= 0 && count > 0) status = H5Dwrite(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data);
   if (set >= 0) H5Dclose(set);
   H5Sclose(space);
-  H5Pclose(links);
-  if (status < 0) throw std::runtime_error(tmp_ + ": cannot write dataset " + name);
+  H5Pclose(dcpl);
+  if (status < 0) throw InputError(tmp_ + ": cannot write dataset " + path + " (disk full?)");
+}
+
+void H5Writer::write(const std::string& group, const BufferView& b) {
+  write_array(join(group, b.name), b.dtype, b.data, {b.count}, false);
 }
 
 void H5Writer::write(const std::string& group, const std::vector<BufferView>& buffers) {
   for (const BufferView& b : buffers) write(group, b);
 }
 
-void H5Writer::attribute(const std::string& name, const std::string& value) {
+void H5Writer::attribute(const std::string& object, const std::string& name,
+                         const std::string& value) {
   const hid_t type = H5Tcopy(H5T_C_S1);
   H5Tset_size(type, value.empty() ? 1 : value.size());
   H5Tset_cset(type, H5T_CSET_UTF8);
   const hid_t space = H5Screate(H5S_SCALAR);
-  const hid_t attr = H5Acreate2(file_, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT);
+  const hid_t attr = H5Acreate_by_name(file_, object.empty() ? "/" : object.c_str(), name.c_str(),
+                                       type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
   const herr_t status = attr < 0 ? -1 : H5Awrite(attr, type, value.empty() ? "" : value.data());
   if (attr >= 0) H5Aclose(attr);
   H5Sclose(space);
   H5Tclose(type);
-  if (status < 0) throw std::runtime_error(tmp_ + ": cannot write attribute " + name);
+  if (status < 0) throw InputError(tmp_ + ": cannot write attribute " + name);
+}
+
+void H5Writer::attribute(const std::string& object, const std::string& name, int64_t value) {
+  const hid_t space = H5Screate(H5S_SCALAR);
+  const hid_t attr =
+      H5Acreate_by_name(file_, object.empty() ? "/" : object.c_str(), name.c_str(),
+                        H5T_NATIVE_INT64, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+  const herr_t status = attr < 0 ? -1 : H5Awrite(attr, H5T_NATIVE_INT64, &value);
+  if (attr >= 0) H5Aclose(attr);
+  H5Sclose(space);
+  if (status < 0) throw InputError(tmp_ + ": cannot write attribute " + name);
 }
 
 void H5Writer::commit() {
   if (H5Fflush(file_, H5F_SCOPE_GLOBAL) < 0 || H5Fclose(file_) < 0)
-    throw std::runtime_error(tmp_ + ": cannot flush HDF5 file");
+    throw InputError(tmp_ + ": cannot flush HDF5 file (disk full?)");
   file_ = -1;
-  std::filesystem::rename(tmp_, path_);
+  // The bytes reach the disk before the name does.
+  const int fd = ::open(tmp_.c_str(), O_RDONLY);
+  if (fd >= 0) {
+    ::fsync(fd);
+    ::close(fd);
+  }
+  std::error_code error;
+  std::filesystem::rename(tmp_, path_, error);
+  if (error) {
+    std::remove(tmp_.c_str());
+    throw InputError(path_ + ": cannot rename the written file into place: " + error.message());
+  }
 }
 
 H5Reader::H5Reader(std::string path) : path_(std::move(path)) {
   if (!std::filesystem::exists(path_)) throw InputError(path_ + ": no such file");
   if (H5Fis_hdf5(path_.c_str()) <= 0) throw InputError(path_ + ": not an HDF5 file");
   file_ = H5Fopen(path_.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
-  if (file_ < 0) throw InputError(path_ + ": cannot open HDF5 file");
+  if (file_ < 0) throw InputError(path_ + ": cannot open HDF5 file (corrupt?)");
 }
 
 H5Reader::~H5Reader() {
   if (file_ >= 0) H5Fclose(file_);
 }
 
-bool H5Reader::has(const std::string& dataset) const {
+bool H5Reader::has(const std::string& object) const {
   // Every intermediate link must exist before H5Lexists may ask for the next.
   size_t slash = 0;
-  while ((slash = dataset.find('/', slash + 1)) != std::string::npos)
-    if (H5Lexists(file_, dataset.substr(0, slash).c_str(), H5P_DEFAULT) <= 0) return false;
-  return H5Lexists(file_, dataset.c_str(), H5P_DEFAULT) > 0;
+  while ((slash = object.find('/', slash + 1)) != std::string::npos)
+    if (H5Lexists(file_, object.substr(0, slash).c_str(), H5P_DEFAULT) <= 0) return false;
+  return H5Lexists(file_, object.c_str(), H5P_DEFAULT) > 0;
+}
+
+std::vector<uint64_t> H5Reader::dims(const std::string& dataset) const {
+  if (!has(dataset)) throw InputError(path_ + ": missing dataset '" + dataset + "'");
+  const hid_t set = H5Dopen2(file_, dataset.c_str(), H5P_DEFAULT);
+  if (set < 0) throw InputError(path_ + ": '" + dataset + "' is not a readable dataset");
+  const hid_t space = H5Dget_space(set);
+  const int rank = H5Sget_simple_extent_ndims(space);
+  std::vector<hsize_t> d(static_cast<size_t>(std::max(rank, 0)));
+  if (rank > 0) H5Sget_simple_extent_dims(space, d.data(), nullptr);
+  H5Sclose(space);
+  H5Dclose(set);
+  if (rank < 0) throw InputError(path_ + ": cannot read the shape of '" + dataset + "'");
+  return {d.begin(), d.end()};
+}
+
+void H5Reader::read_raw(const std::string& name, Dtype dtype, void* out, size_t count) const {
+  if (!has(name)) throw InputError(path_ + ": missing dataset '" + name + "'");
+  const hid_t set = H5Dopen2(file_, name.c_str(), H5P_DEFAULT);
+  if (set < 0) throw InputError(path_ + ": cannot open dataset '" + name + "'");
+  const hid_t space = H5Dget_space(set);
+  const hssize_t have = H5Sget_simple_extent_npoints(space);
+  const hid_t file_type = H5Dget_type(set);
+  const bool same_type = H5Tequal(file_type, native_type(dtype)) > 0;
+  H5Tclose(file_type);
+  H5Sclose(space);
+  if (!same_type || have != static_cast<hssize_t>(count)) {
+    H5Dclose(set);
+    throw InputError(path_ + ": dataset '" + name + "' has " + std::to_string(have) + " elements" +
+                     (same_type ? "" : " of another type") + ", expected " + std::to_string(count) +
+                     " of " + dtype_name(dtype) + " (a checkpoint of another config?)");
+  }
+  const herr_t status =
+      count ? H5Dread(set, native_type(dtype), H5S_ALL, H5S_ALL, H5P_DEFAULT, out) : 0;
+  H5Dclose(set);
+  if (status < 0) throw InputError(path_ + ": cannot read dataset '" + name + "' (corrupt?)");
 }
 
 void H5Reader::read(const std::string& group, const std::vector<BufferView>& buffers) const {
-  for (const BufferView& b : buffers) {
-    const std::string name = join(group, b.name);
-    if (!has(name)) throw InputError(path_ + ": missing dataset '" + name + "'");
-    const hid_t set = H5Dopen2(file_, name.c_str(), H5P_DEFAULT);
-    const hid_t space = H5Dget_space(set);
-    const hssize_t count = H5Sget_simple_extent_npoints(space);
-    const hid_t file_type = H5Dget_type(set);
-    const bool same_type = H5Tequal(file_type, native_type(b.dtype)) > 0;
-    H5Tclose(file_type);
-    H5Sclose(space);
-    if (!same_type || count != static_cast<hssize_t>(b.count)) {
-      H5Dclose(set);
-      throw InputError(path_ + ": dataset '" + name + "' has " + std::to_string(count) +
-                       " elements" + (same_type ? "" : " of another type") + ", expected " +
-                       std::to_string(b.count) + " of " + dtype_name(b.dtype));
-    }
-    const herr_t status =
-        b.count ? H5Dread(set, native_type(b.dtype), H5S_ALL, H5S_ALL, H5P_DEFAULT, b.data) : 0;
-    H5Dclose(set);
-    if (status < 0) throw InputError(path_ + ": cannot read dataset '" + name + "'");
-  }
+  for (const BufferView& b : buffers) read_raw(join(group, b.name), b.dtype, b.data, b.count);
 }
 
-std::string H5Reader::attribute(const std::string& name) const {
-  if (H5Aexists(file_, name.c_str()) <= 0)
-    throw InputError(path_ + ": missing attribute '" + name + "'");
-  const hid_t attr = H5Aopen(file_, name.c_str(), H5P_DEFAULT);
+bool H5Reader::has_attribute(const std::string& object, const std::string& name) const {
+  return H5Aexists_by_name(file_, object.empty() ? "/" : object.c_str(), name.c_str(),
+                           H5P_DEFAULT) > 0;
+}
+
+std::string H5Reader::attribute(const std::string& object, const std::string& name) const {
+  const char* where = object.empty() ? "/" : object.c_str();
+  if (!has_attribute(object, name))
+    throw InputError(path_ + ": missing attribute '" + name + "'" +
+                     (object.empty() ? "" : " of '" + object + "'"));
+  const hid_t attr = H5Aopen_by_name(file_, where, name.c_str(), H5P_DEFAULT, H5P_DEFAULT);
   const hid_t type = H5Aget_type(attr);
-  const size_t size = H5Tget_size(type);
-  std::string value(size, '\0');
-  const hid_t mem = H5Tcopy(H5T_C_S1);
-  H5Tset_size(mem, size);
-  const herr_t status = H5Aread(attr, mem, value.data());
-  H5Tclose(mem);
+  std::string value;
+  herr_t status = -1;
+  if (H5Tget_class(type) == H5T_STRING) {
+    const size_t size = H5Tget_size(type);
+    value.assign(size, '\0');
+    const hid_t mem = H5Tcopy(H5T_C_S1);
+    H5Tset_size(mem, size);
+    H5Tset_cset(mem, H5Tget_cset(type));
+    status = H5Aread(attr, mem, value.data());
+    H5Tclose(mem);
+    while (!value.empty() && value.back() == '\0') value.pop_back();
+  } else if (H5Tget_class(type) == H5T_INTEGER) {
+    int64_t v = 0;
+    status = H5Aread(attr, H5T_NATIVE_INT64, &v);
+    value = std::to_string(v);
+  }
   H5Tclose(type);
   H5Aclose(attr);
   if (status < 0) throw InputError(path_ + ": cannot read attribute '" + name + "'");
-  while (!value.empty() && value.back() == '\0') value.pop_back();
   return value;
+}
+
+std::vector<std::pair<std::string, std::string>> H5Reader::members(const std::string& group) const {
+  std::vector<std::pair<std::string, std::string>> out;
+  const hid_t g = H5Gopen2(file_, group.empty() ? "/" : group.c_str(), H5P_DEFAULT);
+  if (g < 0) throw InputError(path_ + ": no group '" + group + "'");
+  H5G_info_t info;
+  H5Gget_info(g, &info);
+  for (hsize_t k = 0; k < info.nlinks; ++k) {
+    char name[512];
+    H5Lget_name_by_idx(g, ".", H5_INDEX_NAME, H5_ITER_INC, k, name, sizeof name, H5P_DEFAULT);
+    H5O_info_t object;
+    H5Oget_info_by_name(g, name, &object, H5P_DEFAULT);
+    out.emplace_back(name, object.type == H5O_TYPE_GROUP ? "group" : "dataset");
+  }
+  H5Gclose(g);
+  return out;
 }
 
 }  // namespace lockstep::io

@@ -1,10 +1,11 @@
 #pragma once
-// The one HDF5 layer of lockstep: a file of named, typed buffers (the
-// engine's BufferView) in groups, plus string attributes. Writes go to a
-// temporary file that is flushed and renamed on commit(), so a crash never
-// leaves a half-written file under the final name.
+// The one HDF5 layer of lockstep: files of named, typed arrays (the engine's
+// BufferView, or N-d row-major arrays) in groups, with string and integer
+// attributes. Writes go to a temporary file that is flushed, synced and
+// renamed on commit(), so a crash never leaves a half-written file under the
+// final name. Object timestamps are off, so the same content gives the same
+// bytes.
 #include <cstdint>
-#include <memory>
 #include <string>
 #include <vector>
 
@@ -19,11 +20,19 @@ class H5Writer {
   H5Writer(const H5Writer&) = delete;
   H5Writer& operator=(const H5Writer&) = delete;
 
-  // Writes each buffer as dataset group/name (groups are created as needed).
+  // Writes each buffer as a 1-D dataset group/name (groups created as needed).
   void write(const std::string& group, const std::vector<BufferView>& buffers);
   void write(const std::string& group, const BufferView& buffer);
-  void attribute(const std::string& name, const std::string& value);  // on the root
-  // Flushes, closes and renames the temporary file to the final path.
+  // An N-d row-major array at `path`; with `extendible`, chunked with an
+  // unlimited first dimension (logs and datasets that grow).
+  void write_array(const std::string& path, Dtype dtype, const void* data,
+                   const std::vector<uint64_t>& dims, bool extendible);
+  void create_group(const std::string& path);
+  // Attributes on the root ("") or on a group or dataset.
+  void attribute(const std::string& object, const std::string& name, const std::string& value);
+  void attribute(const std::string& object, const std::string& name, int64_t value);
+  void attribute(const std::string& name, const std::string& value) { attribute("", name, value); }
+  // Flushes, closes, syncs and renames the temporary file to the final path.
   void commit();
 
  private:
@@ -38,15 +47,35 @@ class H5Reader {
   H5Reader(const H5Reader&) = delete;
   H5Reader& operator=(const H5Reader&) = delete;
 
-  bool has(const std::string& dataset) const;
+  const std::string& path() const { return path_; }
+  bool has(const std::string& object) const;
   // Reads group/name into each buffer; the dataset must exist with the
   // buffer's dtype and element count (InputError naming file and dataset).
   void read(const std::string& group, const std::vector<BufferView>& buffers) const;
-  std::string attribute(const std::string& name) const;
+  std::vector<uint64_t> dims(const std::string& dataset) const;
+  // A whole dataset as T (float, double, int32/64, uint8/32/64); InputError if
+  // it is missing or of another type.
+  template <class T>
+  std::vector<T> read_all(const std::string& dataset) const;
+  bool has_attribute(const std::string& object, const std::string& name) const;
+  std::string attribute(const std::string& object, const std::string& name) const;
+  std::string attribute(const std::string& name) const { return attribute("", name); }
+  // Names of a group's members, sorted; with their kind ("group" / "dataset").
+  std::vector<std::pair<std::string, std::string>> members(const std::string& group) const;
 
  private:
+  void read_raw(const std::string& dataset, Dtype dtype, void* out, size_t count) const;
   std::string path_;
   int64_t file_ = -1;
 };
+
+template <class T>
+std::vector<T> H5Reader::read_all(const std::string& dataset) const {
+  size_t count = 1;
+  for (uint64_t d : dims(dataset)) count *= d;
+  std::vector<T> values(count);
+  read_raw(dataset, dtype_of<T>(), values.data(), count);
+  return values;
+}
 
 }  // namespace lockstep::io

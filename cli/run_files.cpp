@@ -1,0 +1,193 @@
+#include "cli/run_files.h"
+
+#include <algorithm>
+
+#include "engine/build_info.h"
+#include "engine/error.h"
+
+namespace lockstep::cli {
+namespace fs = std::filesystem;
+namespace {
+
+void write_info(io::H5Writer& out, const RunInfo& info, const std::string& kind) {
+  out.attribute("kind", kind);
+  out.attribute("lockstep_version", build_info::kVersion);
+  out.attribute("git_commit", build_info::kGitCommit);
+  out.attribute("compiler", build_info::kCompiler);
+  out.attribute("isa", build_info::kIsa);
+  out.attribute("fp_flags", build_info::kFpFlags);
+  out.attribute("algo", info.algo);
+  out.attribute("config", info.config_text);
+  out.attribute("", "seed", static_cast<int64_t>(info.seed));
+  out.attribute("", "threads", static_cast<int64_t>(info.threads));
+}
+
+// Columns of a log, as extendible 1-D datasets (pandas: DataFrame({k: f[g][k][:]})).
+template <class Row, class Field>
+std::vector<Field> column(const std::vector<Row>& rows, Field Row::*field) {
+  std::vector<Field> out;
+  out.reserve(rows.size());
+  for (const Row& r : rows) out.push_back(r.*field);
+  return out;
+}
+template <class T>
+void put(io::H5Writer& out, const std::string& path, const std::vector<T>& values) {
+  out.write_array(path, dtype_of<T>(), values.data(), {values.size()}, true);
+}
+
+void write_logs(io::H5Writer& out, const RunLog& log) {
+  using algos::EpisodeRecord;
+  using algos::UpdateStats;
+  const auto& e = log.episodes;
+  put(out, "episodes/step", column(e, &EpisodeRecord::step));
+  put(out, "episodes/instance", column(e, &EpisodeRecord::instance));
+  put(out, "episodes/return", column(e, &EpisodeRecord::episode_return));
+  put(out, "episodes/length", column(e, &EpisodeRecord::length));
+  std::vector<uint8_t> terminated;
+  for (const auto& r : e) terminated.push_back(r.terminated ? 1 : 0);
+  put(out, "episodes/terminated", terminated);
+  const auto& u = log.updates;
+  put(out, "updates/update", column(u, &UpdateStats::update));
+  put(out, "updates/step", column(u, &UpdateStats::steps));
+  put(out, "updates/lr", column(u, &UpdateStats::lr));
+  put(out, "updates/policy_loss", column(u, &UpdateStats::policy_loss));
+  put(out, "updates/value_loss", column(u, &UpdateStats::value_loss));
+  put(out, "updates/entropy", column(u, &UpdateStats::entropy));
+  put(out, "updates/approx_kl", column(u, &UpdateStats::approx_kl));
+  put(out, "updates/clip_fraction", column(u, &UpdateStats::clip_fraction));
+  put(out, "updates/grad_norm", column(u, &UpdateStats::grad_norm));
+  // The digest chain: one XXH3-128 (high, low) per update, whole and by part.
+  const std::pair<const char*, Digest128 algos::StateDigest::*> parts[] = {
+      {"total", &algos::StateDigest::total},
+      {"parameters", &algos::StateDigest::parameters},
+      {"optimizer", &algos::StateDigest::optimizer},
+      {"environment", &algos::StateDigest::environment},
+      {"rng", &algos::StateDigest::rng}};
+  for (const auto& [name, part] : parts) {
+    std::vector<uint64_t> words;
+    for (const auto& r : u) {
+      words.push_back((r.digest.*part).high);
+      words.push_back((r.digest.*part).low);
+    }
+    out.write_array(std::string("digests/") + name, Dtype::UInt64, words.data(), {u.size(), 2},
+                    true);
+  }
+}
+
+}  // namespace
+
+void write_checkpoint(const fs::path& path, const RunInfo& info,
+                      const std::vector<BufferView>& state, const RunLog& log, uint64_t update,
+                      uint64_t steps) {
+  io::H5Writer out(path.string());
+  write_info(out, info, "lockstep checkpoint");
+  out.attribute("", "update", static_cast<int64_t>(update));
+  out.attribute("", "steps", static_cast<int64_t>(steps));
+  out.write("state", state);
+  write_logs(out, log);
+  out.commit();
+}
+
+void write_run_file(const fs::path& path, const RunInfo& info, const RunLog& log,
+                    const std::string& last_checkpoint) {
+  io::H5Writer out(path.string());
+  write_info(out, info, "lockstep run");
+  out.attribute("", "updates", static_cast<int64_t>(log.updates.size()));
+  out.attribute("", "steps",
+                static_cast<int64_t>(log.updates.empty() ? 0 : log.updates.back().steps));
+  out.attribute("last_checkpoint", last_checkpoint);
+  write_logs(out, log);
+  out.commit();
+}
+
+std::string file_kind(const io::H5Reader& file) {
+  const std::string kind = file.has_attribute("", "kind") ? file.attribute("kind") : "";
+  if (kind != "lockstep run" && kind != "lockstep checkpoint")
+    throw InputError(file.path() + ": not a lockstep run or checkpoint file");
+  return kind;
+}
+
+RunLog read_log(const io::H5Reader& f) {
+  RunLog log;
+  const auto step = f.read_all<uint64_t>("episodes/step");
+  const auto instance = f.read_all<uint32_t>("episodes/instance");
+  const auto ret = f.read_all<double>("episodes/return");
+  const auto length = f.read_all<int32_t>("episodes/length");
+  const auto terminated = f.read_all<uint8_t>("episodes/terminated");
+  if (instance.size() != step.size() || ret.size() != step.size() || length.size() != step.size() ||
+      terminated.size() != step.size())
+    throw InputError(f.path() + ": the episode log's columns differ in length");
+  for (size_t k = 0; k < step.size(); ++k)
+    log.episodes.push_back({step[k], instance[k], length[k], ret[k], terminated[k] != 0});
+  const auto update = f.read_all<uint64_t>("updates/update");
+  const auto steps = f.read_all<uint64_t>("updates/step");
+  const auto lr = f.read_all<double>("updates/lr");
+  const auto pl = f.read_all<double>("updates/policy_loss");
+  const auto vl = f.read_all<double>("updates/value_loss");
+  const auto ent = f.read_all<double>("updates/entropy");
+  const auto kl = f.read_all<double>("updates/approx_kl");
+  const auto cf = f.read_all<double>("updates/clip_fraction");
+  const auto gn = f.read_all<double>("updates/grad_norm");
+  std::vector<uint64_t> digests[5];
+  const char* names[5] = {"total", "parameters", "optimizer", "environment", "rng"};
+  for (int p = 0; p < 5; ++p) digests[p] = f.read_all<uint64_t>(std::string("digests/") + names[p]);
+  const size_t n = update.size();
+  if (steps.size() != n || lr.size() != n || pl.size() != n || vl.size() != n || ent.size() != n ||
+      kl.size() != n || cf.size() != n || gn.size() != n)
+    throw InputError(f.path() + ": the update log's columns differ in length");
+  for (int p = 0; p < 5; ++p)
+    if (digests[p].size() != 2 * n)
+      throw InputError(f.path() + ": the digest chain has " +
+                       std::to_string(digests[p].size() / 2) + " entries for " + std::to_string(n) +
+                       " updates");
+  for (size_t k = 0; k < n; ++k) {
+    algos::UpdateStats u;
+    u.update = update[k];
+    u.steps = steps[k];
+    u.lr = lr[k];
+    u.policy_loss = pl[k];
+    u.value_loss = vl[k];
+    u.entropy = ent[k];
+    u.approx_kl = kl[k];
+    u.clip_fraction = cf[k];
+    u.grad_norm = gn[k];
+    Digest128* parts[5] = {&u.digest.total, &u.digest.parameters, &u.digest.optimizer,
+                           &u.digest.environment, &u.digest.rng};
+    for (int p = 0; p < 5; ++p) *parts[p] = {digests[p][2 * k], digests[p][2 * k + 1]};
+    log.updates.push_back(u);
+  }
+  return log;
+}
+
+fs::path checkpoint_path(const fs::path& run, uint64_t steps) {
+  return run / "checkpoints" / ("step_" + std::to_string(steps) + ".h5");
+}
+
+fs::path find_checkpoint(const fs::path& run, const std::string& name) {
+  if (!fs::is_directory(run)) throw InputError(run.string() + ": no such run folder");
+  if (!name.empty()) {
+    fs::path p = name.find('/') != std::string::npos ? fs::path(name) : run / "checkpoints" / name;
+    if (p.extension() != ".h5") p += ".h5";
+    if (!fs::exists(p)) throw InputError(p.string() + ": no such checkpoint");
+    return p;
+  }
+  std::optional<fs::path> newest;
+  uint64_t newest_steps = 0;
+  if (fs::is_directory(run / "checkpoints"))
+    for (const auto& entry : fs::directory_iterator(run / "checkpoints")) {
+      const std::string file = entry.path().filename().string();
+      if (file.rfind("step_", 0) != 0 || entry.path().extension() != ".h5") continue;
+      const std::string digits = file.substr(5, file.size() - 8);
+      if (digits.empty() || digits.find_first_not_of("0123456789") != std::string::npos) continue;
+      const uint64_t steps = std::stoull(digits);
+      if (!newest || steps > newest_steps) {
+        newest = entry.path();
+        newest_steps = steps;
+      }
+    }
+  if (!newest)
+    throw InputError(run.string() + ": no checkpoint in " + (run / "checkpoints").string());
+  return *newest;
+}
+
+}  // namespace lockstep::cli

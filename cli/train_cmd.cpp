@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -482,6 +483,14 @@ int resume_command(const ResumeOptions& r) {
   if (file_kind(file) != "lockstep checkpoint")
     throw InputError(checkpoint.string() + ": not a checkpoint");
   const std::string text = file.attribute("config");
+  // A checkpoint belongs to the run whose config it carries.
+  if (fs::exists(run / "config.toml")) {
+    std::ifstream in(run / "config.toml");
+    const std::string run_config((std::istreambuf_iterator<char>(in)), {});
+    if (run_config != text)
+      throw InputError(checkpoint.string() + ": a checkpoint of another config than " +
+                       (run / "config.toml").string());
+  }
   io::Config config = io::Config::parse(text, checkpoint.string() + " (stored config)");
   const std::string algo = read_algo(config);
   SessionOptions o;

@@ -38,11 +38,20 @@ std::string join(const std::string& group, const std::string& name) {
   return group.empty() ? name : group + "/" + name;
 }
 
-// Silences HDF5's own error stack printing: errors become one InputError line.
-struct QuietErrors {
-  QuietErrors() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
-};
-const QuietErrors quiet;
+// Silences HDF5's own error stack printing (errors become one InputError
+// line). After H5open: initialising the library would turn printing back on.
+// Per thread: Debian's libhdf5 is thread-safe and keeps one error stack each.
+void quiet() {
+  thread_local const bool done = [] {
+    // No library clean-up at exit: after a failed write (disk full) HDF5's
+    // own exit handler would close the broken file again and crash.
+    H5dont_atexit();
+    H5open();
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+    return true;
+  }();
+  (void)done;
+}
 
 // Property lists that make the same content give the same bytes: no object
 // modification times, link creation order not tracked.
@@ -60,6 +69,7 @@ hid_t group_properties() {
 }  // namespace
 
 H5Writer::H5Writer(std::string path) : path_(std::move(path)), tmp_(path_ + ".tmp") {
+  quiet();
   file_ = H5Fcreate(tmp_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
   if (file_ < 0) throw InputError(tmp_ + ": cannot create HDF5 file (is the folder writable?)");
 }
@@ -153,9 +163,13 @@ void H5Writer::attribute(const std::string& object, const std::string& name, int
 }
 
 void H5Writer::commit() {
-  if (H5Fflush(file_, H5F_SCOPE_GLOBAL) < 0 || H5Fclose(file_) < 0)
+  const bool flushed = H5Fflush(file_, H5F_SCOPE_GLOBAL) >= 0;
+  const bool closed = H5Fclose(file_) >= 0;
+  file_ = -1;  // closed either way: the destructor must not close it again
+  if (!flushed || !closed) {
+    std::remove(tmp_.c_str());
     throw InputError(tmp_ + ": cannot flush HDF5 file (disk full?)");
-  file_ = -1;
+  }
   // The bytes reach the disk before the name does.
   const int fd = ::open(tmp_.c_str(), O_RDONLY);
   if (fd >= 0) {
@@ -171,6 +185,7 @@ void H5Writer::commit() {
 }
 
 H5Reader::H5Reader(std::string path) : path_(std::move(path)) {
+  quiet();
   if (!std::filesystem::exists(path_)) throw InputError(path_ + ": no such file");
   if (H5Fis_hdf5(path_.c_str()) <= 0) throw InputError(path_ + ": not an HDF5 file");
   file_ = H5Fopen(path_.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);

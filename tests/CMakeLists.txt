@@ -87,13 +87,16 @@ cli_test(train.custom_layout 0 "10/10 agents reach the goal"
          "--set=tabular.obstacles=[[2,0],[2,1],[6,1],[6,2]]" --out ${CMAKE_CURRENT_BINARY_DIR}/runs/layout)
 cli_test(bad.show_missing_run 2 "no such run folder" show ${CMAKE_CURRENT_BINARY_DIR}/runs/none)
 
+# Python checks use Debian's interpreter (python3-h5py, python3-numpy).
+set(LOCKSTEP_PYTHON /usr/bin/python3 CACHE FILEPATH "Python with h5py and numpy for the file tests")
+
 # Learning: the presets train to their targets through the command line, three
 # seeds each, sized to seconds (label "learning").
 set(CHECK_TRAINING ${CMAKE_CURRENT_SOURCE_DIR}/check_training.py)
 function(learning_test name config)
   foreach(seed 1 2 3)
     add_test(NAME learning.${name}.seed${seed}
-             COMMAND python3 ${CHECK_TRAINING} ${LOCKSTEP} ${CONFIGS}/${config} --seed ${seed} ${ARGN})
+             COMMAND ${LOCKSTEP_PYTHON} ${CHECK_TRAINING} ${LOCKSTEP} ${CONFIGS}/${config} --seed ${seed} ${ARGN})
     set_tests_properties(learning.${name}.seed${seed} PROPERTIES LABELS learning TIMEOUT 300)
   endforeach()
 endfunction()
@@ -140,6 +143,11 @@ cli_test(bad.eval_missing_run 2 "no_such_run: no such run folder" eval ${RUNS}/n
 # evaluation episodes (see configs/book/ppo_mountaincar_continuous.toml). This
 # is a regression check of one documented seed, not a claim for every seed.
 add_test(NAME learning.book_ppo_mountaincar_continuous.seed1
-         COMMAND python3 ${CHECK_TRAINING} ${LOCKSTEP} ${CONFIGS}/book/ppo_mountaincar_continuous.toml
+         COMMAND ${LOCKSTEP_PYTHON} ${CHECK_TRAINING} ${LOCKSTEP} ${CONFIGS}/book/ppo_mountaincar_continuous.toml
                  --seed 1 --set total_steps=250000 --eval-min-terminated 0.9)
 set_tests_properties(learning.book_ppo_mountaincar_continuous.seed1 PROPERTIES LABELS learning TIMEOUT 300)
+
+# Run folders: resume, verify, corrupt and foreign files, full and unwritable disks.
+add_test(NAME files.run_folders COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_run_files.py
+         ${LOCKSTEP} ${CONFIGS})
+set_tests_properties(files.run_folders PROPERTIES LABELS files TIMEOUT 600)

@@ -1,0 +1,178 @@
+#!/usr/bin/env python3
+"""Run folders through the command line: resume from checkpoints (any thread
+count) reproduces the uninterrupted run; verify reproduces a run and names the
+first divergent update after a checkpoint is tampered with; corrupt or foreign
+files and unwritable folders are clean errors (exit 2) that leave the previous
+checkpoint untouched. Usage: test_run_files.py LOCKSTEP CONFIGS_DIR"""
+import glob
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import unittest
+
+import h5py
+import numpy as np
+
+LOCKSTEP = CONFIGS = None
+
+
+def run(*args, expect=0):
+    p = subprocess.run([LOCKSTEP, *map(str, args)], capture_output=True, text=True)
+    if p.returncode != expect:
+        raise AssertionError(f"{args}: exit {p.returncode}, expected {expect}\n{p.stdout}{p.stderr}")
+    return p.stdout + p.stderr
+
+
+def digest_of(out):
+    return [l.split()[-1] for l in out.splitlines() if "parameter digest" in l][0]
+
+
+def logs(run_dir):
+    with h5py.File(f"{run_dir}/run.h5", "r") as f:
+        episodes = {k: f["episodes"][k][:] for k in f["episodes"]}
+        digests = {k: f["digests"][k][:] for k in f["digests"]}
+    return episodes, digests
+
+
+def read_bytes(path):
+    with open(path, "rb") as f:
+        return f.read()
+
+
+def checkpoints(run_dir):
+    files = glob.glob(f"{run_dir}/checkpoints/step_*.h5")
+    return sorted(files, key=lambda p: int(os.path.basename(p)[5:-3]))
+
+
+class RunFiles(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.work = tempfile.mkdtemp(prefix="lockstep-runfiles-")
+        # PPO (discrete) and A2C (continuous, normalised observations): 30 updates each.
+        cls.cases = {
+            "ppo": (f"{CONFIGS}/ppo/cartpole.toml", ["--total-steps", 30 * 1024]),
+            "a2c": (f"{CONFIGS}/a2c/cartpole.toml",
+                    ["--total-steps", 30 * 128, "--set", "env_id=Pendulum-v1",
+                     "--set", "env.normalize_obs=true"]),
+        }
+        cls.reference = {}
+        for name, (config, extra) in cls.cases.items():
+            out_dir = f"{cls.work}/{name}"
+            out = run("train", config, "--out", out_dir, "--threads", 2, "--checkpoint-every", 5,
+                      *extra)
+            cls.reference[name] = (digest_of(out), logs(out_dir))
+
+    @classmethod
+    def tearDownClass(cls):
+        shutil.rmtree(cls.work, ignore_errors=True)
+
+    def assert_same_logs(self, a, b):
+        for part in (0, 1):
+            self.assertEqual(sorted(a[part]), sorted(b[part]))
+            for key in a[part]:
+                np.testing.assert_array_equal(a[part][key], b[part][key], err_msg=key)
+
+    def test_resume_from_three_checkpoints_with_other_threads(self):
+        for name in self.cases:
+            digest, reference_logs = self.reference[name]
+            files = checkpoints(f"{self.work}/{name}")
+            self.assertGreaterEqual(len(files), 6)
+            for k, (checkpoint, threads) in enumerate(zip([files[0], files[2], files[4]], [1, 4, 3])):
+                copy = f"{self.work}/{name}_resume{k}"
+                shutil.copytree(f"{self.work}/{name}", copy)
+                for later in checkpoints(copy):  # only the chosen checkpoint and earlier remain
+                    if int(os.path.basename(later)[5:-3]) > int(os.path.basename(checkpoint)[5:-3]):
+                        os.remove(later)
+                out = run("resume", copy, "--threads", threads)
+                self.assertEqual(digest_of(out), digest, f"{name} from {checkpoint}")
+                self.assert_same_logs(logs(copy), reference_logs)
+
+    def test_resume_until_step_then_to_the_end(self):
+        digest, reference_logs = self.reference["ppo"]
+        copy = f"{self.work}/ppo_until"
+        shutil.copytree(f"{self.work}/ppo", copy)
+        run("resume", copy, "--from", "step_5120", "--until-step", 12 * 1024, "--threads", 1)
+        self.assertEqual(os.path.basename(checkpoints(copy)[-1]), "step_30720.h5")  # untouched
+        out = run("resume", copy, "--from", "step_12288", "--threads", 2)
+        self.assertEqual(digest_of(out), digest)
+        self.assert_same_logs(logs(copy), reference_logs)
+
+    def test_verify_reproduces_and_names_a_tampered_update(self):
+        out = run("verify", f"{self.work}/ppo", "--threads", 1)
+        self.assertIn("reproduced 30 updates", out)
+        copy = f"{self.work}/ppo_tampered"
+        shutil.copytree(f"{self.work}/ppo", copy)
+        run("verify", copy, "--from-checkpoint", "step_10240")  # untampered: passes
+        with h5py.File(f"{copy}/checkpoints/step_10240.h5", "r+") as f:
+            params = f["state/actor_params"]
+            bits = params[:].view(np.uint32)
+            bits[17] ^= 1 << 3  # one bit of one byte of one stored parameter
+            params[:] = bits.view(np.float32)
+        out = run("verify", copy, "--from-checkpoint", "step_10240", expect=1)
+        self.assertIn("update 10 differs (parameters)", out)
+        # A tampered run file: the first update whose digest differs is named.
+        with h5py.File(f"{copy}/run.h5", "r+") as f:
+            chain = f["digests/total"][:]
+            chain[7, 0] ^= np.uint64(1)
+            f["digests/total"][...] = chain
+        out = run("verify", copy, "--threads", 2, expect=1)
+        self.assertIn("update 8 differs", out)
+
+    def test_corrupt_and_foreign_files_are_clean_errors(self):
+        copy = f"{self.work}/ppo_corrupt"
+        shutil.copytree(f"{self.work}/ppo", copy)
+        newest = checkpoints(copy)[-1]
+        before = read_bytes(checkpoints(copy)[0])
+        for path in (f"{copy}/run.h5", newest):
+            with open(path, "r+b") as f:
+                f.write(b"\0" * 8)  # the HDF5 signature
+        for args in (("verify", copy), ("resume", copy), ("eval", copy), ("inspect", newest),
+                     ("inspect", f"{copy}/run.h5"), ("verify", copy, "--from-checkpoint", "step_1024")):
+            out = run(*args, expect=2)
+            self.assertEqual(out.count("error"), 1, out)
+            self.assertIn("not an HDF5 file", out)
+        self.assertEqual(read_bytes(checkpoints(copy)[0]), before)
+        # A checkpoint of another config (other network shapes).
+        other = f"{self.work}/other"
+        run("train", f"{CONFIGS}/ppo/cartpole.toml", "--out", other, "--total-steps", 2048,
+            "--set", "net.actor_hidden=[32]")
+        shutil.copy(checkpoints(other)[-1], f"{self.work}/ppo/checkpoints/step_99.h5")
+        try:
+            out = run("verify", f"{self.work}/ppo", "--from-checkpoint", "step_99", expect=2)
+            self.assertIn("a checkpoint of another config", out)
+            out = run("resume", f"{self.work}/ppo", "--from", "step_99", expect=2)
+            self.assertIn("a checkpoint of another config", out)
+        finally:
+            os.remove(f"{self.work}/ppo/checkpoints/step_99.h5")
+        run("resume", f"{self.work}/no_such_run", expect=2)
+        run("verify", f"{self.work}/no_such_run", expect=2)
+
+    def test_unwritable_or_full_output_keeps_the_previous_checkpoint(self):
+        copy = f"{self.work}/ppo_unwritable"
+        shutil.copytree(f"{self.work}/ppo", copy)
+        files = checkpoints(copy)
+        keep = files[1]
+        for later in files[2:]:
+            os.remove(later)
+        before = read_bytes(keep)
+        # The checkpoints folder replaced by a file: nothing can be created in it.
+        shutil.move(f"{copy}/checkpoints", f"{copy}/saved")
+        open(f"{copy}/checkpoints", "w").close()
+        out = run("resume", copy, "--from", f"{copy}/saved/{os.path.basename(keep)}", expect=2)
+        self.assertEqual(out.count("error"), 1, out)
+        self.assertEqual(read_bytes(f"{copy}/saved/{os.path.basename(keep)}"), before)
+        # A full disk: a file-size limit makes every write beyond it fail.
+        os.remove(f"{copy}/checkpoints")
+        shutil.move(f"{copy}/saved", f"{copy}/checkpoints")
+        p = subprocess.run(["bash", "-c", f"trap '' XFSZ; ulimit -f 64; exec {LOCKSTEP} resume {copy}"],
+                           capture_output=True, text=True)
+        self.assertEqual(p.returncode, 2, p.stdout + p.stderr)
+        self.assertIn("disk full", p.stderr)
+        self.assertEqual(read_bytes(keep), before)
+
+
+if __name__ == "__main__":
+    LOCKSTEP, CONFIGS = sys.argv[1], sys.argv[2]
+    unittest.main(argv=sys.argv[:1], verbosity=2)

@@ -151,3 +151,8 @@ set_tests_properties(learning.book_ppo_mountaincar_continuous.seed1 PROPERTIES L
 add_test(NAME files.run_folders COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_run_files.py
          ${LOCKSTEP} ${CONFIGS})
 set_tests_properties(files.run_folders PROPERTIES LABELS files TIMEOUT 600)
+# Kill test: SIGKILL at 20 moments (and one SIGINT), resume each time to the
+# uninterrupted run's digest and episode log.
+add_test(NAME files.kill_and_resume COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/kill_test.py
+         ${LOCKSTEP} ${CONFIGS}/ppo/cartpole.toml)
+set_tests_properties(files.kill_and_resume PROPERTIES LABELS files TIMEOUT 600)

@@ -38,7 +38,8 @@ UpdateStats A2c::optimise() {
   ActorCritic& agent = run_.agent;
   ThreadPool& pool = run_.pool;
   PhaseTimes& times = run_.times;
-  const size_t batch = config_.steps_per_update(), shard = config_.env.shard_size, ad = r.action_dim;
+  const size_t batch = config_.steps_per_update(), shard = config_.env.shard_size,
+               ad = r.action_dim;
   const float scale = config_.sum_losses ? 1.0f : 1.0f / static_cast<float>(batch);
   UpdateStats stats;
   stats.lr = run_.optimizer.lr_at(run_.update());

@@ -476,8 +476,8 @@ std::vector<BufferView> OnPolicyRun::state_buffers() {
 StateDigest OnPolicyRun::state_digest() {
   if (digest_views_.empty()) {  // once: the buffers never move after construction
     auto part = [](const std::string& name, int otherwise) {
-      const bool rng = name.find("counter") != std::string::npos ||
-                       name.find("seed") != std::string::npos;
+      const bool rng =
+          name.find("counter") != std::string::npos || name.find("seed") != std::string::npos;
       return rng ? 4 : otherwise;
     };
     for (const BufferView& b : agent.state_buffers()) digest_views_.push_back({b, part(b.name, 1)});
@@ -669,26 +669,41 @@ void OnPolicyEnv::collect(ThreadPool& pool, ActorCritic& agent, Rollout& r,
   std::copy_n(agent.values().begin(), n, r.last_values.begin());
 }
 
-void OnPolicyEnv::act(ThreadPool& pool, ActorCritic& agent, uint64_t vector_step,
-                      bool deterministic, std::vector<EpisodeRecord>& episodes) {
+void OnPolicyEnv::draw_actions(ThreadPool& pool, ActorCritic& agent, uint64_t vector_step,
+                               bool deterministic, std::span<int32_t> int_actions,
+                               std::span<float> float_actions) {
   const size_t n = num_envs(), ad = env_->action_dim();
   const uint64_t words = agent.words_per_sample();
   agent.forward_policy(pool, obs_.data(), n);
   for (size_t i = 0; i < n; ++i) {
     RngStream rng(seed_, StreamPurpose::Evaluation, static_cast<uint32_t>(i), vector_step * words);
     if (agent.discrete())
-      agent.sample(i, rng, deterministic, &int_actions_[i]);
+      agent.sample(i, rng, deterministic, &int_actions[i]);
     else
-      agent.sample(i, rng, deterministic, &float_actions_[i * ad]);
+      agent.sample(i, rng, deterministic, &float_actions[i * ad]);
   }
+}
+
+void OnPolicyEnv::step(std::span<const int32_t> actions) {
+  env_->step(actions);
+  observe(env_->observations(), training_);
+}
+void OnPolicyEnv::step(std::span<const float> actions) {
+  env_->step(actions);
+  observe(env_->observations(), training_);
+}
+
+void OnPolicyEnv::act(ThreadPool& pool, ActorCritic& agent, uint64_t vector_step,
+                      bool deterministic, std::vector<EpisodeRecord>& episodes) {
+  draw_actions(pool, agent, vector_step, deterministic, int_actions_, float_actions_);
   if (agent.discrete())
-    env_->step(std::span<const int32_t>(int_actions_));
+    step(std::span<const int32_t>(int_actions_));
   else
-    env_->step(std::span<const float>(float_actions_));
+    step(std::span<const float>(float_actions_));
+  const size_t n = num_envs();
   for (const EpisodeEnd& e : env_->finished_episodes())
     episodes.push_back(
         {(vector_step + 1) * n, e.instance, e.length, e.episode_return, e.terminated});
-  observe(env_->observations(), training_);
 }
 
 std::vector<BufferView> OnPolicyEnv::state_buffers() {

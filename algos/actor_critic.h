@@ -216,6 +216,13 @@ class OnPolicyEnv {
   // (seed, Evaluation, instance) at vector_step.
   void act(ThreadPool& pool, ActorCritic& agent, uint64_t vector_step, bool deterministic,
            std::vector<EpisodeRecord>& episodes);
+  // Draws the agent's actions for the current observations into `int_actions`
+  // or `float_actions` (sized for this env), without stepping.
+  void draw_actions(ThreadPool& pool, ActorCritic& agent, uint64_t vector_step, bool deterministic,
+                    std::span<int32_t> int_actions, std::span<float> float_actions);
+  // Steps with given actions and observes the result (no learning).
+  void step(std::span<const int32_t> actions);
+  void step(std::span<const float> actions);
   std::vector<BufferView> state_buffers();
   // Observation statistics, for evaluation with a frozen copy.
   RunningMeanStd& obs_stats() { return obs_stats_; }

@@ -4,9 +4,9 @@
 #include <chrono>
 #include <cstdint>
 
-#include "engine/digest.h"
 #include <span>
 #include <vector>
+#include "engine/digest.h"
 
 namespace lockstep::algos {
 
@@ -31,7 +31,7 @@ struct UpdateStats {
   double lr = 0;
   double policy_loss = 0, value_loss = 0, entropy = 0;
   double approx_kl = 0, clip_fraction = 0, grad_norm = 0;
-  StateDigest digest;  // of the state after this update
+  StateDigest digest;       // of the state after this update
   double wall_seconds = 0;  // since the run started (logging only; set by the caller)
 };
 

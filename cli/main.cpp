@@ -14,6 +14,7 @@
 
 #include "cli/bench_env.h"
 #include "cli/bench_kernels.h"
+#include "cli/export_cmd.h"
 #include "cli/tabular_cmd.h"
 #include "cli/train_cmd.h"
 #include "engine/build_info.h"
@@ -267,6 +268,24 @@ int run(int argc, char** argv) {
                      "start from a checkpoint (step_N) instead of the seed");
   verify->add_option("--threads", verify_options.threads, "threads (0: all cores)");
 
+  ExportOptions export_options;
+  auto* export_cmd = app.add_subcommand("export", "write rollouts of a run's policy as a dataset");
+  export_cmd->add_option("RUN_DIR", export_options.run_dir, "run folder")->required();
+  export_cmd->add_option("--format", export_options.format, "minari or d4rl")->required();
+  export_cmd->add_option("--episodes", export_options.episodes, "complete episodes");
+  export_cmd->add_option("--steps", export_options.steps, "transitions (whole episodes)");
+  export_cmd->add_option("--policy", export_options.policy, "latest, random or checkpoint:step_N");
+  export_cmd->add_option("--instances", export_options.instances, "instances stepped together")
+      ->check(kAtLeastOne);
+  export_cmd->add_option("--out", export_options.out,
+                         "Minari: datasets root (default RUN_DIR/datasets); D4RL: the file");
+  export_cmd->add_option("--dataset-id", export_options.dataset_id,
+                         "Minari id namespace/name-vN (default lockstep/<run>-v0)");
+  export_cmd->add_flag("--deterministic", export_options.deterministic, "the policy's mode");
+  export_cmd->add_option("--seed", export_options.seed, "collection seed");
+  export_cmd->add_option("--threads", export_options.threads, "threads (0: all cores)");
+  export_cmd->add_flag("--json", export_options.json, "print one JSON object (with every return)");
+
   std::string inspect_path;
   auto* inspect = app.add_subcommand("inspect", "summarise a lockstep HDF5 file");
   inspect->add_option("FILE", inspect_path, "run.h5, a checkpoint or a dataset")->required();
@@ -325,6 +344,7 @@ int run(int argc, char** argv) {
   if (*resume) return resume_command(resume_options);
   if (*verify) return verify_command(verify_options);
   if (*inspect) return inspect_command(inspect_path);
+  if (*export_cmd) return export_command(export_options);
   if (*bench_train) return bench_train_command(bench_train_options);
   if (*show) return show_command(show_dir, show_agent, show_json);
   if (*bench_kernels) return cmd_bench_kernels(kernel_threads, kernel_seconds, kernel_json);

@@ -8,8 +8,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <iterator>
 #include <functional>
+#include <iterator>
 #include <memory>
 #include <optional>
 #include <sstream>
@@ -564,6 +564,15 @@ int bench_train_command(const BenchTrainOptions& o) {
   if (algo == "ppo") return bench_on_policy<algos::Ppo>("ppo", read_ppo(config), o);
   if (algo == "a2c") return bench_on_policy<algos::A2c>("a2c", read_a2c(config), o);
   throw InputError(o.config_path + ": bench train runs ppo and a2c configs; this one is " + algo);
+}
+
+algos::OnPolicyConfig read_on_policy_config(const std::string& text, const std::string& source,
+                                            std::string& algo) {
+  io::Config config = io::Config::parse(text, source);
+  algo = read_algo(config);
+  if (algo == "ppo") return read_ppo(config);
+  if (algo == "a2c") return read_a2c(config);
+  throw InputError(source + ": a tabular run has no policy network");
 }
 
 // --- verify ----------------------------------------------------------------------------------

@@ -3,6 +3,7 @@
 #include <string>
 #include <vector>
 
+#include "algos/actor_critic.h"
 #include "cli/tabular_cmd.h"
 
 namespace lockstep::cli {
@@ -29,6 +30,11 @@ struct VerifyOptions {
 int verify_command(const VerifyOptions& options);
 
 int inspect_command(const std::string& path);
+
+// A stored ppo / a2c config (TOML text), validated, as its shared part; the
+// algorithm's name goes to `algo`. For eval and export.
+algos::OnPolicyConfig read_on_policy_config(const std::string& text, const std::string& source,
+                                            std::string& algo);
 
 struct BenchTrainOptions {
   std::string config_path;

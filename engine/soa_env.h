@@ -70,10 +70,15 @@ class SoaVectorEnv final : public VectorEnv {
   void step(std::span<const int32_t> actions) override { step_checked(actions); }
   void step(std::span<const float> actions) override { step_checked(actions); }
 
-  std::vector<BufferView> state_buffers() override {
+  std::vector<BufferView> physics_state() override {
     std::vector<BufferView> views;
     kernel_.visit_state(
         [&](const char* name, auto& values) { views.push_back(view_of(name, values)); });
+    return views;
+  }
+
+  std::vector<BufferView> state_buffers() override {
+    std::vector<BufferView> views = physics_state();
     views.push_back(view_of("episode_length", episode_length_));
     views.push_back(view_of("episode_return", episode_return_));
     views.push_back(view_of("reset_seed", seed_));

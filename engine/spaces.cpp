@@ -24,6 +24,8 @@ const char* dtype_name(Dtype dtype) {
       return "uint32";
     case Dtype::UInt64:
       return "uint64";
+    case Dtype::Bool:
+      return "bool";
   }
   return "?";
 }
@@ -39,6 +41,7 @@ size_t dtype_size(Dtype dtype) {
     case Dtype::UInt64:
       return 8;
     case Dtype::UInt8:
+    case Dtype::Bool:
       return 1;
   }
   return 0;

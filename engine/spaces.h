@@ -8,7 +8,8 @@
 
 namespace lockstep {
 
-enum class Dtype : uint8_t { Float32, Float64, Int32, Int64, UInt8, UInt32, UInt64 };
+// Bool: one byte, 0 or 1 (stored in HDF5 as h5py's bool enum).
+enum class Dtype : uint8_t { Float32, Float64, Int32, Int64, UInt8, UInt32, UInt64, Bool };
 const char* dtype_name(Dtype dtype);
 size_t dtype_size(Dtype dtype);
 

@@ -65,6 +65,9 @@ class VectorEnv {
   // Every buffer needed to continue exactly (environment SoA state, episode
   // counters, reset stream counters, current observations).
   virtual std::vector<BufferView> state_buffers() = 0;
+  // The environment's own physical state, one array per component with one
+  // value per instance, named as Gymnasium's state (for datasets and replays).
+  virtual std::vector<BufferView> physics_state() = 0;
 
   std::span<const float> observations() const { return observations_; }        // [N][obs_dim]
   std::span<const float> final_observations() const { return final_obs_; }     // rows where done

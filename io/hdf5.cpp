@@ -30,6 +30,18 @@ hid_t native_type(Dtype dtype) {
       return H5T_NATIVE_UINT32;
     case Dtype::UInt64:
       return H5T_NATIVE_UINT64;
+    case Dtype::Bool: {
+      // h5py's bool: an 8-bit enum FALSE = 0, TRUE = 1 (made once, kept open).
+      static const hid_t type = [] {
+        const hid_t t = H5Tenum_create(H5T_NATIVE_INT8);
+        int8_t value = 0;
+        H5Tenum_insert(t, "FALSE", &value);
+        value = 1;
+        H5Tenum_insert(t, "TRUE", &value);
+        return t;
+      }();
+      return type;
+    }
   }
   return H5T_NATIVE_UINT8;
 }
@@ -68,7 +80,8 @@ hid_t group_properties() {
 
 }  // namespace
 
-H5Writer::H5Writer(std::string path) : path_(std::move(path)), tmp_(path_ + ".tmp") {
+H5Writer::H5Writer(std::string path, bool durable)
+    : path_(std::move(path)), tmp_(path_ + ".tmp"), durable_(durable) {
   quiet();
   file_ = H5Fcreate(tmp_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
   if (file_ < 0) throw InputError(tmp_ + ": cannot create HDF5 file (is the folder writable?)");
@@ -171,7 +184,7 @@ void H5Writer::commit() {
     throw InputError(tmp_ + ": cannot flush HDF5 file (disk full?)");
   }
   // The bytes reach the disk before the name does.
-  const int fd = ::open(tmp_.c_str(), O_RDONLY);
+  const int fd = durable_ ? ::open(tmp_.c_str(), O_RDONLY) : -1;
   if (fd >= 0) {
     ::fsync(fd);
     ::close(fd);

@@ -15,8 +15,10 @@ namespace lockstep::io {
 
 class H5Writer {
  public:
-  explicit H5Writer(std::string path);  // creates path + ".tmp"
-  ~H5Writer();                          // without commit(): the temporary is removed
+  // Creates path + ".tmp". durable: fsync before the rename (checkpoints);
+  // datasets that can be regenerated skip it.
+  explicit H5Writer(std::string path, bool durable = true);
+  ~H5Writer();  // without commit(): the temporary is removed
   H5Writer(const H5Writer&) = delete;
   H5Writer& operator=(const H5Writer&) = delete;
 
@@ -37,6 +39,7 @@ class H5Writer {
 
  private:
   std::string path_, tmp_;
+  bool durable_;
   int64_t file_ = -1;
 };
 

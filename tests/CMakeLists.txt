@@ -156,3 +156,7 @@ set_tests_properties(files.run_folders PROPERTIES LABELS files TIMEOUT 600)
 add_test(NAME files.kill_and_resume COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/kill_test.py
          ${LOCKSTEP} ${CONFIGS}/ppo/cartpole.toml)
 set_tests_properties(files.kill_and_resume PROPERTIES LABELS files TIMEOUT 600)
+# Export: Minari and D4RL layouts read back with h5py, replayed, reproducible.
+add_test(NAME files.export COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_export.py
+         ${LOCKSTEP} ${CONFIGS})
+set_tests_properties(files.export PROPERTIES LABELS files TIMEOUT 600)

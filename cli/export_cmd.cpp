@@ -1,0 +1,473 @@
+// `lockstep export`: rollouts of a run's policy (or a random one), collected
+// in batch on N instances, written as a Minari dataset or a D4RL file.
+#include "cli/export_cmd.h"
+
+#include <algorithm>
+#include <charconv>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <memory>
+#include <sstream>
+
+#include "algos/a2c.h"
+#include "algos/ppo.h"
+#include "cli/run_files.h"
+#include "cli/train_cmd.h"
+#include "engine/error.h"
+#include "engine/rng.h"
+#include "envs/registry.h"
+#include "io/config.h"
+#include "io/hdf5.h"
+
+namespace lockstep::cli {
+namespace fs = std::filesystem;
+namespace {
+
+// Everything the instances did, step by step (time-major, [step][instance]),
+// and the episodes as ranges of it: appending whole rows per step keeps
+// collection to a few copies per step instead of allocations per episode.
+struct Trace {
+  size_t n = 0, d = 0, ad = 0;
+  std::vector<float> observations;   // before each step: [step][n][d]
+  std::vector<int64_t> int_actions;  // [step][n] (Gymnasium's Discrete is int64)
+  std::vector<float> float_actions;  // [step][n][ad]
+  std::vector<double> rewards;
+  std::vector<uint8_t> terminations, truncations;
+  std::vector<std::string> state_names;
+  std::vector<std::vector<double>> state;  // per physics component: [step][n], before each step
+};
+
+// One finished episode: steps [first, last] of one instance, and its final observation.
+struct Episode {
+  uint32_t instance = 0;
+  uint64_t first = 0, last = 0;
+  std::vector<float> final_observation;
+  double logged_return = 0;  // the environment's own episode return
+  uint64_t steps() const { return last - first + 1; }
+};
+
+// Shortest round-trip decimal, as Python's repr of a float.
+std::string number(double v) {
+  if (std::isinf(v)) return v > 0 ? "Infinity" : "-Infinity";
+  char text[32];
+  const auto result = std::to_chars(text, text + sizeof text, v);
+  std::string s(text, result.ptr);
+  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";
+  return s;
+}
+
+std::string json_string(const std::string& s) {
+  std::string out = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') out += '\\';
+    out += c;
+  }
+  return out + "\"";
+}
+
+// Minari's serialize_space: a JSON object, stored in metadata.json as a string.
+std::string space_json(const Space& space) {
+  std::ostringstream out;
+  if (space.is_discrete()) {
+    out << "{\"type\": \"Discrete\", \"dtype\": \"int64\", \"start\": 0, \"n\": " << space.n << "}";
+    return out.str();
+  }
+  out << "{\"type\": \"Box\", \"dtype\": \"" << dtype_name(space.dtype) << "\", \"shape\": [";
+  for (size_t k = 0; k < space.shape.size(); ++k) out << (k ? ", " : "") << space.shape[k];
+  out << "], \"low\": [";
+  // Box bounds as float32 values, as numpy's tolist() of the float32 arrays.
+  auto bound = [&](double v) {
+    return space.dtype == Dtype::Float32 ? number(static_cast<float>(v)) : number(v);
+  };
+  for (size_t k = 0; k < space.low.size(); ++k) out << (k ? ", " : "") << bound(space.low[k]);
+  out << "], \"high\": [";
+  for (size_t k = 0; k < space.high.size(); ++k) out << (k ? ", " : "") << bound(space.high[k]);
+  out << "]}";
+  return out.str();
+}
+
+// Gymnasium's EnvSpec.to_json() for the ids Gymnasium registers (empty otherwise).
+std::string env_spec_json(const EnvSpec& spec) {
+  static const std::pair<const char*, const char*> entry_points[] = {
+      {"CartPole", "gymnasium.envs.classic_control.cartpole:CartPoleEnv"},
+      {"MountainCar", "gymnasium.envs.classic_control.mountain_car:MountainCarEnv"},
+      {"MountainCarContinuous",
+       "gymnasium.envs.classic_control.continuous_mountain_car:Continuous_MountainCarEnv"},
+      {"Pendulum", "gymnasium.envs.classic_control.pendulum:PendulumEnv"},
+      {"Acrobot", "gymnasium.envs.classic_control.acrobot:AcrobotEnv"},
+      {"CliffWalking", "gymnasium.envs.toy_text.cliffwalking:CliffWalkingEnv"}};
+  const std::string name = spec.id.substr(0, spec.id.find('-'));
+  const char* entry = nullptr;
+  for (const auto& [env, point] : entry_points)
+    if (name == env) entry = point;
+  if (!entry || spec.id.find('/') != std::string::npos) return "";
+  std::ostringstream out;
+  out << "{\"id\": " << json_string(spec.id) << ", \"entry_point\": " << json_string(entry)
+      << ", \"reward_threshold\": "
+      << (spec.reward_threshold ? number(*spec.reward_threshold) : "null")
+      << ", \"nondeterministic\": false, \"max_episode_steps\": ";
+  if (spec.max_episode_steps > 0)
+    out << spec.max_episode_steps;
+  else
+    out << "null";
+  out << ", \"order_enforce\": true, \"disable_env_checker\": false, \"kwargs\": {}, "
+         "\"additional_wrappers\": [], \"vector_entry_point\": null}";
+  return out.str();
+}
+
+// --- Collection ------------------------------------------------------------------------------
+
+struct Collected {
+  Trace trace;
+  std::vector<Episode> episodes;  // in the order they ended (step, then instance)
+  uint64_t transitions = 0;
+  double seconds = 0;
+};
+
+template <class T, class U>
+void append(std::vector<T>& to, std::span<const U> values) {
+  to.insert(to.end(), values.begin(), values.end());
+}
+
+Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
+                  const fs::path& checkpoint, uint64_t seed) {
+  algos::EnvConfig env_config = config.env;
+  env_config.num_envs = o.instances;
+  ThreadPool pool(o.threads);
+  algos::OnPolicyEnv env(env_config, pool, seed, false);
+  const EnvSpec& spec = env.spec();
+  const size_t n = o.instances, d = spec.observation_space.flat_size(),
+               ad = spec.action_space.flat_size();
+  const bool discrete = spec.action_space.is_discrete();
+  std::unique_ptr<algos::ActorCritic> agent;
+  if (!checkpoint.empty()) {
+    agent = std::make_unique<algos::ActorCritic>(config.net, spec, n, env_config.shard_size,
+                                                 config.seed);
+    const io::H5Reader file(checkpoint.string());
+    file.read("state", agent->state_buffers());
+    if (env_config.normalize_obs) {
+      std::vector<BufferView> stats;
+      env.obs_stats().append_state("obs_stats", stats);
+      file.read("state", stats);
+    }
+  }
+  env.reset();
+  WrappedVectorEnv& raw = env.env();
+  const std::vector<BufferView> physics = raw.physics_state();
+  Collected out;
+  Trace& tr = out.trace;
+  tr.n = n;
+  tr.d = d;
+  tr.ad = ad;
+  // Minari keeps the environment's state in infos/ (for replays); D4RL has no place for it.
+  const bool with_state = o.format == "minari";
+  if (with_state)
+    for (const BufferView& b : physics) tr.state_names.push_back(b.name);
+  tr.state.resize(tr.state_names.size());
+  if (o.steps) {  // room for the rows a --steps run needs, so appending never reallocates
+    const uint64_t limit =
+        spec.max_episode_steps > 0 ? static_cast<uint64_t>(spec.max_episode_steps) : 1000;
+    const uint64_t rows = (o.steps / n + 2 * limit + 1) * n;
+    tr.observations.reserve(rows * d);
+    (discrete ? tr.int_actions.reserve(rows) : tr.float_actions.reserve(rows * ad));
+    tr.rewards.reserve(rows);
+    tr.terminations.reserve(rows);
+    tr.truncations.reserve(rows);
+    for (auto& component : tr.state) component.reserve(rows);
+  }
+  std::vector<uint64_t> first_step(n, 0);
+  std::vector<int32_t> int_actions(discrete ? n : 0);
+  std::vector<float> float_actions(discrete ? 0 : n * ad);
+  RngStream random_actions(seed, StreamPurpose::Evaluation, 0xFFFFFFu);
+  uint64_t complete_steps = 0;
+  const auto start = std::chrono::steady_clock::now();
+  auto done = [&] {
+    return o.episodes ? out.episodes.size() >= o.episodes : complete_steps >= o.steps;
+  };
+  for (uint64_t step = 0; !done(); ++step) {
+    if (step > 100'000'000) throw std::runtime_error("export: no episode ends");
+    if (agent) {
+      env.draw_actions(pool, *agent, step, o.deterministic, int_actions, float_actions);
+    } else if (discrete) {
+      for (size_t i = 0; i < n; ++i)
+        int_actions[i] = static_cast<int32_t>(
+            random_actions.uniform_int(static_cast<uint32_t>(spec.action_space.n)));
+    } else {
+      for (size_t i = 0; i < n; ++i)
+        for (size_t k = 0; k < ad; ++k)
+          float_actions[i * ad + k] = static_cast<float>(
+              random_actions.uniform(spec.action_space.low[k], spec.action_space.high[k]));
+    }
+    append(tr.observations, raw.observations());
+    for (size_t c = 0; c < tr.state.size(); ++c) {
+      const BufferView& b = physics[c];
+      if (b.dtype == Dtype::Float64)
+        append(tr.state[c], std::span<const double>(static_cast<const double*>(b.data), n));
+      else if (b.dtype == Dtype::Float32)
+        append(tr.state[c], std::span<const float>(static_cast<const float*>(b.data), n));
+      else
+        append(tr.state[c], std::span<const int32_t>(static_cast<const int32_t*>(b.data), n));
+    }
+    if (discrete)
+      env.step(std::span<const int32_t>(int_actions));
+    else
+      env.step(std::span<const float>(float_actions));
+    if (discrete)
+      append(tr.int_actions, raw.executed_int_actions());
+    else
+      append(tr.float_actions, raw.executed_float_actions());
+    append(tr.rewards, raw.rewards());
+    append(tr.terminations, raw.terminated());
+    append(tr.truncations, raw.truncated());
+    const auto final_obs = raw.final_observations();
+    for (const EpisodeEnd& end : raw.finished_episodes()) {
+      const uint32_t i = end.instance;
+      if (!done()) {
+        Episode e;
+        e.instance = i;
+        e.first = first_step[i];
+        e.last = step;
+        e.final_observation.assign(&final_obs[i * d], &final_obs[i * d] + d);
+        e.logged_return = end.episode_return;
+        complete_steps += e.steps();
+        out.episodes.push_back(std::move(e));
+      }
+      first_step[i] = step + 1;
+    }
+  }
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  for (const Episode& e : out.episodes) out.transitions += e.steps();
+  return out;
+}
+
+// Gathers episode e's rows of a [step][n][width] trace array.
+template <class T>
+void gather(const std::vector<T>& from, const Trace& tr, const Episode& e, size_t width,
+            std::vector<T>& to) {
+  for (uint64_t t = e.first; t <= e.last; ++t) {
+    const T* row = &from[(t * tr.n + e.instance) * width];
+    to.insert(to.end(), row, row + width);
+  }
+}
+
+// --- Writers ---------------------------------------------------------------------------------
+
+template <class T>
+void put(io::H5Writer& out, const std::string& path, Dtype dtype, const std::vector<T>& values,
+         std::vector<uint64_t> dims) {
+  out.write_array(path, dtype, values.data(), dims, true);
+}
+
+void write_minari(const fs::path& data_dir, const std::string& dataset_id, const EnvSpec& spec,
+                  const Collected& c, uint64_t seed, const std::string& algorithm) {
+  fs::create_directories(data_dir);
+  const Trace& tr = c.trace;
+  const size_t d = tr.d, ad = tr.ad;
+  {
+    io::H5Writer out((data_dir / "main_data.hdf5").string(), false);
+    std::vector<float> obs, float_actions;
+    std::vector<int64_t> int_actions;
+    std::vector<double> rewards, state;
+    std::vector<uint8_t> terminations, truncations;
+    for (size_t k = 0; k < c.episodes.size(); ++k) {
+      const Episode& e = c.episodes[k];
+      const std::string g = "episode_" + std::to_string(k);
+      const uint64_t t = e.steps();
+      obs.clear();
+      gather(tr.observations, tr, e, d, obs);
+      obs.insert(obs.end(), e.final_observation.begin(), e.final_observation.end());
+      out.create_group(g);
+      out.attribute(g, "id", static_cast<int64_t>(k));
+      out.attribute(g, "total_steps", static_cast<int64_t>(t));
+      out.attribute(g, "seed", static_cast<int64_t>(seed));
+      put(out, g + "/observations", Dtype::Float32, obs, {t + 1, d});
+      if (spec.action_space.is_discrete()) {
+        int_actions.clear();
+        gather(tr.int_actions, tr, e, 1, int_actions);
+        put(out, g + "/actions", Dtype::Int64, int_actions, {t});
+      } else {
+        float_actions.clear();
+        gather(tr.float_actions, tr, e, ad, float_actions);
+        put(out, g + "/actions", Dtype::Float32, float_actions, {t, ad});
+      }
+      rewards.clear();
+      gather(tr.rewards, tr, e, 1, rewards);
+      put(out, g + "/rewards", Dtype::Float64, rewards, {t});
+      terminations.clear();
+      gather(tr.terminations, tr, e, 1, terminations);
+      put(out, g + "/terminations", Dtype::Bool, terminations, {t});
+      truncations.clear();
+      gather(tr.truncations, tr, e, 1, truncations);
+      put(out, g + "/truncations", Dtype::Bool, truncations, {t});
+      // infos/<state>: the environment's state before each step (for replays).
+      for (size_t s = 0; s < tr.state_names.size(); ++s) {
+        state.clear();
+        gather(tr.state[s], tr, e, 1, state);
+        put(out, g + "/infos/" + tr.state_names[s], Dtype::Float64, state, {t});
+      }
+    }
+    out.commit();
+  }
+  std::ostringstream meta;
+  meta << "{\"dataset_id\": " << json_string(dataset_id)
+       << ", \"minari_version\": \"0.5.1\", \"total_episodes\": " << c.episodes.size()
+       << ", \"total_steps\": " << c.transitions << ", \"data_format\": \"hdf5\""
+       << ", \"observation_space\": " << json_string(space_json(spec.observation_space))
+       << ", \"action_space\": " << json_string(space_json(spec.action_space));
+  const std::string env_spec = env_spec_json(spec);
+  if (!env_spec.empty()) meta << ", \"env_spec\": " << json_string(env_spec);
+  meta << ", \"algorithm_name\": " << json_string(algorithm)
+       << ", \"author\": \"lockstep\", \"code_permalink\": \"lockstep export\"}";
+  const fs::path meta_path = data_dir / "metadata.json";
+  {
+    std::ofstream f(meta_path.string() + ".tmp");
+    f << meta.str();
+    if (!f.flush()) throw InputError(meta_path.string() + ": cannot write (disk full?)");
+  }
+  fs::rename(meta_path.string() + ".tmp", meta_path);
+}
+
+void write_d4rl(const fs::path& path, const EnvSpec& spec, const Collected& c, uint64_t seed,
+                const std::string& algorithm, uint64_t policy_step) {
+  if (path.has_parent_path()) fs::create_directories(path.parent_path());
+  const Trace& tr = c.trace;
+  const size_t d = tr.d, ad = tr.ad;
+  const uint64_t n = c.transitions;
+  std::vector<float> observations, next_observations, float_actions, rewards;
+  std::vector<int64_t> int_actions;
+  std::vector<double> rewards64;
+  std::vector<uint8_t> terminals, timeouts;
+  observations.reserve(n * d);
+  next_observations.reserve(n * d);
+  for (const Episode& e : c.episodes) {
+    const size_t begin = observations.size();
+    gather(tr.observations, tr, e, d, observations);
+    next_observations.insert(next_observations.end(),
+                             observations.begin() + static_cast<long>(begin + d),
+                             observations.end());
+    next_observations.insert(next_observations.end(), e.final_observation.begin(),
+                             e.final_observation.end());
+    if (spec.action_space.is_discrete())
+      gather(tr.int_actions, tr, e, 1, int_actions);
+    else
+      gather(tr.float_actions, tr, e, ad, float_actions);
+    gather(tr.rewards, tr, e, 1, rewards64);
+    gather(tr.terminations, tr, e, 1, terminals);
+    gather(tr.truncations, tr, e, 1, timeouts);
+  }
+  rewards.assign(rewards64.begin(), rewards64.end());  // D4RL stores float32 rewards
+  io::H5Writer out(path.string(), false);
+  put(out, "observations", Dtype::Float32, observations, {n, d});
+  put(out, "next_observations", Dtype::Float32, next_observations, {n, d});
+  if (spec.action_space.is_discrete())
+    put(out, "actions", Dtype::Int64, int_actions, {n});
+  else
+    put(out, "actions", Dtype::Float32, float_actions, {n, ad});
+  put(out, "rewards", Dtype::Float32, rewards, {n});
+  put(out, "terminals", Dtype::Bool, terminals, {n});
+  put(out, "timeouts", Dtype::Bool, timeouts, {n});
+  out.create_group("metadata");
+  out.attribute("metadata", "algorithm", algorithm);
+  out.attribute("metadata", "policy_step", static_cast<int64_t>(policy_step));
+  out.attribute("metadata", "seed", static_cast<int64_t>(seed));
+  out.attribute("metadata", "env_id", spec.id);
+  out.commit();
+}
+
+}  // namespace
+
+int export_command(const ExportOptions& o) {
+  if (o.format != "minari" && o.format != "d4rl")
+    throw InputError("--format must be minari or d4rl, got '" + o.format + "'");
+  if ((o.episodes == 0) == (o.steps == 0))
+    throw InputError("give one of --episodes E or --steps S (at least 1)");
+  if (o.instances < 1) throw InputError("--instances must be at least 1");
+  const fs::path run(o.run_dir);
+  if (!fs::is_directory(run)) throw InputError(o.run_dir + ": no such run folder");
+  // The policy: a checkpoint's parameters and config, or random actions.
+  fs::path checkpoint;
+  std::string text;
+  uint64_t policy_step = 0;
+  if (o.policy == "random") {
+    std::ifstream in(run / "config.toml");
+    if (!in) throw InputError((run / "config.toml").string() + ": cannot open file");
+    text.assign(std::istreambuf_iterator<char>(in), {});
+  } else {
+    std::string name;
+    if (o.policy.rfind("checkpoint:", 0) == 0)
+      name = o.policy.substr(11);
+    else if (o.policy != "latest")
+      throw InputError("--policy must be latest, random or checkpoint:step_N, got '" + o.policy +
+                       "'");
+    checkpoint = find_checkpoint(run, name);
+    const io::H5Reader file(checkpoint.string());
+    if (file_kind(file) != "lockstep checkpoint")
+      throw InputError(checkpoint.string() + ": not a checkpoint");
+    text = file.attribute("config");
+    policy_step = std::stoull(file.attribute("steps"));
+  }
+  std::string algo;
+  const algos::OnPolicyConfig config =
+      read_on_policy_config(text, o.run_dir + " (stored config)", algo);
+  const uint64_t seed =
+      o.seed >= 0 ? static_cast<uint64_t>(o.seed) : config.seed + 1'000'003;  // not a training seed
+  const Collected c = collect(o, config, checkpoint, seed);
+  const EnvSpec& spec = envs::find_env(config.env.env_id).spec;
+  const std::string algorithm =
+      o.policy == "random" ? "random"
+                           : algo + " (" + o.policy + ", step " + std::to_string(policy_step) + ")";
+  const auto start = std::chrono::steady_clock::now();
+  std::string where;
+  if (o.format == "minari") {
+    const std::string id =
+        o.dataset_id.empty() ? "lockstep/" + run.filename().string() + "-v0" : o.dataset_id;
+    const size_t dash = id.rfind("-v");
+    if (dash == std::string::npos || dash + 2 >= id.size() ||
+        id.find_first_not_of("0123456789", dash + 2) != std::string::npos)
+      throw InputError("--dataset-id must end in -v<N>, got '" + id + "'");
+    const fs::path root = o.out.empty() ? run / "datasets" : fs::path(o.out);
+    const fs::path data_dir = root / id / "data";
+    write_minari(data_dir, id, spec, c, seed, algorithm);
+    where = data_dir.string();
+  } else {
+    const fs::path path = o.out.empty()
+                              ? run / "datasets" / (run.filename().string() + "_d4rl.hdf5")
+                              : fs::path(o.out);
+    write_d4rl(path, spec, c, seed, algorithm, policy_step);
+    where = path.string();
+  }
+  const double write_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  double total_return = 0;
+  for (const Episode& e : c.episodes) total_return += e.logged_return;
+  if (o.json) {
+    std::printf(
+        "{\"format\": \"%s\", \"path\": %s, \"episodes\": %zu, \"transitions\": %llu, "
+        "\"collect_seconds\": %.4f, \"write_seconds\": %.4f, \"transitions_per_s\": %.1f, "
+        "\"write_transitions_per_s\": %.1f, \"mean_return\": %.6g, \"returns\": [",
+        o.format.c_str(), json_string(where).c_str(), c.episodes.size(),
+        static_cast<unsigned long long>(c.transitions), c.seconds, write_seconds,
+        static_cast<double>(c.transitions) / (c.seconds + write_seconds),
+        static_cast<double>(c.transitions) / write_seconds,
+        total_return / static_cast<double>(c.episodes.size()));
+    for (size_t k = 0; k < c.episodes.size(); ++k)
+      std::printf("%s%s", k ? ", " : "", number(c.episodes[k].logged_return).c_str());
+    std::printf("]}\n");
+  } else {
+    std::printf("exported %zu episodes, %llu transitions of %s (%s) to %s\n", c.episodes.size(),
+                static_cast<unsigned long long>(c.transitions), spec.id.c_str(), algorithm.c_str(),
+                where.c_str());
+    std::printf(
+        "  collect %.3f s, write %.3f s: %.3g transitions/s (%.3g written/s); mean return "
+        "%.2f\n",
+        c.seconds, write_seconds, static_cast<double>(c.transitions) / (c.seconds + write_seconds),
+        static_cast<double>(c.transitions) / write_seconds,
+        total_return / static_cast<double>(c.episodes.size()));
+  }
+  return 0;
+}
+
+}  // namespace lockstep::cli

@@ -26,18 +26,21 @@ namespace lockstep::cli {
 namespace fs = std::filesystem;
 namespace {
 
-// Everything the instances did, step by step (time-major, [step][instance]),
-// and the episodes as ranges of it: appending whole rows per step keeps
-// collection to a few copies per step instead of allocations per episode.
-struct Trace {
-  size_t n = 0, d = 0, ad = 0;
-  std::vector<float> observations;   // before each step: [step][n][d]
-  std::vector<int64_t> int_actions;  // [step][n] (Gymnasium's Discrete is int64)
-  std::vector<float> float_actions;  // [step][n][ad]
+// Everything each instance did, step by step: one lane per instance, so an
+// episode is a contiguous range of its lane (steps are counted from 0 for all
+// instances alike, as they step together).
+struct Lane {
+  std::vector<float> observations;   // before each step: [step][d]
+  std::vector<int64_t> int_actions;  // [step] (Gymnasium's Discrete is int64)
+  std::vector<float> float_actions;  // [step][ad]
   std::vector<double> rewards;
   std::vector<uint8_t> terminations, truncations;
+  std::vector<std::vector<double>> state;  // per physics component: [step], before each step
+};
+struct Trace {
+  size_t n = 0, d = 0, ad = 0;
   std::vector<std::string> state_names;
-  std::vector<std::vector<double>> state;  // per physics component: [step][n], before each step
+  std::vector<Lane> lanes;
 };
 
 // One finished episode: steps [first, last] of one instance, and its final observation.
@@ -127,11 +130,6 @@ struct Collected {
   double seconds = 0;
 };
 
-template <class T, class U>
-void append(std::vector<T>& to, std::span<const U> values) {
-  to.insert(to.end(), values.begin(), values.end());
-}
-
 Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
                   const fs::path& checkpoint, uint64_t seed) {
   algos::EnvConfig env_config = config.env;
@@ -166,17 +164,20 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
   const bool with_state = o.format == "minari";
   if (with_state)
     for (const BufferView& b : physics) tr.state_names.push_back(b.name);
-  tr.state.resize(tr.state_names.size());
-  if (o.steps) {  // room for the rows a --steps run needs, so appending never reallocates
-    const uint64_t limit =
-        spec.max_episode_steps > 0 ? static_cast<uint64_t>(spec.max_episode_steps) : 1000;
-    const uint64_t rows = (o.steps / n + 2 * limit + 1) * n;
-    tr.observations.reserve(rows * d);
-    (discrete ? tr.int_actions.reserve(rows) : tr.float_actions.reserve(rows * ad));
-    tr.rewards.reserve(rows);
-    tr.terminations.reserve(rows);
-    tr.truncations.reserve(rows);
-    for (auto& component : tr.state) component.reserve(rows);
+  tr.lanes.resize(n);
+  const bool with_rows = o.steps > 0;  // room for the rows a --steps run needs
+  const uint64_t limit =
+      spec.max_episode_steps > 0 ? static_cast<uint64_t>(spec.max_episode_steps) : 1000;
+  const uint64_t rows = with_rows ? o.steps / n + 2 * limit + 1 : 0;
+  for (Lane& lane : tr.lanes) {
+    lane.state.resize(tr.state_names.size());
+    if (!with_rows) continue;
+    lane.observations.reserve(rows * d);
+    (discrete ? lane.int_actions.reserve(rows) : lane.float_actions.reserve(rows * ad));
+    lane.rewards.reserve(rows);
+    lane.terminations.reserve(rows);
+    lane.truncations.reserve(rows);
+    for (auto& component : lane.state) component.reserve(rows);
   }
   std::vector<uint64_t> first_step(n, 0);
   std::vector<int32_t> int_actions(discrete ? n : 0);
@@ -201,27 +202,35 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
           float_actions[i * ad + k] = static_cast<float>(
               random_actions.uniform(spec.action_space.low[k], spec.action_space.high[k]));
     }
-    append(tr.observations, raw.observations());
-    for (size_t c = 0; c < tr.state.size(); ++c) {
-      const BufferView& b = physics[c];
-      if (b.dtype == Dtype::Float64)
-        append(tr.state[c], std::span<const double>(static_cast<const double*>(b.data), n));
-      else if (b.dtype == Dtype::Float32)
-        append(tr.state[c], std::span<const float>(static_cast<const float*>(b.data), n));
-      else
-        append(tr.state[c], std::span<const int32_t>(static_cast<const int32_t*>(b.data), n));
+    const auto before = raw.observations();
+    for (size_t i = 0; i < n; ++i) {
+      Lane& lane = tr.lanes[i];
+      lane.observations.insert(lane.observations.end(), &before[i * d], &before[i * d] + d);
+      for (size_t c = 0; c < lane.state.size(); ++c) {
+        const BufferView& b = physics[c];
+        lane.state[c].push_back(b.dtype == Dtype::Float64 ? static_cast<const double*>(b.data)[i]
+                                : b.dtype == Dtype::Float32
+                                    ? static_cast<const float*>(b.data)[i]
+                                    : static_cast<const int32_t*>(b.data)[i]);
+      }
     }
     if (discrete)
       env.step(std::span<const int32_t>(int_actions));
     else
       env.step(std::span<const float>(float_actions));
-    if (discrete)
-      append(tr.int_actions, raw.executed_int_actions());
-    else
-      append(tr.float_actions, raw.executed_float_actions());
-    append(tr.rewards, raw.rewards());
-    append(tr.terminations, raw.terminated());
-    append(tr.truncations, raw.truncated());
+    const auto rewards = raw.rewards();
+    const auto terminated = raw.terminated(), truncated = raw.truncated();
+    for (size_t i = 0; i < n; ++i) {
+      Lane& lane = tr.lanes[i];
+      if (discrete)
+        lane.int_actions.push_back(raw.executed_int_actions()[i]);
+      else
+        lane.float_actions.insert(lane.float_actions.end(), &raw.executed_float_actions()[i * ad],
+                                  &raw.executed_float_actions()[i * ad] + ad);
+      lane.rewards.push_back(rewards[i]);
+      lane.terminations.push_back(terminated[i]);
+      lane.truncations.push_back(truncated[i]);
+    }
     const auto final_obs = raw.final_observations();
     for (const EpisodeEnd& end : raw.finished_episodes()) {
       const uint32_t i = end.instance;
@@ -243,22 +252,19 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
   return out;
 }
 
-// Gathers episode e's rows of a [step][n][width] trace array.
+// Appends episode e's rows of one of its lane's arrays (width values a row).
 template <class T>
-void gather(const std::vector<T>& from, const Trace& tr, const Episode& e, size_t width,
-            std::vector<T>& to) {
-  for (uint64_t t = e.first; t <= e.last; ++t) {
-    const T* row = &from[(t * tr.n + e.instance) * width];
-    to.insert(to.end(), row, row + width);
-  }
+void gather(const std::vector<T>& lane, const Episode& e, size_t width, std::vector<T>& to) {
+  to.insert(to.end(), lane.begin() + static_cast<std::ptrdiff_t>(e.first * width),
+            lane.begin() + static_cast<std::ptrdiff_t>((e.last + 1) * width));
 }
 
 // --- Writers ---------------------------------------------------------------------------------
 
 template <class T>
 void put(io::H5Writer& out, const std::string& path, Dtype dtype, const std::vector<T>& values,
-         std::vector<uint64_t> dims) {
-  out.write_array(path, dtype, values.data(), dims, true);
+         std::vector<uint64_t> dims, bool extendible = true) {
+  out.write_array(path, dtype, values.data(), dims, extendible);
 }
 
 void write_minari(const fs::path& data_dir, const std::string& dataset_id, const EnvSpec& spec,
@@ -277,7 +283,7 @@ void write_minari(const fs::path& data_dir, const std::string& dataset_id, const
       const std::string g = "episode_" + std::to_string(k);
       const uint64_t t = e.steps();
       obs.clear();
-      gather(tr.observations, tr, e, d, obs);
+      gather(tr.lanes[e.instance].observations, e, d, obs);
       obs.insert(obs.end(), e.final_observation.begin(), e.final_observation.end());
       out.create_group(g);
       out.attribute(g, "id", static_cast<int64_t>(k));
@@ -286,26 +292,26 @@ void write_minari(const fs::path& data_dir, const std::string& dataset_id, const
       put(out, g + "/observations", Dtype::Float32, obs, {t + 1, d});
       if (spec.action_space.is_discrete()) {
         int_actions.clear();
-        gather(tr.int_actions, tr, e, 1, int_actions);
+        gather(tr.lanes[e.instance].int_actions, e, 1, int_actions);
         put(out, g + "/actions", Dtype::Int64, int_actions, {t});
       } else {
         float_actions.clear();
-        gather(tr.float_actions, tr, e, ad, float_actions);
+        gather(tr.lanes[e.instance].float_actions, e, ad, float_actions);
         put(out, g + "/actions", Dtype::Float32, float_actions, {t, ad});
       }
       rewards.clear();
-      gather(tr.rewards, tr, e, 1, rewards);
+      gather(tr.lanes[e.instance].rewards, e, 1, rewards);
       put(out, g + "/rewards", Dtype::Float64, rewards, {t});
       terminations.clear();
-      gather(tr.terminations, tr, e, 1, terminations);
+      gather(tr.lanes[e.instance].terminations, e, 1, terminations);
       put(out, g + "/terminations", Dtype::Bool, terminations, {t});
       truncations.clear();
-      gather(tr.truncations, tr, e, 1, truncations);
+      gather(tr.lanes[e.instance].truncations, e, 1, truncations);
       put(out, g + "/truncations", Dtype::Bool, truncations, {t});
       // infos/<state>: the environment's state before each step (for replays).
       for (size_t s = 0; s < tr.state_names.size(); ++s) {
         state.clear();
-        gather(tr.state[s], tr, e, 1, state);
+        gather(tr.lanes[e.instance].state[s], e, 1, state);
         put(out, g + "/infos/" + tr.state_names[s], Dtype::Float64, state, {t});
       }
     }
@@ -330,45 +336,62 @@ void write_minari(const fs::path& data_dir, const std::string& dataset_id, const
   fs::rename(meta_path.string() + ".tmp", meta_path);
 }
 
+// D4RL: one flat file; the exported episodes of each instance are one run of
+// its lane, so every array is written straight from the lanes, a row range
+// per instance (instance by instance, each in time order).
 void write_d4rl(const fs::path& path, const EnvSpec& spec, const Collected& c, uint64_t seed,
                 const std::string& algorithm, uint64_t policy_step) {
   if (path.has_parent_path()) fs::create_directories(path.parent_path());
   const Trace& tr = c.trace;
   const size_t d = tr.d, ad = tr.ad;
   const uint64_t n = c.transitions;
-  std::vector<float> observations, next_observations, float_actions, rewards;
-  std::vector<int64_t> int_actions;
-  std::vector<double> rewards64;
-  std::vector<uint8_t> terminals, timeouts;
-  observations.reserve(n * d);
-  next_observations.reserve(n * d);
+  const bool discrete = spec.action_space.is_discrete();
+  // Each instance's exported rows: [0, last of its last exported episode].
+  std::vector<uint64_t> rows(tr.n, 0);
+  std::vector<std::vector<const Episode*>> by_instance(tr.n);
   for (const Episode& e : c.episodes) {
-    const size_t begin = observations.size();
-    gather(tr.observations, tr, e, d, observations);
-    next_observations.insert(next_observations.end(),
-                             observations.begin() + static_cast<long>(begin + d),
-                             observations.end());
-    next_observations.insert(next_observations.end(), e.final_observation.begin(),
-                             e.final_observation.end());
-    if (spec.action_space.is_discrete())
-      gather(tr.int_actions, tr, e, 1, int_actions);
-    else
-      gather(tr.float_actions, tr, e, ad, float_actions);
-    gather(tr.rewards, tr, e, 1, rewards64);
-    gather(tr.terminations, tr, e, 1, terminals);
-    gather(tr.truncations, tr, e, 1, timeouts);
+    rows[e.instance] = e.last + 1;
+    by_instance[e.instance].push_back(&e);
   }
-  rewards.assign(rewards64.begin(), rewards64.end());  // D4RL stores float32 rewards
   io::H5Writer out(path.string(), false);
-  put(out, "observations", Dtype::Float32, observations, {n, d});
-  put(out, "next_observations", Dtype::Float32, next_observations, {n, d});
-  if (spec.action_space.is_discrete())
-    put(out, "actions", Dtype::Int64, int_actions, {n});
-  else
-    put(out, "actions", Dtype::Float32, float_actions, {n, ad});
-  put(out, "rewards", Dtype::Float32, rewards, {n});
-  put(out, "terminals", Dtype::Bool, terminals, {n});
-  put(out, "timeouts", Dtype::Bool, timeouts, {n});
+  struct Column {
+    const char* name;
+    Dtype stored;
+    std::vector<uint64_t> dims;
+  };
+  const std::vector<uint64_t> flat = {n}, obs = {n, d};
+  const int64_t observations = out.begin_array("observations", Dtype::Float32, obs);
+  const int64_t next_observations = out.begin_array("next_observations", Dtype::Float32, obs);
+  const int64_t actions = out.begin_array("actions", discrete ? Dtype::Int64 : Dtype::Float32,
+                                          discrete ? flat : std::vector<uint64_t>{n, ad});
+  const int64_t rewards = out.begin_array("rewards", Dtype::Float32, flat);  // D4RL's float32
+  const int64_t terminals = out.begin_array("terminals", Dtype::Bool, flat);
+  const int64_t timeouts = out.begin_array("timeouts", Dtype::Bool, flat);
+  std::vector<float> next;
+  uint64_t offset = 0;
+  for (size_t i = 0; i < tr.n; ++i) {
+    const uint64_t r = rows[i];
+    if (r == 0) continue;
+    const Lane& lane = tr.lanes[i];
+    out.write_rows(observations, Dtype::Float32, offset, r, lane.observations.data());
+    // next_observations: the lane shifted by one row, with each episode's final observation.
+    next.assign(lane.observations.begin() + static_cast<std::ptrdiff_t>(d),
+                lane.observations.begin() + static_cast<std::ptrdiff_t>((r + 1) * d));
+    next.resize(r * d);
+    for (const Episode* e : by_instance[i])
+      std::copy(e->final_observation.begin(), e->final_observation.end(), &next[e->last * d]);
+    out.write_rows(next_observations, Dtype::Float32, offset, r, next.data());
+    if (discrete)
+      out.write_rows(actions, Dtype::Int64, offset, r, lane.int_actions.data());
+    else
+      out.write_rows(actions, Dtype::Float32, offset, r, lane.float_actions.data());
+    out.write_rows(rewards, Dtype::Float64, offset, r, lane.rewards.data());
+    out.write_rows(terminals, Dtype::Bool, offset, r, lane.terminations.data());
+    out.write_rows(timeouts, Dtype::Bool, offset, r, lane.truncations.data());
+    offset += r;
+  }
+  for (int64_t array : {observations, next_observations, actions, rewards, terminals, timeouts})
+    out.end_array(array);
   out.create_group("metadata");
   out.attribute("metadata", "algorithm", algorithm);
   out.attribute("metadata", "policy_step", static_cast<int64_t>(policy_step));
@@ -414,7 +437,11 @@ int export_command(const ExportOptions& o) {
       read_on_policy_config(text, o.run_dir + " (stored config)", algo);
   const uint64_t seed =
       o.seed >= 0 ? static_cast<uint64_t>(o.seed) : config.seed + 1'000'003;  // not a training seed
-  const Collected c = collect(o, config, checkpoint, seed);
+  Collected c = collect(o, config, checkpoint, seed);
+  if (o.format == "d4rl")  // the file's order: instance by instance, each in time order
+    std::stable_sort(c.episodes.begin(), c.episodes.end(), [](const Episode& a, const Episode& b) {
+      return a.instance != b.instance ? a.instance < b.instance : a.first < b.first;
+    });
   const EnvSpec& spec = envs::find_env(config.env.env_id).spec;
   const std::string algorithm =
       o.policy == "random" ? "random"

@@ -78,13 +78,20 @@ hid_t group_properties() {
   return p;
 }
 
+// Every error: HDF5's error stack cleared first (its records would stay
+// allocated until the library shuts down, which it does not: H5dont_atexit).
+[[noreturn]] void raise(const std::string& message) {
+  H5Eclear2(H5E_DEFAULT);
+  throw InputError(message);
+}
+
 }  // namespace
 
 H5Writer::H5Writer(std::string path, bool durable)
     : path_(std::move(path)), tmp_(path_ + ".tmp"), durable_(durable) {
   quiet();
   file_ = H5Fcreate(tmp_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-  if (file_ < 0) throw InputError(tmp_ + ": cannot create HDF5 file (is the folder writable?)");
+  if (file_ < 0) raise(tmp_ + ": cannot create HDF5 file (is the folder writable?)");
 }
 
 H5Writer::~H5Writer() {
@@ -104,7 +111,7 @@ void H5Writer::create_group(const std::string& path) {
       const hid_t gcpl = group_properties();
       const hid_t g = H5Gcreate2(file_, prefix.c_str(), H5P_DEFAULT, gcpl, H5P_DEFAULT);
       H5Pclose(gcpl);
-      if (g < 0) throw std::runtime_error(tmp_ + ": cannot create group " + prefix);
+      if (g < 0) raise(tmp_ + ": cannot create group " + prefix);
       H5Gclose(g);
     }
     if (slash == std::string::npos) break;
@@ -138,7 +145,48 @@ void H5Writer::write_array(const std::string& path, Dtype dtype, const void* dat
   if (set >= 0) H5Dclose(set);
   H5Sclose(space);
   H5Pclose(dcpl);
-  if (status < 0) throw InputError(tmp_ + ": cannot write dataset " + path + " (disk full?)");
+  if (status < 0) raise(tmp_ + ": cannot write dataset " + path + " (disk full?)");
+}
+
+int64_t H5Writer::begin_array(const std::string& path, Dtype dtype,
+                              const std::vector<uint64_t>& dims) {
+  const size_t slash = path.rfind('/');
+  if (slash != std::string::npos && slash > 0) create_group(path.substr(0, slash));
+  std::vector<hsize_t> shape(dims.begin(), dims.end());
+  const hid_t dcpl = dataset_properties();
+  const hid_t space = H5Screate_simple(static_cast<int>(shape.size()), shape.data(), nullptr);
+  const hid_t set =
+      H5Dcreate2(file_, path.c_str(), native_type(dtype), space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+  H5Sclose(space);
+  H5Pclose(dcpl);
+  if (set < 0) raise(tmp_ + ": cannot create dataset " + path + " (disk full?)");
+  return set;
+}
+
+void H5Writer::write_rows(int64_t array, Dtype memory, uint64_t first_row, uint64_t rows,
+                          const void* data) {
+  if (rows == 0) return;
+  const hid_t file_space = H5Dget_space(array);
+  const int rank = H5Sget_simple_extent_ndims(file_space);
+  if (rank < 1 || rank > 8) {
+    H5Sclose(file_space);
+    raise(tmp_ + ": write_rows on a dataset of rank " + std::to_string(rank));
+  }
+  hsize_t count[8] = {}, start[8] = {};
+  H5Sget_simple_extent_dims(file_space, count, nullptr);
+  start[0] = first_row;
+  count[0] = rows;
+  H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start, nullptr, count, nullptr);
+  const hid_t memory_space = H5Screate_simple(rank, count, nullptr);
+  const herr_t status =
+      H5Dwrite(array, native_type(memory), memory_space, file_space, H5P_DEFAULT, data);
+  H5Sclose(memory_space);
+  H5Sclose(file_space);
+  if (status < 0) raise(tmp_ + ": cannot write rows (disk full?)");
+}
+
+void H5Writer::end_array(int64_t array) {
+  if (H5Dclose(array) < 0) raise(tmp_ + ": cannot close a dataset (disk full?)");
 }
 
 void H5Writer::write(const std::string& group, const BufferView& b) {
@@ -161,7 +209,7 @@ void H5Writer::attribute(const std::string& object, const std::string& name,
   if (attr >= 0) H5Aclose(attr);
   H5Sclose(space);
   H5Tclose(type);
-  if (status < 0) throw InputError(tmp_ + ": cannot write attribute " + name);
+  if (status < 0) raise(tmp_ + ": cannot write attribute " + name);
 }
 
 void H5Writer::attribute(const std::string& object, const std::string& name, int64_t value) {
@@ -172,7 +220,7 @@ void H5Writer::attribute(const std::string& object, const std::string& name, int
   const herr_t status = attr < 0 ? -1 : H5Awrite(attr, H5T_NATIVE_INT64, &value);
   if (attr >= 0) H5Aclose(attr);
   H5Sclose(space);
-  if (status < 0) throw InputError(tmp_ + ": cannot write attribute " + name);
+  if (status < 0) raise(tmp_ + ": cannot write attribute " + name);
 }
 
 void H5Writer::commit() {
@@ -181,7 +229,7 @@ void H5Writer::commit() {
   file_ = -1;  // closed either way: the destructor must not close it again
   if (!flushed || !closed) {
     std::remove(tmp_.c_str());
-    throw InputError(tmp_ + ": cannot flush HDF5 file (disk full?)");
+    raise(tmp_ + ": cannot flush HDF5 file (disk full?)");
   }
   // The bytes reach the disk before the name does.
   const int fd = durable_ ? ::open(tmp_.c_str(), O_RDONLY) : -1;
@@ -193,16 +241,16 @@ void H5Writer::commit() {
   std::filesystem::rename(tmp_, path_, error);
   if (error) {
     std::remove(tmp_.c_str());
-    throw InputError(path_ + ": cannot rename the written file into place: " + error.message());
+    raise(path_ + ": cannot rename the written file into place: " + error.message());
   }
 }
 
 H5Reader::H5Reader(std::string path) : path_(std::move(path)) {
   quiet();
-  if (!std::filesystem::exists(path_)) throw InputError(path_ + ": no such file");
-  if (H5Fis_hdf5(path_.c_str()) <= 0) throw InputError(path_ + ": not an HDF5 file");
+  if (!std::filesystem::exists(path_)) raise(path_ + ": no such file");
+  if (H5Fis_hdf5(path_.c_str()) <= 0) raise(path_ + ": not an HDF5 file");
   file_ = H5Fopen(path_.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
-  if (file_ < 0) throw InputError(path_ + ": cannot open HDF5 file (corrupt?)");
+  if (file_ < 0) raise(path_ + ": cannot open HDF5 file (corrupt?)");
 }
 
 H5Reader::~H5Reader() {
@@ -218,23 +266,23 @@ bool H5Reader::has(const std::string& object) const {
 }
 
 std::vector<uint64_t> H5Reader::dims(const std::string& dataset) const {
-  if (!has(dataset)) throw InputError(path_ + ": missing dataset '" + dataset + "'");
+  if (!has(dataset)) raise(path_ + ": missing dataset '" + dataset + "'");
   const hid_t set = H5Dopen2(file_, dataset.c_str(), H5P_DEFAULT);
-  if (set < 0) throw InputError(path_ + ": '" + dataset + "' is not a readable dataset");
+  if (set < 0) raise(path_ + ": '" + dataset + "' is not a readable dataset");
   const hid_t space = H5Dget_space(set);
   const int rank = H5Sget_simple_extent_ndims(space);
   std::vector<hsize_t> d(static_cast<size_t>(std::max(rank, 0)));
   if (rank > 0) H5Sget_simple_extent_dims(space, d.data(), nullptr);
   H5Sclose(space);
   H5Dclose(set);
-  if (rank < 0) throw InputError(path_ + ": cannot read the shape of '" + dataset + "'");
+  if (rank < 0) raise(path_ + ": cannot read the shape of '" + dataset + "'");
   return {d.begin(), d.end()};
 }
 
 void H5Reader::read_raw(const std::string& name, Dtype dtype, void* out, size_t count) const {
-  if (!has(name)) throw InputError(path_ + ": missing dataset '" + name + "'");
+  if (!has(name)) raise(path_ + ": missing dataset '" + name + "'");
   const hid_t set = H5Dopen2(file_, name.c_str(), H5P_DEFAULT);
-  if (set < 0) throw InputError(path_ + ": cannot open dataset '" + name + "'");
+  if (set < 0) raise(path_ + ": cannot open dataset '" + name + "'");
   const hid_t space = H5Dget_space(set);
   const hssize_t have = H5Sget_simple_extent_npoints(space);
   const hid_t file_type = H5Dget_type(set);
@@ -243,14 +291,14 @@ void H5Reader::read_raw(const std::string& name, Dtype dtype, void* out, size_t 
   H5Sclose(space);
   if (!same_type || have != static_cast<hssize_t>(count)) {
     H5Dclose(set);
-    throw InputError(path_ + ": dataset '" + name + "' has " + std::to_string(have) + " elements" +
-                     (same_type ? "" : " of another type") + ", expected " + std::to_string(count) +
-                     " of " + dtype_name(dtype) + " (a checkpoint of another config?)");
+    raise(path_ + ": dataset '" + name + "' has " + std::to_string(have) + " elements" +
+          (same_type ? "" : " of another type") + ", expected " + std::to_string(count) + " of " +
+          dtype_name(dtype) + " (a checkpoint of another config?)");
   }
   const herr_t status =
       count ? H5Dread(set, native_type(dtype), H5S_ALL, H5S_ALL, H5P_DEFAULT, out) : 0;
   H5Dclose(set);
-  if (status < 0) throw InputError(path_ + ": cannot read dataset '" + name + "' (corrupt?)");
+  if (status < 0) raise(path_ + ": cannot read dataset '" + name + "' (corrupt?)");
 }
 
 void H5Reader::read(const std::string& group, const std::vector<BufferView>& buffers) const {
@@ -265,8 +313,8 @@ bool H5Reader::has_attribute(const std::string& object, const std::string& name)
 std::string H5Reader::attribute(const std::string& object, const std::string& name) const {
   const char* where = object.empty() ? "/" : object.c_str();
   if (!has_attribute(object, name))
-    throw InputError(path_ + ": missing attribute '" + name + "'" +
-                     (object.empty() ? "" : " of '" + object + "'"));
+    raise(path_ + ": missing attribute '" + name + "'" +
+          (object.empty() ? "" : " of '" + object + "'"));
   const hid_t attr = H5Aopen_by_name(file_, where, name.c_str(), H5P_DEFAULT, H5P_DEFAULT);
   const hid_t type = H5Aget_type(attr);
   std::string value;
@@ -287,14 +335,14 @@ std::string H5Reader::attribute(const std::string& object, const std::string& na
   }
   H5Tclose(type);
   H5Aclose(attr);
-  if (status < 0) throw InputError(path_ + ": cannot read attribute '" + name + "'");
+  if (status < 0) raise(path_ + ": cannot read attribute '" + name + "'");
   return value;
 }
 
 std::vector<std::pair<std::string, std::string>> H5Reader::members(const std::string& group) const {
   std::vector<std::pair<std::string, std::string>> out;
   const hid_t g = H5Gopen2(file_, group.empty() ? "/" : group.c_str(), H5P_DEFAULT);
-  if (g < 0) throw InputError(path_ + ": no group '" + group + "'");
+  if (g < 0) raise(path_ + ": no group '" + group + "'");
   H5G_info_t info;
   H5Gget_info(g, &info);
   for (hsize_t k = 0; k < info.nlinks; ++k) {

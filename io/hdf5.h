@@ -30,6 +30,12 @@ class H5Writer {
   void write_array(const std::string& path, Dtype dtype, const void* data,
                    const std::vector<uint64_t>& dims, bool extendible);
   void create_group(const std::string& path);
+  // A fixed, contiguous N-d array filled in row ranges (first axis) from
+  // memory of type `memory` (converted, e.g. float64 -> float32, if it
+  // differs from the stored `dtype`): begin_array, write_rows..., end_array.
+  int64_t begin_array(const std::string& path, Dtype dtype, const std::vector<uint64_t>& dims);
+  void write_rows(int64_t array, Dtype memory, uint64_t first_row, uint64_t rows, const void* data);
+  void end_array(int64_t array);
   // Attributes on the root ("") or on a group or dataset.
   void attribute(const std::string& object, const std::string& name, const std::string& value);
   void attribute(const std::string& object, const std::string& name, int64_t value);

@@ -277,7 +277,8 @@ RunOutput run(const Config& config, int threads) {
   algo.train(&recorder);
   // The full training state, not only the parameters.
   Hasher h;
-  for (const BufferView& b : algo.run().state_buffers()) h.update(b.data, b.count * dtype_size(b.dtype));
+  for (const BufferView& b : algo.run().state_buffers())
+    h.update(b.data, b.count * dtype_size(b.dtype));
   out.digest = h.finish();
   return out;
 }

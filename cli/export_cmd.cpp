@@ -2,14 +2,18 @@
 // in batch on N instances, written as a Minari dataset or a D4RL file.
 #include "cli/export_cmd.h"
 
+#include <sys/mman.h>
+
 #include <algorithm>
 #include <charconv>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <memory>
+#include <new>
 #include <sstream>
 
 #include "algos/a2c.h"
@@ -26,21 +30,71 @@ namespace lockstep::cli {
 namespace fs = std::filesystem;
 namespace {
 
-// Everything each instance did, step by step: one lane per instance, so an
-// episode is a contiguous range of its lane (steps are counted from 0 for all
-// instances alike, as they step together).
-struct Lane {
-  std::vector<float> observations;   // before each step: [step][d]
-  std::vector<int64_t> int_actions;  // [step] (Gymnasium's Discrete is int64)
-  std::vector<float> float_actions;  // [step][ad]
-  std::vector<double> rewards;
-  std::vector<uint8_t> terminations, truncations;
-  std::vector<std::vector<double>> state;  // per physics component: [step], before each step
+// One field of every instance's history: lane i's rows are contiguous (an
+// episode is one range of them), all lanes live in one block of memory backed
+// by 2 MiB pages where the kernel offers them (madvise), which turns tens of
+// thousands of first-touch page faults into a few dozen.
+template <class T>
+class LaneColumn {
+ public:
+  LaneColumn() = default;
+  LaneColumn(size_t lanes, size_t width, size_t rows)
+      : lanes_(lanes), width_(width), rows_(lanes, 0) {
+    allocate(std::max<size_t>(rows, 16));
+  }
+  LaneColumn(LaneColumn&& o) noexcept { *this = std::move(o); }
+  LaneColumn& operator=(LaneColumn&& o) noexcept {
+    std::swap(lanes_, o.lanes_);
+    std::swap(width_, o.width_);
+    std::swap(capacity_, o.capacity_);
+    std::swap(bytes_, o.bytes_);
+    std::swap(data_, o.data_);
+    rows_.swap(o.rows_);
+    return *this;
+  }
+  ~LaneColumn() { std::free(data_); }
+
+  void push(size_t lane, const T* row) {
+    if (rows_[lane] == capacity_) grow();
+    std::copy(row, row + width_, data_ + (lane * capacity_ + rows_[lane]) * width_);
+    ++rows_[lane];
+  }
+  void push(size_t lane, T value) { push(lane, &value); }
+  const T* lane(size_t i) const { return data_ + i * capacity_ * width_; }
+  size_t width() const { return width_; }
+
+ private:
+  void allocate(size_t capacity) {
+    constexpr size_t kHuge = size_t{1} << 21;
+    const size_t bytes = (lanes_ * capacity * width_ * sizeof(T) + kHuge - 1) / kHuge * kHuge;
+    T* data = static_cast<T*>(std::aligned_alloc(kHuge, bytes));
+    if (!data) throw std::bad_alloc();
+    madvise(data, bytes, MADV_HUGEPAGE);
+    for (size_t i = 0; data_ && i < lanes_; ++i)  // grow: each lane's rows so far
+      std::copy(lane(i), lane(i) + rows_[i] * width_, data + i * capacity * width_);
+    std::free(data_);
+    data_ = data;
+    bytes_ = bytes;
+    capacity_ = capacity;
+  }
+  void grow() { allocate(2 * capacity_); }
+
+  size_t lanes_ = 0, width_ = 1, capacity_ = 0, bytes_ = 0;
+  T* data_ = nullptr;
+  std::vector<size_t> rows_;
 };
+
+// Everything each instance did, step by step (steps are counted from 0 for
+// all instances alike, as they step together).
 struct Trace {
   size_t n = 0, d = 0, ad = 0;
+  LaneColumn<float> observations;   // before each step
+  LaneColumn<int64_t> int_actions;  // Gymnasium's Discrete is int64
+  LaneColumn<float> float_actions;
+  LaneColumn<double> rewards;
+  LaneColumn<uint8_t> terminations, truncations;
   std::vector<std::string> state_names;
-  std::vector<Lane> lanes;
+  std::vector<LaneColumn<double>> state;  // per physics component, before each step
 };
 
 // One finished episode: steps [first, last] of one instance, and its final observation.
@@ -164,21 +218,19 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
   const bool with_state = o.format == "minari";
   if (with_state)
     for (const BufferView& b : physics) tr.state_names.push_back(b.name);
-  tr.lanes.resize(n);
-  const bool with_rows = o.steps > 0;  // room for the rows a --steps run needs
+  // Rows per lane a --steps run needs (more are made room for as they come).
   const uint64_t limit =
       spec.max_episode_steps > 0 ? static_cast<uint64_t>(spec.max_episode_steps) : 1000;
-  const uint64_t rows = with_rows ? o.steps / n + 2 * limit + 1 : 0;
-  for (Lane& lane : tr.lanes) {
-    lane.state.resize(tr.state_names.size());
-    if (!with_rows) continue;
-    lane.observations.reserve(rows * d);
-    (discrete ? lane.int_actions.reserve(rows) : lane.float_actions.reserve(rows * ad));
-    lane.rewards.reserve(rows);
-    lane.terminations.reserve(rows);
-    lane.truncations.reserve(rows);
-    for (auto& component : lane.state) component.reserve(rows);
-  }
+  const size_t rows = o.steps > 0 ? o.steps / n + 2 * limit + 1 : 1024;
+  tr.observations = LaneColumn<float>(n, d, rows);
+  if (discrete)
+    tr.int_actions = LaneColumn<int64_t>(n, 1, rows);
+  else
+    tr.float_actions = LaneColumn<float>(n, ad, rows);
+  tr.rewards = LaneColumn<double>(n, 1, rows);
+  tr.terminations = LaneColumn<uint8_t>(n, 1, rows);
+  tr.truncations = LaneColumn<uint8_t>(n, 1, rows);
+  for (size_t c = 0; c < tr.state_names.size(); ++c) tr.state.emplace_back(n, 1, rows);
   std::vector<uint64_t> first_step(n, 0);
   std::vector<int32_t> int_actions(discrete ? n : 0);
   std::vector<float> float_actions(discrete ? 0 : n * ad);
@@ -204,14 +256,12 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
     }
     const auto before = raw.observations();
     for (size_t i = 0; i < n; ++i) {
-      Lane& lane = tr.lanes[i];
-      lane.observations.insert(lane.observations.end(), &before[i * d], &before[i * d] + d);
-      for (size_t c = 0; c < lane.state.size(); ++c) {
+      tr.observations.push(i, &before[i * d]);
+      for (size_t c = 0; c < tr.state.size(); ++c) {
         const BufferView& b = physics[c];
-        lane.state[c].push_back(b.dtype == Dtype::Float64 ? static_cast<const double*>(b.data)[i]
-                                : b.dtype == Dtype::Float32
-                                    ? static_cast<const float*>(b.data)[i]
-                                    : static_cast<const int32_t*>(b.data)[i]);
+        tr.state[c].push(i, b.dtype == Dtype::Float64   ? static_cast<const double*>(b.data)[i]
+                            : b.dtype == Dtype::Float32 ? static_cast<const float*>(b.data)[i]
+                                                        : static_cast<const int32_t*>(b.data)[i]);
       }
     }
     if (discrete)
@@ -221,15 +271,13 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
     const auto rewards = raw.rewards();
     const auto terminated = raw.terminated(), truncated = raw.truncated();
     for (size_t i = 0; i < n; ++i) {
-      Lane& lane = tr.lanes[i];
       if (discrete)
-        lane.int_actions.push_back(raw.executed_int_actions()[i]);
+        tr.int_actions.push(i, raw.executed_int_actions()[i]);
       else
-        lane.float_actions.insert(lane.float_actions.end(), &raw.executed_float_actions()[i * ad],
-                                  &raw.executed_float_actions()[i * ad] + ad);
-      lane.rewards.push_back(rewards[i]);
-      lane.terminations.push_back(terminated[i]);
-      lane.truncations.push_back(truncated[i]);
+        tr.float_actions.push(i, &raw.executed_float_actions()[i * ad]);
+      tr.rewards.push(i, rewards[i]);
+      tr.terminations.push(i, terminated[i]);
+      tr.truncations.push(i, truncated[i]);
     }
     const auto final_obs = raw.final_observations();
     for (const EpisodeEnd& end : raw.finished_episodes()) {
@@ -254,9 +302,9 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
 
 // Appends episode e's rows of one of its lane's arrays (width values a row).
 template <class T>
-void gather(const std::vector<T>& lane, const Episode& e, size_t width, std::vector<T>& to) {
-  to.insert(to.end(), lane.begin() + static_cast<std::ptrdiff_t>(e.first * width),
-            lane.begin() + static_cast<std::ptrdiff_t>((e.last + 1) * width));
+void gather(const LaneColumn<T>& column, const Episode& e, std::vector<T>& to) {
+  const T* lane = column.lane(e.instance);
+  to.insert(to.end(), lane + e.first * column.width(), lane + (e.last + 1) * column.width());
 }
 
 // --- Writers ---------------------------------------------------------------------------------
@@ -283,7 +331,7 @@ void write_minari(const fs::path& data_dir, const std::string& dataset_id, const
       const std::string g = "episode_" + std::to_string(k);
       const uint64_t t = e.steps();
       obs.clear();
-      gather(tr.lanes[e.instance].observations, e, d, obs);
+      gather(tr.observations, e, obs);
       obs.insert(obs.end(), e.final_observation.begin(), e.final_observation.end());
       out.create_group(g);
       out.attribute(g, "id", static_cast<int64_t>(k));
@@ -292,26 +340,26 @@ void write_minari(const fs::path& data_dir, const std::string& dataset_id, const
       put(out, g + "/observations", Dtype::Float32, obs, {t + 1, d});
       if (spec.action_space.is_discrete()) {
         int_actions.clear();
-        gather(tr.lanes[e.instance].int_actions, e, 1, int_actions);
+        gather(tr.int_actions, e, int_actions);
         put(out, g + "/actions", Dtype::Int64, int_actions, {t});
       } else {
         float_actions.clear();
-        gather(tr.lanes[e.instance].float_actions, e, ad, float_actions);
+        gather(tr.float_actions, e, float_actions);
         put(out, g + "/actions", Dtype::Float32, float_actions, {t, ad});
       }
       rewards.clear();
-      gather(tr.lanes[e.instance].rewards, e, 1, rewards);
+      gather(tr.rewards, e, rewards);
       put(out, g + "/rewards", Dtype::Float64, rewards, {t});
       terminations.clear();
-      gather(tr.lanes[e.instance].terminations, e, 1, terminations);
+      gather(tr.terminations, e, terminations);
       put(out, g + "/terminations", Dtype::Bool, terminations, {t});
       truncations.clear();
-      gather(tr.lanes[e.instance].truncations, e, 1, truncations);
+      gather(tr.truncations, e, truncations);
       put(out, g + "/truncations", Dtype::Bool, truncations, {t});
       // infos/<state>: the environment's state before each step (for replays).
       for (size_t s = 0; s < tr.state_names.size(); ++s) {
         state.clear();
-        gather(tr.lanes[e.instance].state[s], e, 1, state);
+        gather(tr.state[s], e, state);
         put(out, g + "/infos/" + tr.state_names[s], Dtype::Float64, state, {t});
       }
     }
@@ -372,22 +420,21 @@ void write_d4rl(const fs::path& path, const EnvSpec& spec, const Collected& c, u
   for (size_t i = 0; i < tr.n; ++i) {
     const uint64_t r = rows[i];
     if (r == 0) continue;
-    const Lane& lane = tr.lanes[i];
-    out.write_rows(observations, Dtype::Float32, offset, r, lane.observations.data());
+    const float* obs = tr.observations.lane(i);
+    out.write_rows(observations, Dtype::Float32, offset, r, obs);
     // next_observations: the lane shifted by one row, with each episode's final observation.
-    next.assign(lane.observations.begin() + static_cast<std::ptrdiff_t>(d),
-                lane.observations.begin() + static_cast<std::ptrdiff_t>((r + 1) * d));
+    next.assign(obs + d, obs + (r + 1) * d);
     next.resize(r * d);
     for (const Episode* e : by_instance[i])
       std::copy(e->final_observation.begin(), e->final_observation.end(), &next[e->last * d]);
     out.write_rows(next_observations, Dtype::Float32, offset, r, next.data());
     if (discrete)
-      out.write_rows(actions, Dtype::Int64, offset, r, lane.int_actions.data());
+      out.write_rows(actions, Dtype::Int64, offset, r, tr.int_actions.lane(i));
     else
-      out.write_rows(actions, Dtype::Float32, offset, r, lane.float_actions.data());
-    out.write_rows(rewards, Dtype::Float64, offset, r, lane.rewards.data());
-    out.write_rows(terminals, Dtype::Bool, offset, r, lane.terminations.data());
-    out.write_rows(timeouts, Dtype::Bool, offset, r, lane.truncations.data());
+      out.write_rows(actions, Dtype::Float32, offset, r, tr.float_actions.lane(i));
+    out.write_rows(rewards, Dtype::Float64, offset, r, tr.rewards.lane(i));
+    out.write_rows(terminals, Dtype::Bool, offset, r, tr.terminations.lane(i));
+    out.write_rows(timeouts, Dtype::Bool, offset, r, tr.truncations.lane(i));
     offset += r;
   }
   for (int64_t array : {observations, next_observations, actions, rewards, terminals, timeouts})

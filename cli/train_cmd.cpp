@@ -322,6 +322,7 @@ int run_session(const std::string& algo_name, const AlgoConfig& c, const std::st
                 pool.threads());
   }
   std::fflush(stdout);
+  log.updates.reserve(run.total_updates);  // the log grows only by episodes during training
   const RunInfo info{algo_name, config_text, c.seed, pool.threads()};
   const uint64_t every =
       o.checkpoint_every ? o.checkpoint_every : std::max<uint64_t>(1, run.total_updates / 10);

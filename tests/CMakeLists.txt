@@ -11,7 +11,7 @@ gtest_discover_tests(lockstep_tests PROPERTIES LABELS unit TIMEOUT 300)
 option(LOCKSTEP_SANITIZER "Built with a sanitizer (skips the malloc-counting test)" OFF)
 if(NOT LOCKSTEP_SANITIZER)
   add_executable(lockstep_alloc_tests test_alloc.cpp)
-  target_link_libraries(lockstep_alloc_tests PRIVATE lockstep_envs lockstep_kernels GTest::gtest_main)
+  target_link_libraries(lockstep_alloc_tests PRIVATE lockstep_algos GTest::gtest_main)
   gtest_discover_tests(lockstep_alloc_tests PROPERTIES LABELS unit TIMEOUT 300)
 endif()
 

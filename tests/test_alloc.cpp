@@ -7,6 +7,8 @@
 #include <cstdlib>
 #include <vector>
 
+#include "algos/a2c.h"
+#include "algos/ppo.h"
 #include "engine/thread_pool.h"
 #include "envs/registry.h"
 #include "kernels/network.h"
@@ -127,6 +129,46 @@ TEST(Allocation, ForwardBackwardAndOptimiserStepsAllocateNothing) {
       const long before = g_allocations.load();
       for (int k = 0; k < 50; ++k) update();
       EXPECT_EQ(g_allocations.load() - before, 0) << spec->name << " threads " << threads;
+    }
+  }
+}
+
+// Whole PPO and A2C updates (collection, GAE, minibatch epochs, optimiser,
+// digest) allocate nothing once running: counted over updates 3-5.
+TEST(Allocation, PpoAndA2cUpdatesAllocateNothing) {
+  for (int threads : {1, 2}) {
+    {
+      algos::PpoConfig c;
+      c.env.env_id = "Pendulum-v1";
+      c.env.num_envs = 32;
+      c.env.shard_size = 16;
+      c.env.normalize_obs = c.env.normalize_reward = true;
+      c.env.max_episode_steps = 50;  // truncations, bootstrapped
+      c.rollout_steps = 32;
+      c.minibatches = 4;
+      c.total_steps = 32 * 32 * 5;
+      ThreadPool pool(threads);
+      algos::Ppo ppo(c, pool);
+      ppo.train(nullptr, 32 * 32 * 2);
+      const long before = g_allocations.load();
+      ppo.train(nullptr);
+      EXPECT_EQ(g_allocations.load() - before, 0) << "PPO, " << threads << " threads";
+    }
+    {
+      algos::A2cConfig c;
+      c.env.env_id = "CartPole-v1";
+      c.env.num_envs = 32;
+      c.env.shard_size = 16;
+      c.net.trunk = {32};
+      c.net.actor_hidden = {};
+      c.net.critic_hidden = {};
+      c.total_steps = 32 * 5 * 5;
+      ThreadPool pool(threads);
+      algos::A2c a2c(c, pool);
+      a2c.train(nullptr, 32 * 5 * 2);
+      const long before = g_allocations.load();
+      a2c.train(nullptr);
+      EXPECT_EQ(g_allocations.load() - before, 0) << "A2C, " << threads << " threads";
     }
   }
 }

@@ -591,11 +591,15 @@ void OnPolicyEnv::collect(ThreadPool& pool, ActorCritic& agent, Rollout& r,
     }
     {
       PhaseTimer timer(times.sampling);
-      for (size_t i = 0; i < n; ++i) {
-        RngStream rng(seed_, StreamPurpose::Sample, static_cast<uint32_t>(i), vector_step * words);
-        r.log_probs[t * n + i] = discrete ? agent.sample(i, rng, false, &int_actions_[i])
-                                          : agent.sample(i, rng, false, &float_actions_[i * ad]);
-      }
+      // Each instance draws from its own stream into its own slots: shards in any order.
+      pool.for_each_shard(n, config_.shard_size, [&](size_t, size_t begin, size_t end) {
+        for (size_t i = begin; i < end; ++i) {
+          RngStream rng(seed_, StreamPurpose::Sample, static_cast<uint32_t>(i),
+                        vector_step * words);
+          r.log_probs[t * n + i] = discrete ? agent.sample(i, rng, false, &int_actions_[i])
+                                            : agent.sample(i, rng, false, &float_actions_[i * ad]);
+        }
+      });
     }
     {
       PhaseTimer timer(times.env);
@@ -675,13 +679,16 @@ void OnPolicyEnv::draw_actions(ThreadPool& pool, ActorCritic& agent, uint64_t ve
   const size_t n = num_envs(), ad = env_->action_dim();
   const uint64_t words = agent.words_per_sample();
   agent.forward_policy(pool, obs_.data(), n);
-  for (size_t i = 0; i < n; ++i) {
-    RngStream rng(seed_, StreamPurpose::Evaluation, static_cast<uint32_t>(i), vector_step * words);
-    if (agent.discrete())
-      agent.sample(i, rng, deterministic, &int_actions[i]);
-    else
-      agent.sample(i, rng, deterministic, &float_actions[i * ad]);
-  }
+  pool.for_each_shard(n, config_.shard_size, [&](size_t, size_t begin, size_t end) {
+    for (size_t i = begin; i < end; ++i) {
+      RngStream rng(seed_, StreamPurpose::Evaluation, static_cast<uint32_t>(i),
+                    vector_step * words);
+      if (agent.discrete())
+        agent.sample(i, rng, deterministic, &int_actions[i]);
+      else
+        agent.sample(i, rng, deterministic, &float_actions[i * ad]);
+    }
+  });
 }
 
 void OnPolicyEnv::step(std::span<const int32_t> actions) {

@@ -54,8 +54,13 @@ class LaneColumn {
   }
   ~LaneColumn() { std::free(data_); }
 
+  // Every lane gets one row a step, so room is made for all at once, before
+  // the step's pushes (which then touch only their own lane: shards may run
+  // them in parallel).
+  void make_room() {
+    if (!rows_.empty() && rows_[0] == capacity_) grow();  // an unused column has no lanes
+  }
   void push(size_t lane, const T* row) {
-    if (rows_[lane] == capacity_) grow();
     std::copy(row, row + width_, data_ + (lane * capacity_ + rows_[lane]) * width_);
     ++rows_[lane];
   }
@@ -254,31 +259,42 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
           float_actions[i * ad + k] = static_cast<float>(
               random_actions.uniform(spec.action_space.low[k], spec.action_space.high[k]));
     }
+    tr.observations.make_room();
+    tr.float_actions.make_room();
+    tr.int_actions.make_room();
+    tr.rewards.make_room();
+    tr.terminations.make_room();
+    tr.truncations.make_room();
+    for (auto& column : tr.state) column.make_room();
     const auto before = raw.observations();
-    for (size_t i = 0; i < n; ++i) {
-      tr.observations.push(i, &before[i * d]);
-      for (size_t c = 0; c < tr.state.size(); ++c) {
-        const BufferView& b = physics[c];
-        tr.state[c].push(i, b.dtype == Dtype::Float64   ? static_cast<const double*>(b.data)[i]
-                            : b.dtype == Dtype::Float32 ? static_cast<const float*>(b.data)[i]
-                                                        : static_cast<const int32_t*>(b.data)[i]);
+    pool.for_each_shard(n, env_config.shard_size, [&](size_t, size_t first, size_t last) {
+      for (size_t i = first; i < last; ++i) {
+        tr.observations.push(i, &before[i * d]);
+        for (size_t c = 0; c < tr.state.size(); ++c) {
+          const BufferView& b = physics[c];
+          tr.state[c].push(i, b.dtype == Dtype::Float64   ? static_cast<const double*>(b.data)[i]
+                              : b.dtype == Dtype::Float32 ? static_cast<const float*>(b.data)[i]
+                                                          : static_cast<const int32_t*>(b.data)[i]);
+        }
       }
-    }
+    });
     if (discrete)
       env.step(std::span<const int32_t>(int_actions));
     else
       env.step(std::span<const float>(float_actions));
     const auto rewards = raw.rewards();
     const auto terminated = raw.terminated(), truncated = raw.truncated();
-    for (size_t i = 0; i < n; ++i) {
-      if (discrete)
-        tr.int_actions.push(i, raw.executed_int_actions()[i]);
-      else
-        tr.float_actions.push(i, &raw.executed_float_actions()[i * ad]);
-      tr.rewards.push(i, rewards[i]);
-      tr.terminations.push(i, terminated[i]);
-      tr.truncations.push(i, truncated[i]);
-    }
+    pool.for_each_shard(n, env_config.shard_size, [&](size_t, size_t first, size_t last) {
+      for (size_t i = first; i < last; ++i) {
+        if (discrete)
+          tr.int_actions.push(i, raw.executed_int_actions()[i]);
+        else
+          tr.float_actions.push(i, &raw.executed_float_actions()[i * ad]);
+        tr.rewards.push(i, rewards[i]);
+        tr.terminations.push(i, terminated[i]);
+        tr.truncations.push(i, truncated[i]);
+      }
+    });
     const auto final_obs = raw.final_observations();
     for (const EpisodeEnd& end : raw.finished_episodes()) {
       const uint32_t i = end.instance;

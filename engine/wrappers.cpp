@@ -30,8 +30,10 @@ WrappedVectorEnv::WrappedVectorEnv(std::unique_ptr<VectorEnv> inner, const Wrapp
 
 void WrappedVectorEnv::copy_outputs() {
   std::copy(inner_->observations().begin(), inner_->observations().end(), observations_.begin());
-  std::copy(inner_->final_observations().begin(), inner_->final_observations().end(),
-            final_obs_.begin());
+  // Final observations are meaningful only in the rows whose episode ended.
+  const auto final_obs = inner_->final_observations();
+  for (const EpisodeEnd& e : inner_->finished_episodes())
+    std::copy_n(&final_obs[e.instance * obs_dim_], obs_dim_, &final_obs_[e.instance * obs_dim_]);
   std::copy(inner_->rewards().begin(), inner_->rewards().end(), rewards_.begin());
   std::copy(inner_->terminated().begin(), inner_->terminated().end(), terminated_.begin());
   std::copy(inner_->truncated().begin(), inner_->truncated().end(), truncated_.begin());

@@ -268,10 +268,6 @@ void ActorCritic::zero_policy_grads(size_t batch) {
   std::fill_n(d_log_std_rows_.begin(), std::min(d_log_std_rows_.size(), batch * action_dim_), 0.0f);
 }
 
-void ActorCritic::log_softmax_row(size_t row, float* log_p) const {
-  kernels::log_softmax(actor_out(row), out_width_, log_p);
-}
-
 void ActorCritic::backward(ThreadPool& pool) {
   if (!log_std_grad_.empty()) {  // row order: the same sum for any thread count
     std::fill(log_std_grad_.begin(), log_std_grad_.end(), 0.0f);

@@ -130,7 +130,6 @@ class ActorCritic {
   const float* actor_out(size_t row) const { return actor_->output().data() + row * out_width_; }
   void gaussian_row(size_t row, GaussianRow& g) const;
   void forward_parts(ThreadPool& pool, const float* obs, size_t batch, bool policy, bool value);
-  void log_softmax_row(size_t row, float* log_p) const;
   static constexpr float kMuLimit = 1.0f - 1e-6f;
 
   PolicyHead head_;

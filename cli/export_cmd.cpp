@@ -47,7 +47,6 @@ class LaneColumn {
     std::swap(lanes_, o.lanes_);
     std::swap(width_, o.width_);
     std::swap(capacity_, o.capacity_);
-    std::swap(bytes_, o.bytes_);
     std::swap(data_, o.data_);
     rows_.swap(o.rows_);
     return *this;
@@ -79,12 +78,11 @@ class LaneColumn {
       std::copy(lane(i), lane(i) + rows_[i] * width_, data + i * capacity * width_);
     std::free(data_);
     data_ = data;
-    bytes_ = bytes;
     capacity_ = capacity;
   }
   void grow() { allocate(2 * capacity_); }
 
-  size_t lanes_ = 0, width_ = 1, capacity_ = 0, bytes_ = 0;
+  size_t lanes_ = 0, width_ = 1, capacity_ = 0;
   T* data_ = nullptr;
   std::vector<size_t> rows_;
 };

@@ -176,6 +176,7 @@ class Progress final : public algos::TrainObserver {
         last_print_(start_) {
     // A resumed run continues the log it was checkpointed with.
     wall_offset_ = log_.updates.empty() ? 0.0 : log_.updates.back().wall_seconds;
+    first_steps_ = steps();  // this session's SPS counts from here
     size_t next_update = 0;
     for (const auto& e : log_.episodes) {
       while (next_update < log_.updates.size() && log_.updates[next_update].steps < e.step)
@@ -202,7 +203,7 @@ class Progress final : public algos::TrainObserver {
     const double since = std::chrono::duration<double>(Clock::now() - last_print_).count();
     if (!last && since < (tty_ ? 0.1 : 5.0)) return;
     last_print_ = Clock::now();
-    const double sps = static_cast<double>(u.steps - first_steps()) / std::max(seconds(), 1e-9);
+    const double sps = static_cast<double>(u.steps - first_steps_) / std::max(seconds(), 1e-9);
     const double eta = sps > 0 ? static_cast<double>(total_ - std::min(total_, u.steps)) / sps : 0;
     char ret[32] = "-";
     if (window_.count()) std::snprintf(ret, sizeof ret, "%.1f", window_.mean());
@@ -222,10 +223,8 @@ class Progress final : public algos::TrainObserver {
   const algos::ReturnWindow& window() const { return window_; }
   std::optional<uint64_t> steps_to_threshold() const { return steps_to_threshold_; }
   double seconds_to_threshold() const { return seconds_to_threshold_; }
-  void set_first_steps(uint64_t steps) { first_steps_ = steps; }
 
  private:
-  uint64_t first_steps() const { return first_steps_; }
   void add_episode(const algos::EpisodeRecord& e, double wall) {
     window_.add(e.episode_return);
     if (threshold_ && !steps_to_threshold_ && window_.full() && window_.mean() >= *threshold_) {
@@ -287,6 +286,7 @@ struct SessionOptions {
   uint64_t until_step = 0;        // 0: the config's total_steps
   std::string json_summary;
   std::string resume_from;  // a checkpoint path: resume instead of starting
+  bool force = false;       // a new run may replace an existing folder
 };
 
 // Trains (or resumes) an on-policy algorithm in its run folder: checkpoints
@@ -314,6 +314,14 @@ int run_session(const std::string& algo_name, const AlgoConfig& c, const std::st
                 static_cast<unsigned long long>(run.update()),
                 static_cast<unsigned long long>(run.steps()), pool.threads());
   } else {
+    // The config is valid and the algorithm built: only now is anything written.
+    if (fs::exists(o.run)) {
+      if (!o.force)
+        throw InputError(o.run.string() +
+                         ": already exists (resume it with `lockstep resume`, or pass --force to "
+                         "replace it)");
+      fs::remove_all(o.run);
+    }
     fs::create_directories(o.run / "checkpoints");
     write_text(o.run / "config.toml", config_text);
     std::printf("training %s on %s: %zu instances x %zu steps per update, %llu steps, %d threads\n",
@@ -376,7 +384,6 @@ int run_session(const std::string& algo_name, const AlgoConfig& c, const std::st
       },
       false);
   const uint64_t start_steps = run.steps();
-  progress.set_first_steps(start_steps);
   interrupted = 0;
   std::signal(SIGINT, on_sigint);
   try {
@@ -458,22 +465,7 @@ int train_command(const TrainOptions& options) {
   o.threads = options.threads;
   o.checkpoint_every = options.checkpoint_every;
   o.json_summary = options.json_summary;
-  // Validate everything before anything is written.
-  {
-    io::Config probe = io::Config::load(options.config_path, with_cli_overrides(options));
-    read_algo(probe);
-    if (algo == "ppo")
-      read_ppo(probe);
-    else
-      read_a2c(probe);
-  }
-  if (fs::exists(o.run)) {
-    if (!options.force)
-      throw InputError(o.run.string() +
-                       ": already exists (resume it with `lockstep resume`, or pass --force to "
-                       "replace it)");
-    fs::remove_all(o.run);
-  }
+  o.force = options.force;
   return start_session(config, algo, o);
 }
 

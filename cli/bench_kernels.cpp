@@ -54,9 +54,9 @@ KernelBenchResult network_case(const std::string& name, const NetSpec& spec, siz
           per_s * static_cast<double>(batch) * net.flops_per_sample(true) / 1e9, 0};
 }
 
-// One linear layer's forward pass, fused (Network: GEMM, then one pass for
-// bias + activation) against the same layer as separate Eigen statements
-// (GEMM, then a bias pass, then an activation pass). Single-threaded, one shard.
+// One linear layer's forward pass, fused (Network: kernels/linear.h, bias,
+// GEMM and activation in one pass where W fits in L1) against the same layer as separate Eigen
+// statements (GEMM, then a bias pass, then an activation pass). Single-threaded, one shard.
 KernelBenchResult fused_vs_unfused(size_t in, size_t out, Activation act, size_t batch,
                                    ThreadPool& pool, double seconds) {
   using Matrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;

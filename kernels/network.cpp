@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "engine/error.h"
+#include "kernels/linear.h"
 
 namespace lockstep::kernels {
 namespace {
@@ -15,73 +16,6 @@ using ConstMap = Eigen::Map<const RowMatrix>;
 
 using Row = Eigen::Map<Eigen::Array<float, 1, Eigen::Dynamic>>;
 using ConstRow = Eigen::Map<const Eigen::Array<float, 1, Eigen::Dynamic>>;
-
-// The fused layer: the output rows start as copies of the bias and the GEMM
-// accumulates into them (Eigen's `=` would zero-fill them first, so the bias
-// add costs nothing), then one pass applies the activation, a packet (8 floats
-// with AVX) at a time with Eigen's packet math. The tail goes through the same
-// packet code on a padded copy, so every element gets the same bits wherever
-// it sits.
-namespace pk = Eigen::internal;
-using Packet = pk::packet_traits<float>::type;
-constexpr size_t kLanes = sizeof(Packet) / sizeof(float);
-
-template <Activation A>
-Packet activate_packet(Packet z) {
-  const Packet zero = pk::pzero(z), one = pk::pset1<Packet>(1.0f);
-  if constexpr (A == Activation::Identity) return z;
-  if constexpr (A == Activation::ReLU) return pk::pmax(z, zero);
-  if constexpr (A == Activation::Tanh) return pk::ptanh(z);
-  if constexpr (A == Activation::ELU) return pk::pselect(pk::pcmp_lt(zero, z), z, pk::pexpm1(z));
-  if constexpr (A == Activation::Sigmoid)
-    return pk::pdiv(one, pk::padd(one, pk::pexp(pk::pnegate(z))));
-  if constexpr (A == Activation::Softplus)  // max(z, 0) + log1p(exp(-|z|)): stable for any z
-    return pk::padd(pk::pmax(z, zero), pk::plog1p(pk::pexp(pk::pnegate(pk::pabs(z)))));
-  return z;
-}
-
-template <Activation A>
-void activate_as(float* y, size_t n, float offset) {
-  if (A == Activation::Identity && offset == 0.0f) return;
-  const Packet shift = pk::pset1<Packet>(offset);
-  size_t i = 0;
-  for (; i + kLanes <= n; i += kLanes)
-    pk::pstoreu(y + i, pk::padd(activate_packet<A>(pk::ploadu<Packet>(y + i)), shift));
-  if (i < n) {
-    alignas(64) float z[kLanes] = {};
-    std::copy(y + i, y + n, z);
-    pk::pstore(z, pk::padd(activate_packet<A>(pk::pload<Packet>(z)), shift));
-    std::copy(z, z + (n - i), y + i);
-  }
-}
-
-void activate_block(float* y, size_t n, Activation act, float offset) {
-  switch (act) {
-    case Activation::Identity:
-      return activate_as<Activation::Identity>(y, n, offset);
-    case Activation::ReLU:
-      return activate_as<Activation::ReLU>(y, n, offset);
-    case Activation::Tanh:
-      return activate_as<Activation::Tanh>(y, n, offset);
-    case Activation::ELU:
-      return activate_as<Activation::ELU>(y, n, offset);
-    case Activation::Sigmoid:
-      return activate_as<Activation::Sigmoid>(y, n, offset);
-    case Activation::Softplus:
-      return activate_as<Activation::Softplus>(y, n, offset);
-  }
-}
-
-// y = f(x W + b) for `rows` rows.
-void fused_linear(const float* x, const float* w, const float* bias, float* y, size_t rows,
-                  size_t depth, size_t units, Activation act, float offset) {
-  const auto n = static_cast<Eigen::Index>(units);
-  Map(y, rows, units).rowwise() =
-      Eigen::Map<const Eigen::RowVectorXf>(bias, n);  // inline, no memmove
-  Map(y, rows, units).noalias() += ConstMap(x, rows, depth) * ConstMap(w, depth, units);
-  activate_block(y, rows * units, act, offset);
-}
-#pragma GCC diagnostic pop
 
 // dZ = dY * f'(y), f' written in terms of the output y = f(z) + offset (so
 // backward needs only what forward stored), in the same row pass that adds dZ

@@ -1,7 +1,7 @@
 #pragma once
 // An MLP / ConvNet built from a small description, with fused layers:
-//   forward:  GEMM, then one pass over the output adding the bias and applying
-//             the activation;
+//   forward:  bias, GEMM and activation in one pass over the output
+//             (kernels/linear.h);
 //   backward: the activation derivative (from the stored output) fused into
 //             the incoming gradient, then dW = X^T dZ, db = colsum(dZ),
 //             dX = dZ W^T.

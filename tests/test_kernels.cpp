@@ -3,6 +3,7 @@
 // determinism of training; shape errors.
 #include <gtest/gtest.h>
 
+#include <bit>
 #include <cmath>
 #include <vector>
 
@@ -10,6 +11,7 @@
 #include "engine/error.h"
 #include "engine/rng.h"
 #include "kernels/distributions.h"
+#include "kernels/linear.h"
 #include "kernels/losses.h"
 #include "kernels/network.h"
 #include "kernels/optim.h"
@@ -108,6 +110,57 @@ TEST(Kernels, LinearLayersPassGradientCheckForEveryActivation) {
   sigma.input_shape = {4};
   sigma.layers = {linear(8, Activation::ReLU), linear(2, Activation::Softplus, 0.1f)};
   check_gradients(sigma, 4, 20);
+}
+
+// The register-tiled layer and the Eigen one compute the same sums in
+// different orders (Eigen's kernel splits some of them in two accumulators, or
+// blocks the depth): they agree to rounding, for every activation, with -0 and
+// large |z| among the inputs. Which one a layer uses depends on its shape only.
+TEST(Kernels, TiledAndEigenLayersAgree) {
+  const Activation activations[] = {Activation::Identity, Activation::ReLU,
+                                    Activation::Tanh,     Activation::ELU,
+                                    Activation::Sigmoid,  Activation::Softplus};
+  RngStream rng(7, StreamPurpose::Test, 0);
+  size_t compared = 0;
+  for (size_t depth : {1, 4, 9, 64, 100, 256, 1024})
+    for (size_t units : {8, 16, 24, 64, 128, 256})
+      for (size_t rows : {1, 5, 6, 7, 13, 70}) {
+        std::vector<float> x(rows * depth), w(depth * units), b(units);
+        for (float& v : x) v = static_cast<float>(rng.normal()) * 3.0f;
+        for (float& v : w) v = static_cast<float>(rng.normal()) / std::sqrt(float(depth));
+        for (float& v : b) v = static_cast<float>(rng.normal());
+        x[0] = -0.0f;
+        b[0] = -0.0f;
+        // Bound on the rounding of one output: depth+1 additions of terms up to this size.
+        std::vector<double> scale(rows * units);
+        for (size_t r = 0; r < rows; ++r)
+          for (size_t u = 0; u < units; ++u) {
+            double sum = std::abs(b[u]);
+            for (size_t k = 0; k < depth; ++k)
+              sum += std::abs(double(x[r * depth + k]) * w[k * units + u]);
+            scale[r * units + u] = sum;
+          }
+        for (Activation act : activations)
+          for (float offset : {0.0f, 0.1f}) {
+            std::vector<float> tiled(rows * units), eigen(rows * units);
+            ASSERT_TRUE(tiled_supported(units));
+            fused_linear_tiled(x.data(), w.data(), b.data(), tiled.data(), rows, depth, units, act,
+                               offset);
+            fused_linear_eigen(x.data(), w.data(), b.data(), eigen.data(), rows, depth, units, act,
+                               offset);
+            for (size_t i = 0; i < tiled.size(); ++i) {
+              // The activations are 1-Lipschitz, so the pre-activation bound carries over.
+              const double tolerance =
+                  4e-7 * double(depth + 1) * scale[i] + 1e-7 * std::abs(eigen[i]);
+              ASSERT_NEAR(tiled[i], eigen[i], tolerance)
+                  << "depth " << depth << " units " << units << " rows " << rows << " activation "
+                  << static_cast<int>(act) << " offset " << offset << " element " << i;
+            }
+            ++compared;
+          }
+      }
+  EXPECT_EQ(compared, 7u * 6 * 6 * 6 * 2);
+  EXPECT_FALSE(tiled_supported(2));
 }
 
 TEST(Kernels, ConvLayersPassGradientCheck) {

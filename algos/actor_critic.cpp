@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <stdexcept>
 
 #include "engine/error.h"
 #include "envs/registry.h"
@@ -191,6 +192,21 @@ void ActorCritic::forward_value(ThreadPool& pool, const float* obs, size_t batch
 }
 void ActorCritic::forward_policy(ThreadPool& pool, const float* obs, size_t batch) {
   forward_parts(pool, obs, batch, true, false);
+}
+
+void ActorCritic::begin_policy(const float* obs, size_t batch) {
+  batch_ = batch;
+  if (trunk_) {
+    trunk_->begin_forward(obs, batch);
+    actor_->begin_forward(trunk_->output().data(), batch);
+  } else {
+    actor_->begin_forward(obs, batch);
+  }
+}
+
+void ActorCritic::policy_rows(size_t begin, size_t end) {
+  if (trunk_) trunk_->forward_rows(begin, end);
+  actor_->forward_rows(begin, end);
 }
 
 std::span<const float> ActorCritic::values() const {
@@ -674,8 +690,14 @@ void OnPolicyEnv::draw_actions(ThreadPool& pool, ActorCritic& agent, uint64_t ve
                                std::span<float> float_actions) {
   const size_t n = num_envs(), ad = env_->action_dim();
   const uint64_t words = agent.words_per_sample();
-  agent.forward_policy(pool, obs_.data(), n);
+  // One parallel region: each shard's rows go through the actor, then draw
+  // their actions while the outputs are in cache (the agent's shards must be
+  // the env's, as forward_policy would cut them).
+  if (agent.shard_size() != config_.shard_size)
+    throw std::logic_error("draw_actions: the agent's shard size is not the env's");
+  agent.begin_policy(obs_.data(), n);
   pool.for_each_shard(n, config_.shard_size, [&](size_t, size_t begin, size_t end) {
+    agent.policy_rows(begin, end);
     for (size_t i = begin; i < end; ++i) {
       RngStream rng(seed_, StreamPurpose::Evaluation, static_cast<uint32_t>(i),
                     vector_step * words);

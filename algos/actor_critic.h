@@ -91,7 +91,12 @@ class ActorCritic {
   void forward_value(ThreadPool& pool, const float* obs, size_t batch);
   // The actor alone, for acting (values() then stale; no backward after it).
   void forward_policy(ThreadPool& pool, const float* obs, size_t batch);
+  // forward_policy in pieces, for a caller that samples each shard's rows in
+  // the same parallel region: begin once, then the rows of each shard.
+  void begin_policy(const float* obs, size_t batch);
+  void policy_rows(size_t begin, size_t end);
   size_t max_batch() const { return max_batch_; }
+  size_t shard_size() const { return shard_size_; }
   std::span<const float> values() const;  // batch, of the last forward
 
   // The policy head on row `row` of the last forward. Actions: one int32 per

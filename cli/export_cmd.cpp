@@ -60,10 +60,10 @@ class LaneColumn {
     if (!rows_.empty() && rows_[0] == capacity_) grow();  // an unused column has no lanes
   }
   void push(size_t lane, const T* row) {
-    std::copy(row, row + width_, data_ + (lane * capacity_ + rows_[lane]) * width_);
-    ++rows_[lane];
+    T* to = data_ + (lane * capacity_ + rows_[lane]++) * width_;
+    for (size_t k = 0; k < width_; ++k) to[k] = row[k];  // a few values: no memmove call
   }
-  void push(size_t lane, T value) { push(lane, &value); }
+  void push(size_t lane, T value) { data_[lane * capacity_ + rows_[lane]++] = value; }
   const T* lane(size_t i) const { return data_ + i * capacity_ * width_; }
   size_t width() const { return width_; }
 
@@ -238,6 +238,27 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
   std::vector<int32_t> int_actions(discrete ? n : 0);
   std::vector<float> float_actions(discrete ? 0 : n * ad);
   RngStream random_actions(seed, StreamPurpose::Evaluation, 0xFFFFFFu);
+  // The observation (and physics state) before each step: pushed after the
+  // previous step, in the same pass as its action and reward, and once after
+  // the reset (so the last step's push leaves one unused row a lane).
+  const auto push_state = [&](size_t first, size_t last) {
+    const auto current = raw.observations();
+    for (size_t i = first; i < last; ++i) {
+      tr.observations.push(i, &current[i * d]);
+      for (size_t c = 0; c < tr.state.size(); ++c) {
+        const BufferView& b = physics[c];
+        tr.state[c].push(i, b.dtype == Dtype::Float64   ? static_cast<const double*>(b.data)[i]
+                            : b.dtype == Dtype::Float32 ? static_cast<const float*>(b.data)[i]
+                                                        : static_cast<const int32_t*>(b.data)[i]);
+      }
+    }
+  };
+  const auto make_state_room = [&] {
+    tr.observations.make_room();
+    for (auto& column : tr.state) column.make_room();
+  };
+  make_state_room();
+  push_state(0, n);
   uint64_t complete_steps = 0;
   const auto start = std::chrono::steady_clock::now();
   auto done = [&] {
@@ -257,31 +278,18 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
           float_actions[i * ad + k] = static_cast<float>(
               random_actions.uniform(spec.action_space.low[k], spec.action_space.high[k]));
     }
-    tr.observations.make_room();
-    tr.float_actions.make_room();
-    tr.int_actions.make_room();
-    tr.rewards.make_room();
-    tr.terminations.make_room();
-    tr.truncations.make_room();
-    for (auto& column : tr.state) column.make_room();
-    const auto before = raw.observations();
-    pool.for_each_shard(n, env_config.shard_size, [&](size_t, size_t first, size_t last) {
-      for (size_t i = first; i < last; ++i) {
-        tr.observations.push(i, &before[i * d]);
-        for (size_t c = 0; c < tr.state.size(); ++c) {
-          const BufferView& b = physics[c];
-          tr.state[c].push(i, b.dtype == Dtype::Float64   ? static_cast<const double*>(b.data)[i]
-                              : b.dtype == Dtype::Float32 ? static_cast<const float*>(b.data)[i]
-                                                          : static_cast<const int32_t*>(b.data)[i]);
-        }
-      }
-    });
     if (discrete)
       env.step(std::span<const int32_t>(int_actions));
     else
       env.step(std::span<const float>(float_actions));
     const auto rewards = raw.rewards();
     const auto terminated = raw.terminated(), truncated = raw.truncated();
+    tr.float_actions.make_room();
+    tr.int_actions.make_room();
+    tr.rewards.make_room();
+    tr.terminations.make_room();
+    tr.truncations.make_room();
+    make_state_room();
     pool.for_each_shard(n, env_config.shard_size, [&](size_t, size_t first, size_t last) {
       for (size_t i = first; i < last; ++i) {
         if (discrete)
@@ -292,6 +300,7 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
         tr.terminations.push(i, terminated[i]);
         tr.truncations.push(i, truncated[i]);
       }
+      push_state(first, last);
     });
     const auto final_obs = raw.final_observations();
     for (const EpisodeEnd& end : raw.finished_episodes()) {
@@ -429,7 +438,7 @@ void write_d4rl(const fs::path& path, const EnvSpec& spec, const Collected& c, u
   const int64_t rewards = out.begin_array("rewards", Dtype::Float32, flat);  // D4RL's float32
   const int64_t terminals = out.begin_array("terminals", Dtype::Bool, flat);
   const int64_t timeouts = out.begin_array("timeouts", Dtype::Bool, flat);
-  std::vector<float> next;
+  std::vector<float> next, rewards32;
   uint64_t offset = 0;
   for (size_t i = 0; i < tr.n; ++i) {
     const uint64_t r = rows[i];
@@ -446,7 +455,12 @@ void write_d4rl(const fs::path& path, const EnvSpec& spec, const Collected& c, u
       out.write_rows(actions, Dtype::Int64, offset, r, tr.int_actions.lane(i));
     else
       out.write_rows(actions, Dtype::Float32, offset, r, tr.float_actions.lane(i));
-    out.write_rows(rewards, Dtype::Float64, offset, r, tr.rewards.lane(i));
+    // float32 converted here: a plain cast, the same bits as HDF5's conversion at a
+    // fraction of its cost.
+    const double* lane_rewards = tr.rewards.lane(i);
+    rewards32.resize(r);
+    for (uint64_t t = 0; t < r; ++t) rewards32[t] = static_cast<float>(lane_rewards[t]);
+    out.write_rows(rewards, Dtype::Float32, offset, r, rewards32.data());
     out.write_rows(terminals, Dtype::Bool, offset, r, tr.terminations.lane(i));
     out.write_rows(timeouts, Dtype::Bool, offset, r, tr.truncations.lane(i));
     offset += r;

@@ -90,7 +90,12 @@ hid_t group_properties() {
 H5Writer::H5Writer(std::string path, bool durable)
     : path_(std::move(path)), tmp_(path_ + ".tmp"), durable_(durable) {
   quiet();
-  file_ = H5Fcreate(tmp_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+  // No data sieving: a write smaller than the sieve buffer would first read
+  // that much of the file back (zeros, for a file being written) to merge into.
+  const hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
+  H5Pset_sieve_buf_size(fapl, 0);
+  file_ = H5Fcreate(tmp_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl);
+  H5Pclose(fapl);
   if (file_ < 0) raise(tmp_ + ": cannot create HDF5 file (is the folder writable?)");
 }
 

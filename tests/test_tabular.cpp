@@ -99,8 +99,10 @@ TEST(Tabular, SarsaTakesTheSafeRouteAwayFromTheCliff) {
       ++top_row;
     }
   }
-  // At 20,000 episodes most agents already take the top row (all of them at
-  // the book's 100,000: see bench/RESULTS.md).
+  // At 20,000 episodes most agents already take the top row; at the book's
+  // 100,000 (and at 200,000) 98 of 100 do and 2 take row 1: with a constant
+  // alpha the Q values keep fluctuating, and the two routes are close in value
+  // under eps = 0.1 (bench/RESULTS.md).
   EXPECT_GE(top_row, 85u);
 }
 

@@ -2,6 +2,7 @@
 
 #include <Eigen/Core>
 #include <algorithm>
+#include <type_traits>
 
 namespace lockstep::kernels {
 namespace {
@@ -39,20 +40,24 @@ void activate_as(float* y, size_t n, float offset) {
   }
 }
 
-void activate_block(float* y, size_t n, Activation act, float offset) {
+// Calls f(std::integral_constant<Activation, A>{}) for the activation A = act,
+// so each activation gets its own compiled loop.
+template <class F>
+void with_activation(Activation act, F&& f) {
+  using A = Activation;
   switch (act) {
-    case Activation::Identity:
-      return activate_as<Activation::Identity>(y, n, offset);
-    case Activation::ReLU:
-      return activate_as<Activation::ReLU>(y, n, offset);
-    case Activation::Tanh:
-      return activate_as<Activation::Tanh>(y, n, offset);
-    case Activation::ELU:
-      return activate_as<Activation::ELU>(y, n, offset);
-    case Activation::Sigmoid:
-      return activate_as<Activation::Sigmoid>(y, n, offset);
-    case Activation::Softplus:
-      return activate_as<Activation::Softplus>(y, n, offset);
+    case A::Identity:
+      return f(std::integral_constant<A, A::Identity>{});
+    case A::ReLU:
+      return f(std::integral_constant<A, A::ReLU>{});
+    case A::Tanh:
+      return f(std::integral_constant<A, A::Tanh>{});
+    case A::ELU:
+      return f(std::integral_constant<A, A::ELU>{});
+    case A::Sigmoid:
+      return f(std::integral_constant<A, A::Sigmoid>{});
+    case A::Softplus:
+      return f(std::integral_constant<A, A::Softplus>{});
   }
 }
 
@@ -134,20 +139,9 @@ bool tiled_supported(size_t units) {
 
 void fused_linear_tiled(const float* x, const float* w, const float* bias, float* y, size_t rows,
                         size_t depth, size_t units, Activation act, float offset) {
-  switch (act) {
-    case Activation::Identity:
-      return fused_tiled<Activation::Identity>(x, w, bias, y, rows, depth, units, offset);
-    case Activation::ReLU:
-      return fused_tiled<Activation::ReLU>(x, w, bias, y, rows, depth, units, offset);
-    case Activation::Tanh:
-      return fused_tiled<Activation::Tanh>(x, w, bias, y, rows, depth, units, offset);
-    case Activation::ELU:
-      return fused_tiled<Activation::ELU>(x, w, bias, y, rows, depth, units, offset);
-    case Activation::Sigmoid:
-      return fused_tiled<Activation::Sigmoid>(x, w, bias, y, rows, depth, units, offset);
-    case Activation::Softplus:
-      return fused_tiled<Activation::Softplus>(x, w, bias, y, rows, depth, units, offset);
-  }
+  with_activation(act, [&](auto a) {
+    fused_tiled<decltype(a)::value>(x, w, bias, y, rows, depth, units, offset);
+  });
 }
 
 void fused_linear_eigen(const float* x, const float* w, const float* bias, float* y, size_t rows,
@@ -159,7 +153,7 @@ void fused_linear_eigen(const float* x, const float* w, const float* bias, float
   Map(y, rows, units).rowwise() =
       Eigen::Map<const Eigen::RowVectorXf>(bias, n);  // inline, no memmove
   Map(y, rows, units).noalias() += ConstMap(x, rows, depth) * ConstMap(w, depth, units);
-  activate_block(y, rows * units, act, offset);
+  with_activation(act, [&](auto a) { activate_as<decltype(a)::value>(y, rows * units, offset); });
 }
 
 // The tiled kernel reads W from memory once per tile, so it wins while W stays

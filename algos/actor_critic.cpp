@@ -104,6 +104,8 @@ ActorCritic::ActorCritic(const NetConfig& c, const EnvSpec& spec, size_t max_bat
   if (spec.action_space.flat_size() > kMaxActions ||
       (discrete_env && spec.action_space.n > static_cast<int64_t>(kMaxActions)))
     throw InputError(spec.id + ": more than 256 actions or action dimensions");
+  if (c.critic_out_uniform < 0) throw InputError("key 'net.critic_out_uniform' must be >= 0");
+  if (c.actor_out_uniform < 0) throw InputError("key 'net.actor_out_uniform' must be >= 0");
   if (c.actor_hidden.empty() && c.trunk.empty())
     throw InputError("key 'net.actor_hidden': the actor needs a hidden layer (or a trunk)");
   for (const auto* sizes : {&c.trunk, &c.actor_hidden, &c.critic_hidden})
@@ -147,15 +149,21 @@ ActorCritic::ActorCritic(const NetConfig& c, const EnvSpec& spec, size_t max_bat
                  static_cast<float>(c.actor_out_gain), true);
   critic_ =
       build("critic", features, c.critic_hidden, 1, static_cast<float>(c.critic_out_gain), true);
-  if (c.critic_out_uniform > 0) {
-    // Re-draw the value head's weights from U(-a, a) with the head's own stream.
-    const size_t last = critic_->spec().layers.size() - 1;
-    const size_t fan_in = c.critic_hidden.empty() ? features : c.critic_hidden.back();
-    RngStream rng = kernels::init_stream(seed, "critic_out_uniform", 0, 0);
-    const auto a = static_cast<float>(c.critic_out_uniform);
-    kernels::initialise(critic_->params().subspan(critic_->weight_offset(last), fan_in), fan_in, 1,
-                        kernels::InitSpec{kernels::Init::Uniform, 1.0f, -a, a}, rng);
-  }
+  // Output weights re-drawn from U(-a, a) (the book's nets: a = 3e-3), each
+  // head with its own stream.
+  const auto output_uniform = [&](kernels::Network& net, const std::vector<size_t>& hidden,
+                                  const char* stream, double a) {
+    if (a <= 0) return;
+    const size_t last = net.spec().layers.size() - 1, outputs = net.spec().layers.back().units;
+    const size_t fan_in = hidden.empty() ? features : hidden.back();
+    RngStream rng = kernels::init_stream(seed, stream, 0, 0);
+    const auto bound = static_cast<float>(a);
+    kernels::initialise(net.params().subspan(net.weight_offset(last), fan_in * outputs), fan_in,
+                        outputs, kernels::InitSpec{kernels::Init::Uniform, 1.0f, -bound, bound},
+                        rng);
+  };
+  output_uniform(*critic_, c.critic_hidden, "critic_out_uniform", c.critic_out_uniform);
+  output_uniform(*actor_, c.actor_hidden, "actor_out_uniform", c.actor_out_uniform);
   if (head_ == PolicyHead::Gaussian) {
     log_std_.assign(action_dim_, static_cast<float>(c.init_log_std));
     log_std_grad_.assign(action_dim_, 0.0f);
@@ -459,13 +467,15 @@ OnPolicyRun::OnPolicyRun(const OnPolicyConfig& c, ThreadPool& pool_, size_t max_
 }
 
 bool OnPolicyRun::more(uint64_t until_steps) const {
-  return update() < total_updates && (until_steps == 0 || steps() < until_steps);
+  return update() < total_updates && (until_steps == 0 || steps() < until_steps) &&
+         (config.total_episodes == 0 || episodes_done() < config.total_episodes);
 }
 
 void OnPolicyRun::collect() {
   episodes.clear();
   env.collect(pool, agent, rollout, steps() / config.env.num_envs, config.gamma, episodes, times);
   counters[1] += config.steps_per_update();
+  counters[2] += episodes.size();
   PhaseTimer timer(times.advantages);
   compute_gae(rollout, config.gamma, config.gae_lambda, pool, config.env.shard_size);
 }

@@ -37,6 +37,7 @@ struct NetConfig {
   double actor_out_gain = 0.01;
   double critic_out_gain = 1.0;
   double critic_out_uniform = 0.0;  // > 0: value-head weights U(-a, a) (the book's A2C: 3e-3)
+  double actor_out_uniform = 0.0;   // > 0: policy-head weights U(-a, a) (the book's PPO: 3e-3)
   // "auto" (categorical for Discrete, gaussian for Box); "gaussian": the net
   // gives the mean, the log-std is a state-independent parameter (CleanRL);
   // "gaussian_sigma": the net gives mu = tanh(.) (clipped to +-(1 - 1e-6)) and
@@ -306,6 +307,9 @@ struct OnPolicyConfig {
   NetConfig net;
   OptimizerConfig optim;           // in the algorithm's table: lr, anneal_lr, ...
   uint64_t total_steps = 500'000;  // environment steps over all instances
+  // > 0: also stop after the update in which this many training episodes
+  // have ended (the book's budgets are counted in episodes).
+  uint64_t total_episodes = 0;
   uint64_t seed = 1;
   size_t rollout_steps = 128;  // T: steps per instance per update
   double gamma = 0.99;
@@ -325,7 +329,8 @@ void normalize_advantages(float* values, size_t n);
 // share: collect a rollout with the current policy, then its advantages.
 struct OnPolicyRun {
   OnPolicyRun(const OnPolicyConfig& config, ThreadPool& pool, size_t max_batch);
-  // Another update to run before total_steps (or until_steps, if non-zero)?
+  // Another update to run before total_steps (or until_steps, if non-zero)
+  // and total_episodes (if non-zero)?
   bool more(uint64_t until_steps) const;
   // T steps on N instances, then GAE; `episodes` holds the episodes that ended.
   void collect();
@@ -333,6 +338,7 @@ struct OnPolicyRun {
   void report(UpdateStats stats, TrainObserver* observer);
   uint64_t update() const { return counters[0]; }  // updates done
   uint64_t steps() const { return counters[1]; }   // environment steps done
+  uint64_t episodes_done() const { return counters[2]; }
   // Everything needed to continue exactly: parameters, optimiser, environments,
   // normalisers, counters.
   std::vector<BufferView> state_buffers();
@@ -350,7 +356,7 @@ struct OnPolicyRun {
   std::vector<std::span<float>> params, grads;  // the agent's blocks
   std::vector<EpisodeRecord> episodes;          // of the current update
   PhaseTimes times;
-  std::vector<uint64_t> counters{0, 0};  // {update, steps}: a buffer, for checkpoints
+  std::vector<uint64_t> counters{0, 0, 0};  // {update, steps, episodes}: a buffer, for checkpoints
 
  private:
   std::vector<std::pair<BufferView, int>> digest_views_;  // buffer, part (1-4)

@@ -61,6 +61,7 @@ void read_net(io::Config& config, algos::NetConfig& c) {
   config.get("net.actor_out_gain", c.actor_out_gain);
   config.get("net.critic_out_gain", c.critic_out_gain);
   config.get("net.critic_out_uniform", c.critic_out_uniform);
+  config.get("net.actor_out_uniform", c.actor_out_uniform);
   config.get("net.head", c.head);
   config.get("net.init_log_std", c.init_log_std);
   config.get("net.sigma_offset", c.sigma_offset);
@@ -95,6 +96,7 @@ void read_on_policy(io::Config& config, const std::string& t, algos::OnPolicyCon
   read_env(config, c.env);
   read_net(config, c.net);
   config.get("total_steps", c.total_steps);
+  config.get("total_episodes", c.total_episodes);
   config.get("seed", c.seed);
   read_optimizer(config, t, c.optim);
   config.get(t + ".rollout_steps", c.rollout_steps);

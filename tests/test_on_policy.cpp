@@ -116,6 +116,41 @@ TEST(OnPolicy, BookSigmaHeadGradientsMatchDifferences) {
                               {0.3f, -0.9f, 0.5f, 0.1f, -0.2f, 0.8f});
 }
 
+// The book's PPO draws its heads' output weights from U(-3e-3, 3e-3); the
+// hidden layers keep their Xavier weights and every bias starts at 0.05.
+TEST(OnPolicy, OutputHeadsCanBeDrawnFromASmallUniform) {
+  NetConfig net;
+  net.activation = "relu";
+  net.init = "xavier";
+  net.bias = 0.05;
+  net.actor_out_gain = 1.0;
+  net.head = "gaussian_sigma";
+  net.actor_out_uniform = 3e-3;
+  net.critic_out_uniform = 3e-3;
+  ActorCritic agent(net, envs::find_env("MountainCarContinuous-v0").spec, 4, 4, 1);
+  const std::vector<BufferView> state = agent.state_buffers();
+  ASSERT_EQ(state.size(), 2u);
+  // Layout per layer: weights, then biases; 64 hidden units before each head.
+  for (size_t k = 0; k < 2; ++k) {
+    const auto* values = static_cast<const float*>(state[k].data);
+    const size_t outputs = k == 0 ? 2 : 1, head = 64 * outputs;
+    const size_t head_begin = state[k].count - outputs - head;
+    float largest_head = 0, largest_hidden = 0;
+    for (size_t i = 0; i < head_begin - 64; ++i)
+      largest_hidden = std::max(largest_hidden, std::abs(values[i]));
+    for (size_t i = head_begin; i < head_begin + head; ++i) {
+      EXPECT_LE(std::abs(values[i]), 3e-3f) << state[k].name << " weight " << i;
+      largest_head = std::max(largest_head, std::abs(values[i]));
+    }
+    for (size_t i = head_begin + head; i < state[k].count; ++i) EXPECT_EQ(values[i], 0.05f);
+    EXPECT_GT(largest_head, 1e-3f) << state[k].name;   // drawn, not zero
+    EXPECT_GT(largest_hidden, 0.1f) << state[k].name;  // Xavier, untouched
+  }
+  net.actor_out_uniform = -1;
+  EXPECT_THROW(ActorCritic(net, envs::find_env("MountainCarContinuous-v0").spec, 4, 4, 1),
+               InputError);
+}
+
 TEST(OnPolicy, HeadMustFitTheActionSpace) {
   NetConfig net;
   net.head = "gaussian";
@@ -345,6 +380,31 @@ TEST(OnPolicy, BookPpoWithWrappersIsBitIdenticalForAnyThreadCount) {
   c.epochs = 10;
   c.total_steps = 20 * 32 * 3;
   expect_same_for_any_threads<Ppo>(c);
+}
+
+// total_episodes ends the run after the update in which the count is reached,
+// whichever of it and total_steps comes first; the episodes are counted in the
+// training state (so a resumed run stops at the same update).
+TEST(OnPolicy, TotalEpisodesStopsTheRunAfterTheUpdateThatReachesIt) {
+  PpoConfig c;
+  c.env.env_id = "CartPole-v1";
+  c.env.num_envs = 16;
+  c.rollout_steps = 32;
+  c.total_steps = 16 * 32 * 40;
+  c.total_episodes = 100;  // random-ish CartPole episodes last ~20 steps: a few updates
+  const RunOutput out = run<Ppo>(c, 2);
+  ASSERT_GE(out.episodes.size(), 100u);
+  ASSERT_LT(out.updates.size(), 40u);
+  // The update before the last had not reached the count yet.
+  size_t before_last = 0;
+  for (const EpisodeRecord& e : out.episodes)
+    if (e.step <= out.updates[out.updates.size() - 2].steps) ++before_last;
+  EXPECT_LT(before_last, 100u);
+  ThreadPool pool(1);
+  Ppo algo(c, pool);
+  algo.train(nullptr);
+  EXPECT_EQ(algo.run().episodes_done(), out.episodes.size());
+  EXPECT_EQ(algo.run().update(), out.updates.size());
 }
 
 TEST(OnPolicy, A2cDiscreteWithTrunkIsBitIdenticalForAnyThreadCount) {

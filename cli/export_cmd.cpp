@@ -221,10 +221,15 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
   const bool with_state = o.format == "minari";
   if (with_state)
     for (const BufferView& b : physics) tr.state_names.push_back(b.name);
-  // Rows per lane a --steps run needs (more are made room for as they come).
+  // Rows per lane a --steps run needs: after vector step t every lane has
+  // finished all but its current episode (shorter than the time limit), so
+  // the run ends by t = steps / n + limit; one more row holds the observation
+  // pushed after the last step. More are made room for if a run needs them,
+  // but every reserved row costs its first touch (2 MiB pages are zeroed
+  // whole), so the estimate is kept tight.
   const uint64_t limit =
       spec.max_episode_steps > 0 ? static_cast<uint64_t>(spec.max_episode_steps) : 1000;
-  const size_t rows = o.steps > 0 ? o.steps / n + 2 * limit + 1 : 1024;
+  const size_t rows = o.steps > 0 ? o.steps / n + limit + 2 : 1024;
   tr.observations = LaneColumn<float>(n, d, rows);
   if (discrete)
     tr.int_actions = LaneColumn<int64_t>(n, 1, rows);
@@ -425,11 +430,6 @@ void write_d4rl(const fs::path& path, const EnvSpec& spec, const Collected& c, u
     by_instance[e.instance].push_back(&e);
   }
   io::H5Writer out(path.string(), false);
-  struct Column {
-    const char* name;
-    Dtype stored;
-    std::vector<uint64_t> dims;
-  };
   const std::vector<uint64_t> flat = {n}, obs = {n, d};
   const int64_t observations = out.begin_array("observations", Dtype::Float32, obs);
   const int64_t next_observations = out.begin_array("next_observations", Dtype::Float32, obs);

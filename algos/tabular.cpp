@@ -15,6 +15,7 @@
 
 #include "engine/error.h"
 #include "engine/rng.h"
+#include "envs/grid_worlds.h"
 #include "envs/registry.h"
 
 namespace lockstep::algos {
@@ -55,6 +56,10 @@ uint32_t greedy(const double* q, size_t actions, RngStream& rng) {
   return 0;
 }
 
+// The book's rules act on its grids' cells: actions 0-3 = north, east, south, west.
+constexpr int32_t kSouth = 2;
+constexpr int32_t kBeforeGoal = envs::BookGrid::before_goal;
+
 uint32_t epsilon_greedy(const double* q, size_t actions, double epsilon, RngStream& rng) {
   if (rng.uniform_double() < epsilon) return rng.uniform_int(static_cast<uint32_t>(actions));
   return greedy(q, actions, rng);
@@ -87,6 +92,11 @@ void validate(const TabularConfig& c) {
   if (c.agents == 0) throw InputError("agents must be at least 1");
   if (c.episodes == 0) throw InputError("episodes must be at least 1");
   const envs::EnvInfo& info = envs::find_env(c.env_id);
+  if (c.book_rules && c.env_id != "book/CliffWalking" && c.env_id != "book/GridWorld")
+    throw InputError(
+        "book_rules applies to the book's grids (book/CliffWalking, book/GridWorld), "
+        "not " +
+        c.env_id);
   if (!c.obstacles.empty()) {  // constructing one instance checks the layout
     ThreadPool pool(1);
     VectorEnvOptions options;
@@ -137,9 +147,14 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool) {
   };
   // The behaviour policy: uniform random for prediction, epsilon-greedy on Q for control.
   auto choose = [&](size_t k, int32_t s, RngStream& rng) -> int32_t {
-    if (config.book_start_rule && s == start_cell) return 0;  // north
+    if (config.book_rules && s == start_cell) return 0;  // north
     if (is_prediction(method))
       return static_cast<int32_t>(rng.uniform_int(static_cast<uint32_t>(A)));
+    if (config.book_rules && s == kBeforeGoal) {  // explore as anywhere, else south
+      if (rng.uniform_double() < epsilon_at(episodes_done[k]))
+        return static_cast<int32_t>(rng.uniform_int(static_cast<uint32_t>(A)));
+      return kSouth;
+    }
     return static_cast<int32_t>(
         epsilon_greedy(&result.q[(k * S + s) * A], A, epsilon_at(episodes_done[k]), rng));
   };
@@ -168,7 +183,7 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool) {
         const auto s_reset =
             static_cast<int32_t>(obs[k]);  // the state the next action is chosen in
         const double gamma = config.gamma, alpha = config.alpha;
-        const bool update = !(config.book_start_rule && s == start_cell);
+        const bool update = !(config.book_rules && s == start_cell);
         double* q = result.q.empty() ? nullptr : &result.q[k * S * A];
         double* v = &result.v[k * S];
         int32_t a_next = 0;
@@ -279,8 +294,10 @@ GreedyPath greedy_path(const TabularConfig& config, const TabularResult& result,
   RngStream rng(config.seed, StreamPurpose::Evaluation, static_cast<uint32_t>(agent));
   for (size_t move = 0; move < max_moves; ++move) {
     int32_t a;
-    if (config.book_start_rule && move == 0)
+    if (config.book_rules && move == 0)
       a = 0;
+    else if (config.book_rules && cell == kBeforeGoal)
+      a = kSouth;
     else if (!result.q.empty())
       a = static_cast<int32_t>(
           greedy(&result.q[(agent * S + static_cast<size_t>(cell)) * A], A, rng));

@@ -28,9 +28,11 @@ struct TabularConfig {
   double epsilon = 0.1;                 // exploration at the first episode, in [0, 1]
   double epsilon_final = 0.1;           // ... annealed linearly to this
   uint64_t epsilon_decay_episodes = 0;  // over this many episodes (0: constant)
-  // The book's rule: at the start cell always move north and never update its
-  // values (the book skips exploration and updates there).
-  bool book_start_rule = false;
+  // The book's two policy rules (book/CliffWalking and book/GridWorld only):
+  // at the start cell always move north and never update its values (the
+  // book skips exploration and updates there); in the bottom-right cell, whose
+  // south is the goal, the greedy action is south (exploration still applies).
+  bool book_rules = false;
   // book/GridWorld: a custom obstacle layout, (x = column, y = row) cells.
   std::vector<std::pair<int, int>> obstacles;
   uint64_t seed = 0;

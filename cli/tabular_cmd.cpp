@@ -41,7 +41,7 @@ algos::TabularConfig read_tabular(io::Config& config) {
   config.get("tabular.epsilon", c.epsilon);
   config.get("tabular.epsilon_final", c.epsilon_final);
   config.get("tabular.epsilon_decay_episodes", c.epsilon_decay_episodes);
-  config.get("tabular.book_start_rule", c.book_start_rule);
+  config.get("tabular.book_rules", c.book_rules);
   config.get("tabular.obstacles", c.obstacles);
   config.finish();
   try {

@@ -71,13 +71,13 @@ struct CliffWalking : GridCells {
 // the agent in place), and obstacle cells bounce the agent back. Every other
 // move, the one into the goal included, gives -1; moving off the left, top or
 // right border keeps the agent in place. The start is left by moving north and
-// cannot be re-entered (south from the bottom-left cell keeps the agent in
-// place): the book never updates the start cell's values, so a start that
-// could be walked back into would keep Q(start, .) = 0 above every other value
-// and agents would learn to shuttle into it forever.
+// is never re-entered: as in the book's code, south from the bottom-left cell
+// falls into the cliff in the cliff walk (all of row 3 but the goal is cliff
+// from inside the grid) and keeps the agent in place in the grid world.
 struct BookGrid : GridCells {
   static constexpr int nrows = 3;
   static constexpr int goal = nrows * ncols + ncols - 1;
+  static constexpr int before_goal = goal - ncols;  // the bottom-right cell: south enters the goal
   static constexpr int num_cells = (nrows + 1) * ncols;
   static_assert(start == nrows * ncols + 0, "the start is south of the bottom-left cell");
 
@@ -93,8 +93,7 @@ struct BookGrid : GridCells {
       int r = row + kGridMoves[action[i]].row, c = col + kGridMoves[action[i]].col;
       bool stay = r < 0 || c < 0 || c >= ncols || r > nrows;  // off the border
       bool fell = false;
-      if (!stay && r == nrows && c == 0) stay = true;         // the start is not re-entered
-      if (!stay && r == nrows && c != 0 && c != ncols - 1) {  // row 3 outside start and goal
+      if (!stay && r == nrows && c != ncols - 1) {  // row 3 but the goal
         if (cliff)
           fell = true;
         else

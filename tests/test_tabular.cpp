@@ -25,7 +25,7 @@ TabularConfig book(const char* method, const char* env, uint64_t episodes) {
   c.env_id = env;
   c.episodes = episodes;
   c.agents = 100;
-  c.book_start_rule = true;
+  c.book_rules = true;
   c.seed = 7;
   return c;
 }
@@ -67,6 +67,59 @@ constexpr int kRow = 12;  // cells per row
 
 }  // namespace
 
+// The book's code: from the bottom-left cell, south is the cliff in the cliff
+// walk (the start is never re-entered) and a bump into the border in the grid
+// world; from the bottom-right cell, south is the goal.
+TEST(Tabular, BookGridsEdgesOfTheBottomRow) {
+  for (const char* id : {"book/CliffWalking", "book/GridWorld"}) {
+    ThreadPool pool(1);
+    auto env = envs::make_vector_env(id, VectorEnvOptions{}, pool);
+    env->reset(0);
+    int32_t* cell = nullptr;
+    for (const BufferView& b : env->state_buffers())
+      if (b.name == "s") cell = static_cast<int32_t*>(b.data);
+    ASSERT_NE(cell, nullptr);
+    const int32_t south = 2;
+    *cell = 2 * kRow;  // bottom-left
+    env->step(std::span<const int32_t>(&south, 1));
+    const bool cliff = std::string(id) == "book/CliffWalking";
+    EXPECT_EQ(env->rewards()[0], cliff ? -100.0 : -1.0) << id;
+    EXPECT_EQ(env->terminated()[0] != 0, cliff) << id;
+    if (!cliff) {
+      EXPECT_EQ(env->observations()[0], 2.0f * kRow) << id;
+    }
+    *cell = envs::BookGrid::before_goal;  // bottom-right
+    env->step(std::span<const int32_t>(&south, 1));
+    EXPECT_EQ(env->rewards()[0], -1.0) << id;
+    EXPECT_TRUE(env->terminated()[0] != 0) << id;
+    EXPECT_EQ(env->final_observations()[0], static_cast<float>(envs::BookGrid::goal)) << id;
+  }
+}
+
+// The book's rule in the bottom-right cell: the greedy path goes south there
+// whatever Q says (Q is zero everywhere but that cell, where west looks best).
+TEST(Tabular, BookRulesGoSouthNextToTheGoal) {
+  TabularConfig c = book("q_learning", "book/CliffWalking", 1);
+  c.agents = 1;
+  TabularResult r;
+  r.num_states = 48;
+  r.num_actions = 4;
+  r.q.assign(48 * 4, 0.0);
+  // A made-up table that walks north, then east along the top row, then down
+  // the right column (ties are broken by the agent's stream; make them strict).
+  for (int cell = 0; cell < 36; ++cell) {
+    const int row = cell / kRow, col = cell % kRow;
+    const int best = col == kRow - 1 ? 2 : (row == 0 ? 1 : 0);
+    r.q[static_cast<size_t>(cell) * 4 + static_cast<size_t>(best)] = 1.0;
+  }
+  r.q[static_cast<size_t>(envs::BookGrid::before_goal) * 4 + 3] = 5.0;  // west, in the last cell
+  const GreedyPath p = greedy_path(c, r, 0);
+  EXPECT_TRUE(p.reached_goal);
+  EXPECT_EQ(p.cells.back(), envs::BookGrid::goal);
+  c.book_rules = false;  // without the rule, west then east forever: no goal
+  EXPECT_FALSE(greedy_path(c, r, 0).reached_goal);
+}
+
 TEST(Tabular, QLearningTakesTheShortestRouteAlongTheCliffEdge) {
   ThreadPool pool(2);
   const TabularConfig c = book("q_learning", "book/CliffWalking", 1000);
@@ -99,10 +152,10 @@ TEST(Tabular, SarsaTakesTheSafeRouteAwayFromTheCliff) {
       ++top_row;
     }
   }
-  // At 20,000 episodes most agents already take the top row; at the book's
-  // 100,000 (and at 200,000) 98 of 100 do and 2 take row 1: with a constant
-  // alpha the Q values keep fluctuating, and the two routes are close in value
-  // under eps = 0.1 (bench/RESULTS.md).
+  // At 20,000 episodes most agents already take the top row (93 here); at the
+  // book's 100,000, 99 of the preset's 100 do and one takes row 1: with a
+  // constant alpha the Q values keep fluctuating, and the two routes are close
+  // in value under eps = 0.1 (bench/RESULTS.md).
   EXPECT_GE(top_row, 85u);
 }
 
@@ -152,7 +205,7 @@ TEST(Tabular, QTablesBitIdenticalForAnyThreadCount) {
   for (const char* method : {"sarsa", "q_learning", "sarsa_lambda", "td_lambda"}) {
     TabularConfig c = book(method, "book/GridWorld", 60);
     c.agents = 70;  // not a multiple of the shard size
-    c.book_start_rule = false;
+    c.book_rules = false;
     Digest128 reference;
     for (int threads : {1, 2, 4}) {
       ThreadPool pool(threads);
@@ -199,6 +252,10 @@ TEST(Tabular, BadInputIsAnErrorNamingTheKey) {
   c = {};
   c.env_id = "Pendulum-v1";
   rejects(c, "env_id");
+  c = {};
+  c.env_id = "CliffWalking-v1";
+  c.book_rules = true;
+  rejects(c, "book_rules");
   // An obstacle outside the grid in a custom layout.
   try {
     envs::BookGrid grid(VectorEnvOptions{}, false, {{1, 4}, {3, 5}});
@@ -224,7 +281,7 @@ TEST(Tabular, TrainWritesARunFolderAndShowDrawsRealPictures) {
   const fs::path config = dir / "cliff.toml";
   std::ofstream(config)
       << "algo = \"tabular\"\nenv_id = \"book/CliffWalking\"\nnum_envs = 8\nseed = 3\n"
-         "[tabular]\nmethod = \"q_learning\"\nepisodes = 1000\nbook_start_rule = true\n";
+         "[tabular]\nmethod = \"q_learning\"\nepisodes = 1000\nbook_rules = true\n";
   cli::TrainOptions options;
   options.config_path = config.string();
   options.out = (dir / "run").string();

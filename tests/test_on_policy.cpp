@@ -2,6 +2,8 @@
 // wrappers, and determinism of whole training runs over thread counts.
 #include <gtest/gtest.h>
 
+#include <cstring>
+
 #include <cmath>
 
 #include "algos/a2c.h"
@@ -405,6 +407,19 @@ TEST(OnPolicy, TotalEpisodesStopsTheRunAfterTheUpdateThatReachesIt) {
   algo.train(nullptr);
   EXPECT_EQ(algo.run().episodes_done(), out.episodes.size());
   EXPECT_EQ(algo.run().update(), out.updates.size());
+  // Resumed from a copy of the training state after 2 updates (what a
+  // checkpoint holds): it stops at the same update.
+  Ppo first(c, pool), second(c, pool);
+  first.train(nullptr, 16 * 32 * 2);
+  ASSERT_LT(first.run().episodes_done(), c.total_episodes);  // stopped mid-run
+  const std::vector<BufferView> from = first.run().state_buffers(),
+                                to = second.run().state_buffers();
+  ASSERT_EQ(from.size(), to.size());
+  for (size_t k = 0; k < from.size(); ++k)
+    std::memcpy(to[k].data, from[k].data, from[k].count * dtype_size(from[k].dtype));
+  second.train(nullptr);
+  EXPECT_EQ(second.run().update(), out.updates.size());
+  EXPECT_EQ(second.run().episodes_done(), out.episodes.size());
 }
 
 TEST(OnPolicy, A2cDiscreteWithTrunkIsBitIdenticalForAnyThreadCount) {

@@ -54,11 +54,12 @@ bench: build
 	$(LOCKSTEP) bench kernels --threads 2
 	$(LOCKSTEP) bench train configs/ppo/cartpole_cleanrl.toml --set num_envs=1024 --threads 1
 	$(LOCKSTEP) bench train configs/ppo/cartpole_cleanrl.toml --set num_envs=1024 --threads 2
-	$(LOCKSTEP) bench train configs/ppo/pendulum_fast.toml --threads 2 --updates 30
+	$(LOCKSTEP) bench train configs/ppo/pendulum_fast.toml --threads 2 --updates 800
 	@for env in CartPole-v1 Pendulum-v1 Acrobot-v1; do \
 	  for phys in exact fast; do for t in 1 2; do \
 	    $(LOCKSTEP) bench env $$env --num-envs 4096 --threads $$t --steps 2000 --physics $$phys --json; \
 	  done; done; done
+	bench/scaling.sh $(LOCKSTEP)
 
 format:
 	clang-format -i $$(git ls-files '*.h' '*.cpp')

@@ -297,6 +297,10 @@ int run(int argc, char** argv) {
   bench_train->add_option("--set", bench_train_options.overrides, "override a key (repeatable)");
   bench_train->add_option("--threads", bench_train_options.threads, "threads (0: all cores)");
   bench_train->add_option("--warmup", bench_train_options.warmup_updates, "untimed updates first");
+  bench_train
+      ->add_option("--warmup-seconds", bench_train_options.warmup_seconds,
+                   "... and untimed updates for at least this long")
+      ->check(CLI::NonNegativeNumber);
   bench_train->add_option("--updates", bench_train_options.updates, "timed updates")
       ->check(kAtLeastOne);
   bench_train->add_flag("--json", bench_train_options.json, "print one JSON object");

@@ -505,13 +505,21 @@ namespace {
 template <class Algo, class AlgoConfig>
 int bench_on_policy(const std::string& name, AlgoConfig c, const BenchTrainOptions& o) {
   const uint64_t per_update = c.rollout_steps * c.env.num_envs;
-  c.total_steps = per_update * (o.warmup_updates + o.updates);
+  // Room for a warm-up of up to 1000 updates when --warmup-seconds asks for
+  // more than --warmup (the timings only; no result of the run is kept).
+  constexpr size_t kMaxTimedWarmup = 1000;
+  c.total_steps = per_update * (std::max(o.warmup_updates, kMaxTimedWarmup) + o.updates);
   ThreadPool pool(o.threads);
   Algo algo(c, pool);
-  algo.train(nullptr, per_update * o.warmup_updates);
+  const auto warmup_start = Clock::now();
+  size_t warmup = 0;
+  while (warmup < o.warmup_updates ||
+         (warmup < kMaxTimedWarmup &&
+          std::chrono::duration<double>(Clock::now() - warmup_start).count() < o.warmup_seconds))
+    algo.train(nullptr, per_update * ++warmup);
   const algos::PhaseTimes before = algo.run().times;
   const auto start = Clock::now();
-  algo.train(nullptr);
+  algo.train(nullptr, per_update * (warmup + o.updates));
   const double wall = std::chrono::duration<double>(Clock::now() - start).count();
   const algos::PhaseTimes& after = algo.run().times;
   const std::pair<const char*, double> phases[] = {
@@ -529,10 +537,11 @@ int bench_on_policy(const std::string& name, AlgoConfig c, const BenchTrainOptio
   const double sps = steps / wall;
   if (o.json) {
     std::printf(
-        "{\"algo\": \"%s\", \"env_id\": \"%s\", \"num_envs\": %zu, \"threads\": %d, \"updates\": "
-        "%zu, \"steps\": %.0f, \"wall_seconds\": %.4f, \"steps_per_s\": %.1f, \"share\": {",
-        name.c_str(), c.env.env_id.c_str(), c.env.num_envs, pool.threads(), o.updates, steps, wall,
-        sps);
+        "{\"algo\": \"%s\", \"env_id\": \"%s\", \"num_envs\": %zu, \"threads\": %d, "
+        "\"warmup_updates\": %zu, \"updates\": %zu, \"steps\": %.0f, \"wall_seconds\": %.4f, "
+        "\"steps_per_s\": %.1f, \"share\": {",
+        name.c_str(), c.env.env_id.c_str(), c.env.num_envs, pool.threads(), warmup, o.updates,
+        steps, wall, sps);
     for (const auto& [phase, seconds] : phases)
       std::printf("\"%s\": %.4f, ", phase, seconds / wall);
     std::printf("\"untimed\": %.4f}, \"load_avg\": \"%s\"}\n", (wall - timed) / wall,
@@ -540,7 +549,7 @@ int bench_on_policy(const std::string& name, AlgoConfig c, const BenchTrainOptio
   } else {
     std::printf("%s on %s: %zu instances, %d threads, %zu updates after %zu warm-up\n",
                 name.c_str(), c.env.env_id.c_str(), c.env.num_envs, pool.threads(), o.updates,
-                o.warmup_updates);
+                warmup);
     std::printf("  %.4g steps/s (%.0f steps in %.3f s), load average %s\n  time:", sps, steps, wall,
                 load_average().c_str());
     for (const auto& [phase, seconds] : phases)

@@ -41,6 +41,9 @@ struct BenchTrainOptions {
   std::vector<std::string> overrides;
   int threads = 0;
   size_t warmup_updates = 2;
+  // ... and at least this long: this VM's cores reach full speed only after
+  // ~0.1-0.3 s of load, which a short timed run would otherwise include.
+  double warmup_seconds = 0.5;
   size_t updates = 5;
   bool json = false;
 };

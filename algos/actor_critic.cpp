@@ -175,8 +175,7 @@ ActorCritic::ActorCritic(const NetConfig& c, const EnvSpec& spec, size_t max_bat
 
 // The trunk, actor and critic of a shard run one after the other in the same
 // shard (rows are independent): one parallel region per pass, not three.
-void ActorCritic::forward_parts(ThreadPool& pool, const float* obs, size_t batch, bool policy,
-                                bool value) {
+void ActorCritic::begin_parts(const float* obs, size_t batch, bool policy, bool value) {
   batch_ = batch;
   const float* features = obs;
   if (trunk_) {
@@ -185,10 +184,19 @@ void ActorCritic::forward_parts(ThreadPool& pool, const float* obs, size_t batch
   }
   if (policy) actor_->begin_forward(features, batch);
   if (value) critic_->begin_forward(features, batch);
+}
+
+void ActorCritic::part_rows(size_t begin, size_t end, bool policy, bool value) {
+  if (trunk_) trunk_->forward_rows(begin, end);
+  if (policy) actor_->forward_rows(begin, end);
+  if (value) critic_->forward_rows(begin, end);
+}
+
+void ActorCritic::forward_parts(ThreadPool& pool, const float* obs, size_t batch, bool policy,
+                                bool value) {
+  begin_parts(obs, batch, policy, value);
   pool.for_each_shard(batch, shard_size_, [&](size_t, size_t begin, size_t end) {
-    if (trunk_) trunk_->forward_rows(begin, end);
-    if (policy) actor_->forward_rows(begin, end);
-    if (value) critic_->forward_rows(begin, end);
+    part_rows(begin, end, policy, value);
   });
 }
 
@@ -203,18 +211,10 @@ void ActorCritic::forward_policy(ThreadPool& pool, const float* obs, size_t batc
 }
 
 void ActorCritic::begin_policy(const float* obs, size_t batch) {
-  batch_ = batch;
-  if (trunk_) {
-    trunk_->begin_forward(obs, batch);
-    actor_->begin_forward(trunk_->output().data(), batch);
-  } else {
-    actor_->begin_forward(obs, batch);
-  }
+  begin_parts(obs, batch, true, false);
 }
-
 void ActorCritic::policy_rows(size_t begin, size_t end) {
-  if (trunk_) trunk_->forward_rows(begin, end);
-  actor_->forward_rows(begin, end);
+  part_rows(begin, end, true, false);
 }
 
 std::span<const float> ActorCritic::values() const {

@@ -135,6 +135,8 @@ class ActorCritic {
   };
   const float* actor_out(size_t row) const { return actor_->output().data() + row * out_width_; }
   void gaussian_row(size_t row, GaussianRow& g) const;
+  void begin_parts(const float* obs, size_t batch, bool policy, bool value);
+  void part_rows(size_t begin, size_t end, bool policy, bool value);
   void forward_parts(ThreadPool& pool, const float* obs, size_t batch, bool policy, bool value);
   static constexpr float kMuLimit = 1.0f - 1e-6f;
 

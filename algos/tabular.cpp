@@ -60,9 +60,12 @@ uint32_t greedy(const double* q, size_t actions, RngStream& rng) {
 constexpr int32_t kSouth = 2;
 constexpr int32_t kBeforeGoal = envs::BookGrid::before_goal;
 
-uint32_t epsilon_greedy(const double* q, size_t actions, double epsilon, RngStream& rng) {
+// `forced` >= 0 replaces the greedy choice (the book's rule next to the goal);
+// exploration draws the same either way.
+uint32_t epsilon_greedy(const double* q, size_t actions, double epsilon, RngStream& rng,
+                        int32_t forced = -1) {
   if (rng.uniform_double() < epsilon) return rng.uniform_int(static_cast<uint32_t>(actions));
-  return greedy(q, actions, rng);
+  return forced >= 0 ? static_cast<uint32_t>(forced) : greedy(q, actions, rng);
 }
 
 // sum_a pi(a|s) Q(s, a) for the epsilon-greedy policy (ties share the greedy mass).
@@ -150,13 +153,9 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool) {
     if (config.book_rules && s == start_cell) return 0;  // north
     if (is_prediction(method))
       return static_cast<int32_t>(rng.uniform_int(static_cast<uint32_t>(A)));
-    if (config.book_rules && s == kBeforeGoal) {  // explore as anywhere, else south
-      if (rng.uniform_double() < epsilon_at(episodes_done[k]))
-        return static_cast<int32_t>(rng.uniform_int(static_cast<uint32_t>(A)));
-      return kSouth;
-    }
+    const int32_t forced = config.book_rules && s == kBeforeGoal ? kSouth : -1;
     return static_cast<int32_t>(
-        epsilon_greedy(&result.q[(k * S + s) * A], A, epsilon_at(episodes_done[k]), rng));
+        epsilon_greedy(&result.q[(k * S + s) * A], A, epsilon_at(episodes_done[k]), rng, forced));
   };
   pool.for_each_shard(K, config.shard_size, [&](size_t, size_t begin, size_t end) {
     for (size_t k = begin; k < end; ++k) {

@@ -138,14 +138,10 @@ cli_test(train.ppo_summary 0 "reward threshold 500 reached|parameter digest [0-9
 cli_test(bench_train_json 0 "\"steps_per_s\": [0-9.]+, \"share\": \\{\"env\""
          bench train ${CONFIGS}/ppo/cartpole.toml --warmup 1 --updates 2 --json)
 cli_test(bad.eval_missing_run 2 "no_such_run: no such run folder" eval ${RUNS}/no_such_run)
-# The book's PPO preset (one instance, the book's shaping) is sensitive to the
-# seed: at its budget (the book's 1000 episodes) 6 of seeds 1-9 reach the flag
-# in >= 90% of evaluation episodes (see configs/book/ppo_mountaincar_continuous.toml). This
-# is a regression check of one documented seed, not a claim for every seed.
-add_test(NAME learning.book_ppo_mountaincar_continuous.seed1
-         COMMAND ${LOCKSTEP_PYTHON} ${CHECK_TRAINING} ${LOCKSTEP} ${CONFIGS}/book/ppo_mountaincar_continuous.toml
-                 --seed 1 --eval-min-terminated 0.9)
-set_tests_properties(learning.book_ppo_mountaincar_continuous.seed1 PROPERTIES LABELS learning TIMEOUT 300)
+# The book's PPO (its loop on 32 instances, its 1000 episodes): the car
+# reaches the flag in >= 90% of evaluation episodes.
+learning_test(book_ppo_mountaincar_continuous book/ppo_mountaincar_continuous.toml
+              --eval-min-terminated 0.9)
 
 # Run folders: resume, verify, corrupt and foreign files, full and unwritable disks.
 add_test(NAME files.run_folders COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_run_files.py

@@ -111,7 +111,8 @@ void validate(const TabularConfig& c) {
                      " has " + info.spec.observation_space.describe());
 }
 
-TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool) {
+TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool,
+                            const TabularObserver& observer) {
   validate(config);
   const Method method = parse_method(config.method);
   const bool replacing = config.traces == "replacing";
@@ -257,6 +258,9 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool) {
       }
     });
     result.steps += K;
+    if (observer.every > 0 && observer.fn && (result.steps / K) % observer.every == 0)
+      observer.fn(result.steps / K, *std::min_element(episodes_done.begin(), episodes_done.end()),
+                  result);
     remaining = 0;
     for (size_t k = 0; k < K; ++k) remaining += episodes_done[k] < config.episodes;
   }

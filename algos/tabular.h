@@ -1,6 +1,7 @@
 #pragma once
 // Tabular TD methods of the book's chapter 2, batched over independent agents.
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -36,7 +37,11 @@ struct TabularConfig {
   // book/GridWorld: a custom obstacle layout, (x = column, y = row) cells.
   std::vector<std::pair<int, int>> obstacles;
   uint64_t seed = 0;
-  size_t shard_size = 16;  // agents per shard (never derived from the thread count)
+  // Agents per shard (never derived from the thread count). An agent's step
+  // is a few nanoseconds, so a shard must be large to pay for its hand-off:
+  // 100 agents run as one shard (measured 3.5x faster than 7 shards of 16 on
+  // 2 threads), 4096 as four.
+  size_t shard_size = 1024;
 };
 
 // Rejects a config whose values are out of range, naming the key.
@@ -59,7 +64,16 @@ struct TabularResult {
   double seconds = 0;                        // wall time (logging only)
 };
 
-TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool);
+// Called every `every` lockstep steps with the tables so far (q only; v and
+// the returns are filled at the end) and the fewest episodes any agent has
+// finished. It reads, never changes, the numbers.
+struct TabularObserver {
+  uint64_t every = 0;  // 0: never
+  std::function<void(uint64_t step, uint64_t episodes, const TabularResult& so_far)> fn;
+};
+
+TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool,
+                            const TabularObserver& observer = {});
 
 // Follows agent k's greedy policy (ties broken by a Philox draw) from the
 // start for at most max_moves moves, or until a cell repeats.

@@ -8,6 +8,7 @@
 #include <fstream>
 #include <map>
 #include <sstream>
+#include <vector>
 
 #include "algos/tabular.h"
 #include "engine/error.h"
@@ -21,7 +22,13 @@ namespace lockstep::cli {
 namespace fs = std::filesystem;
 namespace {
 
-algos::TabularConfig read_tabular(io::Config& config) {
+// `tabular.path_checks`: how often every agent's greedy path is taken during
+// the second half of training (it is not part of the algorithm's config).
+struct PathChecks {
+  uint64_t count = 0;
+};
+
+algos::TabularConfig read_tabular(io::Config& config, PathChecks& checks) {
   algos::TabularConfig c;
   std::string algo;
   config.get("algo", algo);
@@ -43,6 +50,7 @@ algos::TabularConfig read_tabular(io::Config& config) {
   config.get("tabular.epsilon_decay_episodes", c.epsilon_decay_episodes);
   config.get("tabular.book_rules", c.book_rules);
   config.get("tabular.obstacles", c.obstacles);
+  config.get("tabular.path_checks", checks.count);
   config.finish();
   try {
     algos::validate(c);
@@ -52,7 +60,8 @@ algos::TabularConfig read_tabular(io::Config& config) {
   return c;
 }
 
-std::string path_json(const algos::GreedyPath& p) {
+// `extra`: more ", key: value" members for the same object.
+std::string path_json(const algos::GreedyPath& p, const std::string& extra = "") {
   std::ostringstream out;
   out << "{\"cells\": [";
   for (size_t i = 0; i < p.cells.size(); ++i)
@@ -60,7 +69,7 @@ std::string path_json(const algos::GreedyPath& p) {
         << p.cells[i] / envs::BookGrid::ncols << "]";
   out << "], \"moves\": " << p.cells.size() - 1 << ", \"return\": " << p.episode_return
       << ", \"reached_goal\": " << (p.reached_goal ? "true" : "false")
-      << ", \"fell\": " << (p.fell ? "true" : "false") << "}";
+      << ", \"fell\": " << (p.fell ? "true" : "false") << extra << "}";
   return out.str();
 }
 
@@ -167,7 +176,8 @@ void write_file(const fs::path& path, const std::string& text) {
 
 int train_tabular_command(const TrainOptions& options) {
   io::Config config = io::Config::load(options.config_path, options.overrides);
-  algos::TabularConfig c = read_tabular(config);
+  PathChecks checks;
+  algos::TabularConfig c = read_tabular(config, checks);
   if (options.seed >= 0) c.seed = static_cast<uint64_t>(options.seed);
   const fs::path run = options.out.empty() ? fs::path("runs") / fs::path(options.config_path).stem()
                                            : fs::path(options.out);
@@ -176,7 +186,33 @@ int train_tabular_command(const TrainOptions& options) {
               c.env_id.c_str(), c.agents, static_cast<unsigned long long>(c.episodes),
               pool.threads());
   std::fflush(stdout);
-  const algos::TabularResult result = algos::train_tabular(c, pool);
+  // With a constant alpha the tables never settle, so one final greedy path
+  // says little about what an agent has learned: path checks follow every
+  // agent's greedy path at `checks.count` evenly spaced points of the second
+  // half of training (by the slowest agent's episodes) and report how often
+  // its most frequent route (by length; -1: no goal) was the one taken.
+  std::vector<std::map<int64_t, uint32_t>> routes(checks.count > 0 ? c.agents : 0);
+  uint64_t checks_done = 0;
+  const bool control = c.method != "td0" && c.method != "td_lambda";
+  const algos::TabularObserver observer{
+      checks.count > 0 && control ? 100u : 0u,
+      [&](uint64_t, uint64_t episodes, const algos::TabularResult& so_far) {
+        const uint64_t half = c.episodes / 2;
+        if (episodes < half || checks_done >= checks.count) return;
+        if ((episodes - half) * checks.count < checks_done * (c.episodes - half)) return;
+        ++checks_done;
+        for (size_t k = 0; k < c.agents; ++k) {
+          const algos::GreedyPath p = algos::greedy_path(c, so_far, k);
+          ++routes[k][p.reached_goal ? static_cast<int64_t>(p.cells.size() - 1) : -1];
+        }
+      }};
+  const algos::TabularResult result = algos::train_tabular(c, pool, observer);
+  // Per agent: its most frequent route length and the share of checks it held.
+  std::vector<std::pair<int64_t, double>> held(routes.size());
+  for (size_t k = 0; k < routes.size(); ++k)
+    for (const auto& [moves, n] : routes[k])
+      if (n > held[k].second * static_cast<double>(checks_done))
+        held[k] = {moves, static_cast<double>(n) / static_cast<double>(checks_done)};
 
   // Write everything under a temporary name, then rename: no half-written run folder.
   const fs::path tmp = run.string() + ".tmp-" + std::to_string(::getpid());
@@ -209,7 +245,11 @@ int train_tabular_command(const TrainOptions& options) {
     const algos::GreedyPath p = algos::greedy_path(c, result, k);
     goal += p.reached_goal;
     if (p.reached_goal) ++lengths[p.cells.size() - 1];
-    paths << (k ? ",\n " : "") << path_json(p);
+    std::ostringstream extra;
+    if (checks_done > 0)
+      extra << ", \"checks\": " << checks_done << ", \"usual_moves\": " << held[k].first
+            << ", \"usual_share\": " << held[k].second;
+    paths << (k ? ",\n " : "") << path_json(p, extra.str());
   }
   paths << "]\n";
   write_file(tmp / "paths.json", paths.str());
@@ -231,6 +271,21 @@ int train_tabular_command(const TrainOptions& options) {
     for (const auto& [moves, n] : lengths) std::printf(" %zu x%zu", moves, n);
     std::printf("\n");
   }
+  if (checks_done > 0) {
+    std::map<int64_t, size_t> usual;
+    double lowest = 1, mean = 0;
+    for (const auto& [moves, share] : held) {
+      ++usual[moves];
+      lowest = std::min(lowest, share);
+      mean += share / static_cast<double>(held.size());
+    }
+    std::printf("  path checks: %llu in the second half; each agent's usual route, moves:",
+                static_cast<unsigned long long>(checks_done));
+    for (const auto& [moves, n] : usual)
+      std::printf(" %lld x%zu", static_cast<long long>(moves), n);
+    std::printf("; taken in %.1f%% of checks on average, %.1f%% at the least\n", 100 * mean,
+                100 * lowest);
+  }
   std::printf("  run folder: %s\n", run.string().c_str());
   return 0;
 }
@@ -241,7 +296,8 @@ int show_command(const std::string& run_dir, size_t agent, bool json) {
   io::Config config = io::Config::load((run / "config.toml").string(), {});
   uint64_t seed_used = 0;
   config.get("seed_used", seed_used);
-  algos::TabularConfig c = read_tabular(config);
+  PathChecks checks;
+  algos::TabularConfig c = read_tabular(config, checks);
   c.seed = seed_used;
   const ColumnTable table = io::read_csv((run / "values.csv").string());
   const std::vector<double> values = table.numbers("value"), actions = table.numbers("action");

@@ -85,6 +85,8 @@ cli_test(bad.obstacle_outside_grid 2 "obstacle \\(x=12, y=1\\) is outside the 12
 cli_test(train.custom_layout 0 "10/10 agents reach the goal"
          train ${CONFIGS}/book/sarsa_gridworld.toml --set num_envs=10 --set tabular.episodes=3000
          "--set=tabular.obstacles=[[2,0],[2,1],[6,1],[6,2]]" --out ${CMAKE_CURRENT_BINARY_DIR}/runs/layout)
+cli_test(train.path_checks 0 "path checks: 100 in the second half. each agent's usual route, moves: 13 x100. taken in 100.0% of checks"
+         train ${CONFIGS}/book/qlearning_cliff.toml --set tabular.episodes=2000 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/checks)
 cli_test(bad.show_missing_run 2 "no such run folder" show ${CMAKE_CURRENT_BINARY_DIR}/runs/none)
 
 # Python checks use Debian's interpreter (python3-h5py, python3-numpy).

@@ -2,6 +2,7 @@
 // determinism over threads; bad input.
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <cstring>
 #include <deque>
 #include <set>
@@ -134,29 +135,50 @@ TEST(Tabular, QLearningTakesTheShortestRouteAlongTheCliffEdge) {
   }
 }
 
+// With a constant alpha the Q values never settle, so an agent's greedy path
+// is checked at many points of the second half of training, not only at the
+// end: an agent has learned the safe route when it is its path at most of
+// them. A dip into the riskier row 1, or a rare loop next to the goal (after
+// an unlucky exploratory step drags Q(south) down), comes and goes.
 TEST(Tabular, SarsaTakesTheSafeRouteAwayFromTheCliff) {
   ThreadPool pool(2);
-  const TabularConfig c = book("sarsa", "book/CliffWalking", 20000);
-  const TabularResult r = train_tabular(c, pool);
-  size_t top_row = 0;
-  for (size_t k = 0; k < c.agents; ++k) {
-    const GreedyPath p = greedy_path(c, r, k);
-    ASSERT_TRUE(p.reached_goal) << "agent " << k;
+  const TabularConfig c = book("sarsa", "book/CliffWalking", 40000);
+  constexpr uint64_t kEvery = 5000, kFrom = 350000;  // lockstep steps; the run takes ~700k
+  std::vector<int> top_route(c.agents, 0);
+  int snapshots = 0;
+  auto highest_row = [](const GreedyPath& p) {
     int highest = 3;
     for (int32_t cell : p.cells) highest = std::min(highest, cell / kRow);
-    // Never along the edge: every route climbs to row 1 or the top row 0 ...
-    EXPECT_LE(highest, 1) << "agent " << k;
-    // ... and the top row is the 17-move route the book shows.
-    if (highest == 0) {
-      EXPECT_EQ(p.cells.size() - 1, 17u);
-      ++top_row;
-    }
+    return highest;
+  };
+  auto is_top_route = [&](const GreedyPath& p) {
+    return p.reached_goal && highest_row(p) == 0 && p.cells.size() - 1 == 17;
+  };
+  const TabularObserver observer{kEvery, [&](uint64_t step, uint64_t, const TabularResult& so_far) {
+                                   if (step < kFrom) return;
+                                   ++snapshots;
+                                   for (size_t k = 0; k < c.agents; ++k) {
+                                     const GreedyPath p = greedy_path(c, so_far, k);
+                                     top_route[k] += is_top_route(p);
+                                     // Never along the edge: every route climbs to row 1 or 0.
+                                     EXPECT_LE(highest_row(p), 1)
+                                         << "agent " << k << ", step " << step;
+                                   }
+                                 }};
+  const TabularResult r = train_tabular(c, pool, observer);
+  ASSERT_GE(snapshots, 50);
+  double mean_share = 0;
+  for (size_t k = 0; k < c.agents; ++k) {
+    const double share = static_cast<double>(top_route[k]) / snapshots;
+    mean_share += share / static_cast<double>(c.agents);
+    // Every agent: the top row's 17-move route is its path most of the time
+    // (the lowest share is 0.76 here; 0.89 at the book's 100,000 episodes).
+    EXPECT_GE(share, 0.6) << "agent " << k;
   }
-  // At 20,000 episodes most agents already take the top row (93 here); at the
-  // book's 100,000, 99 of the preset's 100 do and one takes row 1: with a
-  // constant alpha the Q values keep fluctuating, and the two routes are close
-  // in value under eps = 0.1 (bench/RESULTS.md).
-  EXPECT_GE(top_row, 85u);
+  EXPECT_GE(mean_share, 0.9);  // 0.94 here; 0.975-0.98 at 100,000 episodes
+  size_t at_end = 0;
+  for (size_t k = 0; k < c.agents; ++k) at_end += is_top_route(greedy_path(c, r, k));
+  EXPECT_GE(at_end, 90u);
 }
 
 TEST(Tabular, SarsaGoesAroundTheObstaclesByAShortestRoute) {
@@ -204,7 +226,8 @@ TEST(Tabular, OtherMethodsLearnSensibly) {
 TEST(Tabular, QTablesBitIdenticalForAnyThreadCount) {
   for (const char* method : {"sarsa", "q_learning", "sarsa_lambda", "td_lambda"}) {
     TabularConfig c = book(method, "book/GridWorld", 60);
-    c.agents = 70;  // not a multiple of the shard size
+    c.agents = 70;
+    c.shard_size = 16;  // several shards, the last one short
     c.book_rules = false;
     Digest128 reference;
     for (int threads : {1, 2, 4}) {

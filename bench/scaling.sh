@@ -9,12 +9,17 @@ ENV=${2:-CartPole-v1}
 N=${3:-4096}
 S=${4:-3000}
 P=${5:-exact}
-# rate THREADS [CPU]: steps/s, pinned to CPU when given.
+OUT=$(mktemp)
+trap 'rm -f "$OUT"' EXIT
+# rate THREADS [CPU]: steps/s, pinned to CPU when given. The JSON goes to a
+# file and is read afterwards: a `| python3` reader would start up on the
+# other core while the benchmark runs (it cost the two-thread figure 30-50%).
 rate() {
   local pin=()
   [ $# -gt 1 ] && pin=(taskset -c "$2")
   "${pin[@]}" "$B" bench env "$ENV" --num-envs "$N" --steps "$S" --physics "$P" --threads "$1" \
-    --repeat 5 --no-digest --json | python3 -c 'import json,sys; print(json.load(sys.stdin)["steps_per_s"])'
+    --repeat 5 --no-digest --json > "$OUT"
+  python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["steps_per_s"])' "$OUT"
 }
 echo "| env | physics | N | 1T core 0 | 1T core 1 | slower/faster | 2T | 2T / faster 1T | ceiling (sum / faster) | 2T / sum |"
 echo "|---|---|---|---|---|---|---|---|---|---|"

@@ -4,6 +4,7 @@
 #include <CLI/CLI.hpp>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -89,8 +90,17 @@ int cmd_envcheck(const std::string& env_id, const std::string& path, const std::
 }
 
 // Runs the benchmark `repeat` times (fresh environment each time) and reports
-// the median, with min and max; every run must give the same digest.
-int cmd_bench_env(const BenchEnvConfig& config, int repeat, bool json) {
+// the median, with min and max; every run must give the same digest. Untimed
+// runs come first for at least `warmup_seconds`: this VM's cores reach full
+// speed only after some load, and a cold first run read 20-40% low.
+int cmd_bench_env(const BenchEnvConfig& config, int repeat, double warmup_seconds, bool json) {
+  using Clock = std::chrono::steady_clock;  // timing only
+  const auto warmup_start = Clock::now();
+  int warmup_runs = 0;
+  while (std::chrono::duration<double>(Clock::now() - warmup_start).count() < warmup_seconds) {
+    run_bench_env(config);
+    ++warmup_runs;
+  }
   std::vector<BenchEnvResult> runs;
   for (int k = 0; k < repeat; ++k) {
     runs.push_back(run_bench_env(config));
@@ -109,20 +119,23 @@ int cmd_bench_env(const BenchEnvConfig& config, int repeat, bool json) {
     std::printf(
         "{\"env\": \"%s\", \"physics\": \"%s\", \"num_envs\": %zu, \"threads\": %d, \"steps\": "
         "%zu, "
-        "\"shard_size\": %zu, \"seed\": %llu, \"repeat\": %d, \"steps_per_s\": %.1f, "
+        "\"shard_size\": %zu, \"seed\": %llu, \"repeat\": %d, \"warmup_runs\": %d, "
+        "\"steps_per_s\": %.1f, "
         "\"steps_per_s_min\": %.1f, \"steps_per_s_max\": %.1f, \"ns_per_step\": %.3f, "
         "\"steps_per_s_with_actions\": %.1f, \"episodes\": %llu, \"seconds\": %.4f, \"digest\": "
         "%s, "
         "\"load_avg\": \"%s\"}\n",
         config.env_id.c_str(), physics, config.num_envs, r.threads, config.steps, config.shard_size,
-        static_cast<unsigned long long>(config.seed), repeat, r.steps_per_s, min_sps, max_sps,
-        r.ns_per_step, r.steps_per_s_with_actions, static_cast<unsigned long long>(r.episodes),
-        r.seconds, digest.c_str(), load_average().c_str());
+        static_cast<unsigned long long>(config.seed), repeat, warmup_runs, r.steps_per_s, min_sps,
+        max_sps, r.ns_per_step, r.steps_per_s_with_actions,
+        static_cast<unsigned long long>(r.episodes), r.seconds, digest.c_str(),
+        load_average().c_str());
   } else {
     std::printf(
-        "%s (%s physics): %zu instances x %zu steps on %d threads, shard %zu, median of %d\n",
+        "%s (%s physics): %zu instances x %zu steps on %d threads, shard %zu, median of %d "
+        "(after %d warm-up runs)\n",
         config.env_id.c_str(), physics, config.num_envs, config.steps, r.threads, config.shard_size,
-        repeat);
+        repeat, warmup_runs);
     std::printf(
         "  %.3g steps/s (min %.3g, max %.3g), %.2f ns/step in VectorEnv::step; %.3g steps/s with "
         "action drawing\n",
@@ -222,6 +235,11 @@ int run(int argc, char** argv) {
       ->check(kAtLeastOne);
   bench_env->add_flag("--no-digest", no_digest,
                       "skip hashing the outputs (digest reported as null)");
+  double bench_warmup_seconds = 0.5;
+  bench_env
+      ->add_option("--warmup-seconds", bench_warmup_seconds,
+                   "untimed runs first, for at least this long")
+      ->check(CLI::NonNegativeNumber);
 
   int kernel_threads = 0;
   double kernel_seconds = 0.5;
@@ -355,7 +373,7 @@ int run(int argc, char** argv) {
   if (*bench_env) {
     bench_config.physics = parse_physics(bench_physics);
     bench_config.digest = !no_digest;
-    return cmd_bench_env(bench_config, bench_repeat, bench_json);
+    return cmd_bench_env(bench_config, bench_repeat, bench_warmup_seconds, bench_json);
   }
   std::cout << app.help();
   return 0;

@@ -117,9 +117,9 @@ class SoaVectorEnv final : public VectorEnv {
   // parallel pass, which costs a second parallel region per step), and only on
   // failure a search for the first bad index.
   void check_actions(std::span<const Action> actions) const {
-    bool bad = false;
-    for (Action a : actions) bad |= invalid(a);
-    if (!bad) return;
+    uint32_t bad = 0;  // an integer, not a bool: GCC 12 vectorises this reduction only then
+    for (Action a : actions) bad |= static_cast<uint32_t>(invalid(a));
+    if (bad == 0) return;
     for (size_t k = 0; k < actions.size(); ++k) {
       if (!invalid(actions[k])) continue;
       const std::string instance = std::to_string(k / action_dim_);

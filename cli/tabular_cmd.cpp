@@ -22,13 +22,10 @@ namespace lockstep::cli {
 namespace fs = std::filesystem;
 namespace {
 
-// `tabular.path_checks`: how often every agent's greedy path is taken during
-// the second half of training (it is not part of the algorithm's config).
-struct PathChecks {
-  uint64_t count = 0;
-};
-
-algos::TabularConfig read_tabular(io::Config& config, PathChecks& checks) {
+// `path_checks` receives `tabular.path_checks`: how often every agent's greedy
+// path is taken during the second half of training (a report, not part of the
+// algorithm's config).
+algos::TabularConfig read_tabular(io::Config& config, uint64_t& path_checks) {
   algos::TabularConfig c;
   std::string algo;
   config.get("algo", algo);
@@ -50,7 +47,7 @@ algos::TabularConfig read_tabular(io::Config& config, PathChecks& checks) {
   config.get("tabular.epsilon_decay_episodes", c.epsilon_decay_episodes);
   config.get("tabular.book_rules", c.book_rules);
   config.get("tabular.obstacles", c.obstacles);
-  config.get("tabular.path_checks", checks.count);
+  config.get("tabular.path_checks", path_checks);
   config.finish();
   try {
     algos::validate(c);
@@ -176,8 +173,8 @@ void write_file(const fs::path& path, const std::string& text) {
 
 int train_tabular_command(const TrainOptions& options) {
   io::Config config = io::Config::load(options.config_path, options.overrides);
-  PathChecks checks;
-  algos::TabularConfig c = read_tabular(config, checks);
+  uint64_t path_checks = 0;
+  algos::TabularConfig c = read_tabular(config, path_checks);
   if (options.seed >= 0) c.seed = static_cast<uint64_t>(options.seed);
   const fs::path run = options.out.empty() ? fs::path("runs") / fs::path(options.config_path).stem()
                                            : fs::path(options.out);
@@ -188,18 +185,18 @@ int train_tabular_command(const TrainOptions& options) {
   std::fflush(stdout);
   // With a constant alpha the tables never settle, so one final greedy path
   // says little about what an agent has learned: path checks follow every
-  // agent's greedy path at `checks.count` evenly spaced points of the second
+  // agent's greedy path at `path_checks` evenly spaced points of the second
   // half of training (by the slowest agent's episodes) and report how often
   // its most frequent route (by length; -1: no goal) was the one taken.
-  std::vector<std::map<int64_t, uint32_t>> routes(checks.count > 0 ? c.agents : 0);
+  std::vector<std::map<int64_t, uint32_t>> routes(path_checks > 0 ? c.agents : 0);
   uint64_t checks_done = 0;
   const bool control = c.method != "td0" && c.method != "td_lambda";
   const algos::TabularObserver observer{
-      checks.count > 0 && control ? 100u : 0u,
+      path_checks > 0 && control ? 100u : 0u,
       [&](uint64_t, uint64_t episodes, const algos::TabularResult& so_far) {
         const uint64_t half = c.episodes / 2;
-        if (episodes < half || checks_done >= checks.count) return;
-        if ((episodes - half) * checks.count < checks_done * (c.episodes - half)) return;
+        if (episodes < half || checks_done >= path_checks) return;
+        if ((episodes - half) * path_checks < checks_done * (c.episodes - half)) return;
         ++checks_done;
         for (size_t k = 0; k < c.agents; ++k) {
           const algos::GreedyPath p = algos::greedy_path(c, so_far, k);
@@ -296,8 +293,8 @@ int show_command(const std::string& run_dir, size_t agent, bool json) {
   io::Config config = io::Config::load((run / "config.toml").string(), {});
   uint64_t seed_used = 0;
   config.get("seed_used", seed_used);
-  PathChecks checks;
-  algos::TabularConfig c = read_tabular(config, checks);
+  uint64_t path_checks = 0;
+  algos::TabularConfig c = read_tabular(config, path_checks);
   c.seed = seed_used;
   const ColumnTable table = io::read_csv((run / "values.csv").string());
   const std::vector<double> values = table.numbers("value"), actions = table.numbers("action");

@@ -117,6 +117,7 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool,
   const Method method = parse_method(config.method);
   const bool replacing = config.traces == "replacing";
   const auto start_time = std::chrono::steady_clock::now();
+  std::chrono::steady_clock::duration observer_time{};  // not training: left out of `seconds`
   const size_t K = config.agents;
   VectorEnvOptions options;
   options.num_envs = K;
@@ -258,9 +259,12 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool,
       }
     });
     result.steps += K;
-    if (observer.every > 0 && observer.fn && (result.steps / K) % observer.every == 0)
+    if (observer.every > 0 && observer.fn && (result.steps / K) % observer.every == 0) {
+      const auto observe_start = std::chrono::steady_clock::now();
       observer.fn(result.steps / K, *std::min_element(episodes_done.begin(), episodes_done.end()),
                   result);
+      observer_time += std::chrono::steady_clock::now() - observe_start;
+    }
     remaining = 0;
     for (size_t k = 0; k < K; ++k) remaining += episodes_done[k] < config.episodes;
   }
@@ -277,40 +281,45 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool,
       }
   }
   result.seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time - observer_time)
+          .count();
   return result;
 }
 
-GreedyPath greedy_path(const TabularConfig& config, const TabularResult& result, size_t agent,
-                       size_t max_moves) {
-  ThreadPool pool(1);
+GreedyPathFinder::GreedyPathFinder(const TabularConfig& config) : config_(config) {
   VectorEnvOptions options;
   options.obstacles = config.obstacles;
-  auto env = envs::make_vector_env(config.env_id, options, pool);
-  env->reset(config.seed);
+  env_ = envs::make_vector_env(config.env_id, options, pool_);
+}
+
+GreedyPathFinder::~GreedyPathFinder() = default;
+
+GreedyPath GreedyPathFinder::operator()(const TabularResult& result, size_t agent,
+                                        size_t max_moves) {
+  env_->reset(config_.seed);
   const size_t S = result.num_states, A = result.num_actions;
   GreedyPath path;
-  auto cell = static_cast<int32_t>(env->observations()[0]);
+  auto cell = static_cast<int32_t>(env_->observations()[0]);
   path.cells.push_back(cell);
-  std::vector<uint8_t> seen(S, 0);
-  seen[static_cast<size_t>(cell)] = 1;
-  RngStream rng(config.seed, StreamPurpose::Evaluation, static_cast<uint32_t>(agent));
+  seen_.assign(S, 0);
+  seen_[static_cast<size_t>(cell)] = 1;
+  RngStream rng(config_.seed, StreamPurpose::Evaluation, static_cast<uint32_t>(agent));
   for (size_t move = 0; move < max_moves; ++move) {
     int32_t a;
-    if (config.book_rules && move == 0)
+    if (config_.book_rules && move == 0)
       a = 0;
-    else if (config.book_rules && cell == kBeforeGoal)
+    else if (config_.book_rules && cell == kBeforeGoal)
       a = kSouth;
     else if (!result.q.empty())
       a = static_cast<int32_t>(
           greedy(&result.q[(agent * S + static_cast<size_t>(cell)) * A], A, rng));
     else
       break;  // prediction methods have no policy to follow
-    env->step(std::span<const int32_t>(&a, 1));
-    path.episode_return += env->rewards()[0];
-    const bool done = env->terminated()[0] != 0;
-    cell = static_cast<int32_t>(done ? env->final_observations()[0] : env->observations()[0]);
-    if (env->rewards()[0] <= -100.0) {
+    env_->step(std::span<const int32_t>(&a, 1));
+    path.episode_return += env_->rewards()[0];
+    const bool done = env_->terminated()[0] != 0;
+    cell = static_cast<int32_t>(done ? env_->final_observations()[0] : env_->observations()[0]);
+    if (env_->rewards()[0] <= -100.0) {
       path.fell = true;
       break;
     }
@@ -319,10 +328,15 @@ GreedyPath greedy_path(const TabularConfig& config, const TabularResult& result,
       path.reached_goal = true;
       break;
     }
-    if (seen[static_cast<size_t>(cell)]) break;  // a loop
-    seen[static_cast<size_t>(cell)] = 1;
+    if (seen_[static_cast<size_t>(cell)]) break;  // a loop
+    seen_[static_cast<size_t>(cell)] = 1;
   }
   return path;
+}
+
+GreedyPath greedy_path(const TabularConfig& config, const TabularResult& result, size_t agent,
+                       size_t max_moves) {
+  return GreedyPathFinder(config)(result, agent, max_moves);
 }
 
 }  // namespace lockstep::algos

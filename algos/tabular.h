@@ -2,11 +2,13 @@
 // Tabular TD methods of the book's chapter 2, batched over independent agents.
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include "engine/thread_pool.h"
+#include "engine/vector_env.h"
 
 namespace lockstep::algos {
 
@@ -61,7 +63,7 @@ struct TabularResult {
   std::vector<double> mean_return_last_100;  // per agent
   uint64_t steps = 0;                        // environment steps, all agents
   uint64_t updates = 0;                      // value updates, all agents
-  double seconds = 0;                        // wall time (logging only)
+  double seconds = 0;  // wall time of training, observer calls left out (logging only)
 };
 
 // Called every `every` lockstep steps with the tables so far (q only; v and
@@ -76,7 +78,23 @@ TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool,
                             const TabularObserver& observer = {});
 
 // Follows agent k's greedy policy (ties broken by a Philox draw) from the
-// start for at most max_moves moves, or until a cell repeats.
+// start for at most max_moves moves, or until a cell repeats. The finder keeps
+// one single-instance environment, so following many paths (every agent, at
+// many points of a run) builds it once.
+class GreedyPathFinder {
+ public:
+  explicit GreedyPathFinder(const TabularConfig& config);  // config must outlive it
+  ~GreedyPathFinder();
+  GreedyPath operator()(const TabularResult& result, size_t agent, size_t max_moves = 200);
+
+ private:
+  const TabularConfig& config_;
+  ThreadPool pool_{1};
+  std::unique_ptr<VectorEnv> env_;
+  std::vector<uint8_t> seen_;
+};
+
+// One path, with a finder of its own.
 GreedyPath greedy_path(const TabularConfig& config, const TabularResult& result, size_t agent,
                        size_t max_moves = 200);
 

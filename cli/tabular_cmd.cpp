@@ -191,15 +191,16 @@ int train_tabular_command(const TrainOptions& options) {
   std::vector<std::map<int64_t, uint32_t>> routes(path_checks > 0 ? c.agents : 0);
   uint64_t checks_done = 0;
   const bool control = c.method != "td0" && c.method != "td_lambda";
+  algos::GreedyPathFinder find_path(c);
   const algos::TabularObserver observer{
-      path_checks > 0 && control ? 100u : 0u,
+      path_checks > 0 && control ? 1u : 0u,  // every step: a check lands on its episode count
       [&](uint64_t, uint64_t episodes, const algos::TabularResult& so_far) {
         const uint64_t half = c.episodes / 2;
         if (episodes < half || checks_done >= path_checks) return;
         if ((episodes - half) * path_checks < checks_done * (c.episodes - half)) return;
         ++checks_done;
         for (size_t k = 0; k < c.agents; ++k) {
-          const algos::GreedyPath p = algos::greedy_path(c, so_far, k);
+          const algos::GreedyPath p = find_path(so_far, k);
           ++routes[k][p.reached_goal ? static_cast<int64_t>(p.cells.size() - 1) : -1];
         }
       }};
@@ -239,7 +240,7 @@ int train_tabular_command(const TrainOptions& options) {
   std::ostringstream paths;
   paths << "[";
   for (size_t k = 0; k < c.agents && !result.q.empty(); ++k) {
-    const algos::GreedyPath p = algos::greedy_path(c, result, k);
+    const algos::GreedyPath p = find_path(result, k);
     goal += p.reached_goal;
     if (p.reached_goal) ++lengths[p.cells.size() - 1];
     std::ostringstream extra;
@@ -313,10 +314,11 @@ int show_command(const std::string& run_dir, size_t agent, bool json) {
                      " values, expected " + std::to_string(expected));
   result.q = values;
   if (json) {
+    algos::GreedyPathFinder find_path(c);
     std::printf("[");
     for (size_t k = 0; k < c.agents; ++k)
       std::printf("%s{\"agent\": %zu, \"path\": %s}", k ? ",\n " : "", k,
-                  path_json(algos::greedy_path(c, result, k)).c_str());
+                  path_json(find_path(result, k)).c_str());
     std::printf("]\n");
     return 0;
   }

@@ -154,11 +154,12 @@ TEST(Tabular, SarsaTakesTheSafeRouteAwayFromTheCliff) {
   auto is_top_route = [&](const GreedyPath& p) {
     return p.reached_goal && highest_row(p) == 0 && p.cells.size() - 1 == 17;
   };
+  GreedyPathFinder find_path(c);
   const TabularObserver observer{kEvery, [&](uint64_t step, uint64_t, const TabularResult& so_far) {
                                    if (step < kFrom) return;
                                    ++snapshots;
                                    for (size_t k = 0; k < c.agents; ++k) {
-                                     const GreedyPath p = greedy_path(c, so_far, k);
+                                     const GreedyPath p = find_path(so_far, k);
                                      top_route[k] += is_top_route(p);
                                      // Never along the edge: every route climbs to row 1 or 0.
                                      EXPECT_LE(highest_row(p), 1)
@@ -177,7 +178,7 @@ TEST(Tabular, SarsaTakesTheSafeRouteAwayFromTheCliff) {
   }
   EXPECT_GE(mean_share, 0.9);  // 0.94 here; 0.975-0.98 at 100,000 episodes
   size_t at_end = 0;
-  for (size_t k = 0; k < c.agents; ++k) at_end += is_top_route(greedy_path(c, r, k));
+  for (size_t k = 0; k < c.agents; ++k) at_end += is_top_route(find_path(r, k));
   EXPECT_GE(at_end, 90u);
 }
 

@@ -207,10 +207,12 @@ int train_tabular_command(const TrainOptions& options) {
   const algos::TabularResult result = algos::train_tabular(c, pool, observer);
   // Per agent: its most frequent route length and the share of checks it held.
   std::vector<std::pair<int64_t, double>> held(routes.size());
-  for (size_t k = 0; k < routes.size(); ++k)
-    for (const auto& [moves, n] : routes[k])
-      if (n > held[k].second * static_cast<double>(checks_done))
-        held[k] = {moves, static_cast<double>(n) / static_cast<double>(checks_done)};
+  for (size_t k = 0; k < routes.size() && checks_done > 0; ++k) {
+    const auto usual =
+        std::max_element(routes[k].begin(), routes[k].end(),
+                         [](const auto& a, const auto& b) { return a.second < b.second; });
+    held[k] = {usual->first, static_cast<double>(usual->second) / static_cast<double>(checks_done)};
+  }
 
   // Write everything under a temporary name, then rename: no half-written run folder.
   const fs::path tmp = run.string() + ".tmp-" + std::to_string(::getpid());

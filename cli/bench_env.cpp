@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "engine/rng.h"
+#include "engine/soa_array.h"
 #include "engine/thread_pool.h"
 #include "envs/registry.h"
 
@@ -18,8 +19,9 @@ BenchEnvResult run_bench_env(const BenchEnvConfig& config) {
   auto env = envs::make_vector_env(config.env_id, options, pool);
   const Space& action_space = env->spec().action_space;
   const size_t num_actions = env->num_envs() * env->action_dim();
-  std::vector<int32_t> discrete(action_space.is_discrete() ? num_actions : 0);
-  std::vector<float> continuous(action_space.is_discrete() ? 0 : num_actions);
+  // Shards on different threads draw these side by side: SoaArray, like the env's own arrays.
+  SoaArray<int32_t> discrete(action_space.is_discrete() ? num_actions : 0);
+  SoaArray<float> continuous(action_space.is_discrete() ? 0 : num_actions);
 
   using Clock = std::chrono::steady_clock;  // timing only: never feeds the numbers
   Clock::duration step_time{}, action_time{};

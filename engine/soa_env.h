@@ -10,7 +10,7 @@
 //     static constexpr int32_t kNumActions;          // discrete kernels only
 //     explicit Kernel(const VectorEnvOptions&);      // may reject a physics mode
 //     void resize(size_t n);
-//     template <class V> void visit_state(V&& v);    // v("name", std::vector<T>&)
+//     template <class V> void visit_state(V&& v);    // v("name", SoaArray<T>&)
 //     void reset(size_t i, RngStream& rng, float* obs);  // obs: all rows
 //     void step(size_t begin, size_t end, const Action* actions, float* obs,
 //               double* reward, uint8_t* terminated);    // arrays: all rows
@@ -204,12 +204,12 @@ class SoaVectorEnv final : public VectorEnv {
   Kernel kernel_;
   ThreadPool& pool_;
   size_t shard_size_;
-  std::vector<uint64_t> seed_;           // one element, a buffer so it checkpoints like the rest
-  std::vector<uint64_t> reset_counter_;  // words consumed from each instance's reset stream
-  std::vector<int32_t> episode_length_;
-  std::vector<double> episode_return_;
-  std::vector<uint8_t> done_;          // terminated | truncated of the last step (derived)
-  std::vector<EpisodeEnd> ended_;      // per shard slice [begin, end): episodes ended this step
+  std::vector<uint64_t> seed_;        // one element, a buffer so it checkpoints like the rest
+  SoaArray<uint64_t> reset_counter_;  // words consumed from each instance's reset stream
+  SoaArray<int32_t> episode_length_;
+  SoaArray<double> episode_return_;
+  SoaArray<uint8_t> done_;             // terminated | truncated of the last step (derived)
+  SoaArray<EpisodeEnd> ended_;         // per shard slice [begin, end): episodes ended this step
   std::vector<uint32_t> shard_ended_;  // how many of each slice are filled
 };
 

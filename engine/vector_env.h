@@ -12,6 +12,7 @@
 #include <utility>
 #include <vector>
 
+#include "engine/soa_array.h"
 #include "engine/spaces.h"
 #include "engine/state.h"
 
@@ -84,11 +85,11 @@ class VectorEnv {
   size_t obs_dim_;
   size_t action_dim_;
   int max_episode_steps_;
-  std::vector<float> observations_;
-  std::vector<float> final_obs_;
-  std::vector<double> rewards_;
-  std::vector<uint8_t> terminated_;
-  std::vector<uint8_t> truncated_;
+  SoaArray<float> observations_;
+  SoaArray<float> final_obs_;
+  SoaArray<double> rewards_;
+  SoaArray<uint8_t> terminated_;
+  SoaArray<uint8_t> truncated_;
   std::vector<EpisodeEnd> finished_;  // capacity num_envs: push_back never allocates
 };
 

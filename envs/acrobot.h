@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "engine/rng.h"
+#include "engine/soa_array.h"
 #include "engine/vector_env.h"
 #include "envs/libm.h"
 #include "envs/vector_math.h"
@@ -37,7 +38,7 @@ struct Acrobot {
                                                      "sin_theta2", "dtheta1",    "dtheta2"};
 
   Physics physics;
-  std::vector<double> theta1, theta2, dtheta1, dtheta2;
+  SoaArray<double> theta1, theta2, dtheta1, dtheta2;
 
   explicit Acrobot(const VectorEnvOptions& options) : physics(options.physics) {}
 

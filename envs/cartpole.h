@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "engine/rng.h"
+#include "engine/soa_array.h"
 #include "engine/vector_env.h"
 #include "envs/vector_math.h"
 
@@ -36,7 +37,7 @@ struct CartPole {
   static constexpr const char* kObsNames[kObsDim] = {"x", "x_dot", "theta", "theta_dot"};
 
   Physics physics;
-  std::vector<double> x, x_dot, theta, theta_dot;
+  SoaArray<double> x, x_dot, theta, theta_dot;
 
   explicit CartPole(const VectorEnvOptions& options) : physics(options.physics) {}
 

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "engine/rng.h"
+#include "engine/soa_array.h"
 #include "engine/vector_env.h"
 
 namespace lockstep::envs {
@@ -27,7 +28,7 @@ struct GridCells {
   static constexpr const char* kActionColumn = "action";
   static constexpr const char* kObsNames[kObsDim] = {"s"};
 
-  std::vector<int32_t> s;
+  SoaArray<int32_t> s;
 
   void resize(size_t n) { s.assign(n, start); }
   template <class V>

@@ -7,6 +7,7 @@
 
 #include "engine/error.h"
 #include "engine/rng.h"
+#include "engine/soa_array.h"
 #include "engine/vector_env.h"
 
 namespace lockstep::envs {
@@ -27,7 +28,7 @@ struct MountainCar {
   static constexpr int32_t kNumActions = 3;
   static constexpr const char* kObsNames[kObsDim] = {"position", "velocity"};
 
-  std::vector<double> position, velocity;
+  SoaArray<double> position, velocity;
 
   explicit MountainCar(const VectorEnvOptions& options) {
     if (options.physics == Physics::Fast)

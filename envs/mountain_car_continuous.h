@@ -10,6 +10,7 @@
 
 #include "engine/error.h"
 #include "engine/rng.h"
+#include "engine/soa_array.h"
 #include "engine/vector_env.h"
 #include "envs/libm.h"
 #include "envs/numpy_scalar.h"
@@ -33,8 +34,8 @@ struct MountainCarContinuous {
   static constexpr const char* kObsNames[kObsDim] = {"position", "velocity"};
 
   NumpyRules numpy;
-  std::vector<double> position, velocity;  // float32 values except right after reset
-  std::vector<uint8_t> state_is_float32;   // 0 after reset (np.float64 state), 1 after a step
+  SoaArray<double> position, velocity;  // float32 values except right after reset
+  SoaArray<uint8_t> state_is_float32;   // 0 after reset (np.float64 state), 1 after a step
 
   explicit MountainCarContinuous(const VectorEnvOptions& options) : numpy{options.numpy} {
     if (options.physics == Physics::Fast)

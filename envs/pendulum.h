@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "engine/rng.h"
+#include "engine/soa_array.h"
 #include "engine/vector_env.h"
 #include "envs/libm.h"
 #include "envs/vector_math.h"
@@ -32,7 +33,7 @@ struct Pendulum {
 
   Physics physics;
   NumpySemantics numpy;
-  std::vector<double> theta, theta_dot;  // theta is never wrapped, as in Gymnasium
+  SoaArray<double> theta, theta_dot;  // theta is never wrapped, as in Gymnasium
 
   explicit Pendulum(const VectorEnvOptions& options)
       : physics(options.physics), numpy(options.numpy) {}

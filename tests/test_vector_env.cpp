@@ -267,3 +267,48 @@ TEST(VectorEnv, SpecsAsGymnasium) {
   EXPECT_EQ(*envs::find_env("MountainCar-v0").spec.reward_threshold, -110.0);
   EXPECT_FALSE(envs::find_env("Pendulum-v1").spec.reward_threshold.has_value());
 }
+
+// Every per-instance array owns whole pages, so no two arrays (and no other
+// heap data) share a page that the hardware prefetcher could pull across cores.
+TEST(VectorEnv, PerInstanceArraysOwnWholePages) {
+  constexpr uintptr_t kPage = 4096;
+  auto page_of = [](const void* p) { return reinterpret_cast<uintptr_t>(p) / kPage; };
+  SoaArray<uint8_t> a(100), b(5000), c(1);
+  for (const auto* array : {&a, &b, &c}) {
+    EXPECT_EQ(reinterpret_cast<uintptr_t>(array->data()) % kPage, 0u);
+  }
+  // Whole pages: the last page of one array is never the first of another.
+  for (const auto* x : {&a, &b, &c})
+    for (const auto* y : {&a, &b, &c})
+      if (x != y) {
+        EXPECT_NE(page_of(x->data() + x->size() - 1), page_of(y->data()));
+      }
+
+  ThreadPool pool(2);
+  for (const char* id : {"CartPole-v1", "MountainCarContinuous-v0"}) {
+    VectorEnvOptions options;
+    options.num_envs = 1000;  // not a multiple of a page of anything
+    auto env = envs::make_vector_env(id, options, pool);
+    std::vector<std::pair<uintptr_t, uintptr_t>> pages;  // first and last page of each buffer
+    for (const BufferView& view : env->state_buffers()) {
+      if (view.count < 2) continue;  // one-value buffers (the reset seed) are not per instance
+      SCOPED_TRACE(std::string(id) + " " + view.name);
+      EXPECT_EQ(reinterpret_cast<uintptr_t>(view.data) % kPage, 0u);
+      const auto* bytes = static_cast<const uint8_t*>(view.data);
+      pages.push_back({page_of(bytes), page_of(bytes + view.count * dtype_size(view.dtype) - 1)});
+    }
+    // The outputs that are not state.
+    for (const void* output : {static_cast<const void*>(env->rewards().data()),
+                               static_cast<const void*>(env->final_observations().data()),
+                               static_cast<const void*>(env->terminated().data()),
+                               static_cast<const void*>(env->truncated().data())})
+      EXPECT_EQ(reinterpret_cast<uintptr_t>(output) % kPage, 0u) << id;
+    for (size_t i = 0; i < pages.size(); ++i)
+      for (size_t j = 0; j < pages.size(); ++j)
+        if (i != j) {
+          const bool disjoint =
+              pages[i].second < pages[j].first || pages[j].second < pages[i].first;
+          EXPECT_TRUE(disjoint) << id << ": buffers " << i << " and " << j << " share a page";
+        }
+  }
+}

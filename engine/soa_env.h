@@ -43,7 +43,6 @@ class SoaVectorEnv final : public VectorEnv {
         reset_counter_(options.num_envs, 0),
         episode_length_(options.num_envs, 0),
         episode_return_(options.num_envs, 0.0),
-        done_(options.num_envs, 0),
         ended_(options.num_envs),
         shard_ended_(ThreadPool::shard_count(options.num_envs, shard_size_), 0) {
     if (num_envs_ == 0) throw InputError("num_envs must be at least 1");
@@ -139,7 +138,7 @@ class SoaVectorEnv final : public VectorEnv {
       // Ended episodes go to this shard's own slice of `ended_`, so no other
       // core touches this shard's per-instance data.
       size_t ended = begin;
-      for_each_flag(done_.data(), begin, end, [&](size_t i) {
+      for_each_done(begin, end, [&](size_t i) {
         ended_[ended++] = {static_cast<uint32_t>(i), episode_length_[i], episode_return_[i],
                            terminated_[i] != 0};
         episode_length_[i] = 0;
@@ -168,31 +167,31 @@ class SoaVectorEnv final : public VectorEnv {
     double* __restrict returns = episode_return_.data();
     int32_t* __restrict lengths = episode_length_.data();
     const double* __restrict rewards = rewards_.data();
-    const uint8_t* __restrict terminated = terminated_.data();
     uint8_t* __restrict truncated = truncated_.data();
-    uint8_t* __restrict done = done_.data();
     for (size_t i = begin; i < end; ++i) {
       returns[i] += rewards[i];
       const int32_t length = ++lengths[i];
       truncated[i] = length >= limit;
-      done[i] = terminated[i] | truncated[i];
     }
   }
 
-  // Calls fn(i) for every i in [begin, end) with flags[i] != 0, in order,
-  // skipping eight clear flags at a time.
+  // Calls fn(i) for every instance in [begin, end) whose episode ended this
+  // step (terminated or truncated), in order, skipping eight at a time.
   template <class Fn>
-  static void for_each_flag(const uint8_t* flags, size_t begin, size_t end, Fn&& fn) {
+  void for_each_done(size_t begin, size_t end, Fn&& fn) const {
+    const uint8_t* terminated = terminated_.data();
+    const uint8_t* truncated = truncated_.data();
     size_t i = begin;
     for (; i + 8 <= end; i += 8) {
-      uint64_t word;
-      std::memcpy(&word, flags + i, sizeof word);
-      if (word == 0) continue;
+      uint64_t terminated8, truncated8;
+      std::memcpy(&terminated8, terminated + i, sizeof terminated8);
+      std::memcpy(&truncated8, truncated + i, sizeof truncated8);
+      if ((terminated8 | truncated8) == 0) continue;
       for (size_t j = i; j < i + 8; ++j)
-        if (flags[j]) fn(j);
+        if (terminated[j] | truncated[j]) fn(j);
     }
     for (; i < end; ++i)
-      if (flags[i]) fn(i);
+      if (terminated[i] | truncated[i]) fn(i);
   }
 
   void reset_instance(size_t i) {
@@ -208,7 +207,6 @@ class SoaVectorEnv final : public VectorEnv {
   SoaArray<uint64_t> reset_counter_;  // words consumed from each instance's reset stream
   SoaArray<int32_t> episode_length_;
   SoaArray<double> episode_return_;
-  SoaArray<uint8_t> done_;             // terminated | truncated of the last step (derived)
   SoaArray<EpisodeEnd> ended_;         // per shard slice [begin, end): episodes ended this step
   std::vector<uint32_t> shard_ended_;  // how many of each slice are filled
 };

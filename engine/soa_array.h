@@ -8,8 +8,8 @@
 // back, the core that steps the last shard of one array prefetches the first
 // lines of the next. Another core owns those lines, writes them in the next
 // step, and has to fetch them back first. On the 2-vCPU VM of bench/RESULTS.md
-// that made the first shard of each thread's range up to 70% slower, and
-// two-thread CartPole 11-18% slower overall.
+// the first shard of each thread's range took 17-24k cycles against 10k for
+// the others, and two-thread CartPole ran 11-18% slower overall.
 //
 // Page boundaries inside an array (between the shards of two threads) are left
 // as they are: padding every shard would break the contiguous [N][dim] layout

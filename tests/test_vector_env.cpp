@@ -285,14 +285,16 @@ TEST(VectorEnv, PerInstanceArraysOwnWholePages) {
       }
 
   ThreadPool pool(2);
-  for (const char* id : {"CartPole-v1", "MountainCarContinuous-v0"}) {
+  // Every env: each kernel declares its own state arrays, so each could forget.
+  for (const envs::EnvInfo& info : envs::registered_envs()) {
+    const std::string& id = info.spec.id;
     VectorEnvOptions options;
     options.num_envs = 1000;  // not a multiple of a page of anything
     auto env = envs::make_vector_env(id, options, pool);
     std::vector<std::pair<uintptr_t, uintptr_t>> pages;  // first and last page of each buffer
     for (const BufferView& view : env->state_buffers()) {
       if (view.count < 2) continue;  // one-value buffers (the reset seed) are not per instance
-      SCOPED_TRACE(std::string(id) + " " + view.name);
+      SCOPED_TRACE(id + " " + view.name);
       EXPECT_EQ(reinterpret_cast<uintptr_t>(view.data) % kPage, 0u);
       const auto* bytes = static_cast<const uint8_t*>(view.data);
       pages.push_back({page_of(bytes), page_of(bytes + view.count * dtype_size(view.dtype) - 1)});

@@ -16,7 +16,7 @@ DEB_PACKAGES := gcc g++ cmake ninja-build pkg-config git \
   libcli11-dev libtomlplusplus-dev libspdlog-dev libfmt-dev \
   librandom123-dev libxxhash-dev libhwy-dev libsleef-dev \
   libgtest-dev libgmock-dev libbenchmark-dev \
-  libcairo2-dev libpng-dev python3 python3-h5py python3-numpy
+  libcairo2-dev libpng-dev python3 python3-h5py python3-numpy python3-xxhash
 
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 MISSING = $(shell dpkg-query -W -f='$${Package} $${Status}\n' $(DEB_PACKAGES) 2>/dev/null \

@@ -14,17 +14,20 @@
 #include <iterator>
 #include <memory>
 #include <new>
+#include <regex>
 #include <sstream>
 
 #include "algos/a2c.h"
 #include "algos/ppo.h"
 #include "cli/run_files.h"
+#include "cli/run_folder.h"
 #include "cli/train_cmd.h"
 #include "engine/error.h"
 #include "engine/rng.h"
 #include "envs/registry.h"
 #include "io/config.h"
 #include "io/hdf5.h"
+#include "io/paths.h"
 
 namespace lockstep::cli {
 namespace fs = std::filesystem;
@@ -178,6 +181,30 @@ std::string env_spec_json(const EnvSpec& spec) {
   return out.str();
 }
 
+constexpr const char* kDatasetKind = "lockstep dataset";
+
+// Minari ids: namespace/name-vN, the namespace nested as Minari's own
+// ("mujoco/halfcheetah/expert-v0"); each part a plain file name (not "." or
+// "..", no control character), so the dataset stays inside its root.
+void check_dataset_id(const std::string& id, bool derived) {
+  static const std::regex valid("([A-Za-z0-9_.-]+/)+[A-Za-z0-9_.-]+-v[0-9]+");
+  bool plain = std::regex_match(id, valid);
+  for (size_t start = 0; plain && start < id.size();) {
+    const size_t slash = std::min(id.find('/', start), id.size());
+    const std::string part = id.substr(start, slash - start);
+    plain = part != "." && part != "..";
+    start = slash + 1;
+  }
+  if (plain) return;
+  std::string shown;
+  for (unsigned char ch : id.substr(0, 80)) shown += ch < 0x20 || ch == 0x7f ? '?' : char(ch);
+  throw InputError(derived ? "the dataset id derived from the run folder's name ('" + shown +
+                                 "') is not of the form namespace/name-vN; give --dataset-id"
+                           : "--dataset-id must be namespace/name-vN (letters, digits, '_', '.' "
+                             "and '-'; no part '.' or '..'), got '" +
+                                 shown + "'");
+}
+
 // --- Collection ------------------------------------------------------------------------------
 
 struct Collected {
@@ -201,13 +228,9 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
   if (!checkpoint.empty()) {
     agent = std::make_unique<algos::ActorCritic>(config.net, spec, n, env_config.shard_size,
                                                  config.seed);
-    const io::H5Reader file(checkpoint.string());
-    file.read("state", agent->state_buffers());
-    if (env_config.normalize_obs) {
-      std::vector<BufferView> stats;
-      env.obs_stats().append_state("obs_stats", stats);
-      file.read("state", stats);
-    }
+    std::vector<BufferView> policy = agent->state_buffers();
+    if (env_config.normalize_obs) env.obs_stats().append_state("obs_stats", policy);
+    load_checkpoint(fs::path(o.run_dir), checkpoint, policy);
   }
   env.reset();
   WrappedVectorEnv& raw = env.env();
@@ -350,6 +373,7 @@ void write_minari(const fs::path& data_dir, const std::string& dataset_id, const
   const size_t d = tr.d, ad = tr.ad;
   {
     io::H5Writer out((data_dir / "main_data.hdf5").string(), false);
+    out.attribute("kind", kDatasetKind);  // what lets a later export replace it
     std::vector<float> obs, float_actions;
     std::vector<int64_t> int_actions;
     std::vector<double> rewards, state;
@@ -403,13 +427,7 @@ void write_minari(const fs::path& data_dir, const std::string& dataset_id, const
   if (!env_spec.empty()) meta << ", \"env_spec\": " << json_string(env_spec);
   meta << ", \"algorithm_name\": " << json_string(algorithm)
        << ", \"author\": \"lockstep\", \"code_permalink\": \"lockstep export\"}";
-  const fs::path meta_path = data_dir / "metadata.json";
-  {
-    std::ofstream f(meta_path.string() + ".tmp");
-    f << meta.str();
-    if (!f.flush()) throw InputError(meta_path.string() + ": cannot write (disk full?)");
-  }
-  fs::rename(meta_path.string() + ".tmp", meta_path);
+  io::write_file_atomic(data_dir / "metadata.json", meta.str());
 }
 
 // D4RL: one flat file; the exported episodes of each instance are one run of
@@ -430,6 +448,7 @@ void write_d4rl(const fs::path& path, const EnvSpec& spec, const Collected& c, u
     by_instance[e.instance].push_back(&e);
   }
   io::H5Writer out(path.string(), false);
+  out.attribute("kind", kDatasetKind);  // what lets a later export replace it
   const std::vector<uint64_t> flat = {n}, obs = {n, d};
   const int64_t observations = out.begin_array("observations", Dtype::Float32, obs);
   const int64_t next_observations = out.begin_array("next_observations", Dtype::Float32, obs);
@@ -483,17 +502,16 @@ int export_command(const ExportOptions& o) {
   if ((o.episodes == 0) == (o.steps == 0))
     throw InputError("give one of --episodes E or --steps S (at least 1)");
   if (o.instances < 1) throw InputError("--instances must be at least 1");
+  if (o.out) io::refuse_protected(*o.out, "--out");
   const fs::path run(o.run_dir);
   if (!fs::is_directory(run)) throw InputError(o.run_dir + ": no such run folder");
-  // The policy: a checkpoint's parameters and config, or random actions.
+  // The run's own config (run.h5, never the editable config.toml); the policy:
+  // a checkpoint of this run (checked), or random actions.
+  const io::H5Reader run_file((run / "run.h5").string());
+  if (file_kind(run_file) != "lockstep run") throw InputError(run_file.path() + ": not a run file");
   fs::path checkpoint;
-  std::string text;
   uint64_t policy_step = 0;
-  if (o.policy == "random") {
-    std::ifstream in(run / "config.toml");
-    if (!in) throw InputError((run / "config.toml").string() + ": cannot open file");
-    text.assign(std::istreambuf_iterator<char>(in), {});
-  } else {
+  if (o.policy != "random") {
     std::string name;
     if (o.policy.rfind("checkpoint:", 0) == 0)
       name = o.policy.substr(11);
@@ -501,15 +519,23 @@ int export_command(const ExportOptions& o) {
       throw InputError("--policy must be latest, random or checkpoint:step_N, got '" + o.policy +
                        "'");
     checkpoint = find_checkpoint(run, name);
-    const io::H5Reader file(checkpoint.string());
-    if (file_kind(file) != "lockstep checkpoint")
-      throw InputError(checkpoint.string() + ": not a checkpoint");
-    text = file.attribute("config");
-    policy_step = std::stoull(file.attribute("steps"));
+    policy_step = checkpoint_steps(checkpoint.filename().string()).value_or(0);
   }
   std::string algo;
-  const algos::OnPolicyConfig config =
-      read_on_policy_config(text, o.run_dir + " (stored config)", algo);
+  const algos::OnPolicyConfig config = read_on_policy_config(
+      run_file.attribute("config"), run_file.path() + " (stored config)", algo);
+  // Where it writes, checked before the (long) collection.
+  std::string dataset_id;
+  fs::path d4rl_path;
+  if (o.format == "minari") {
+    dataset_id =
+        o.dataset_id.empty() ? "lockstep/" + run.filename().string() + "-v0" : o.dataset_id;
+    check_dataset_id(dataset_id, o.dataset_id.empty());
+  } else {
+    d4rl_path =
+        o.out ? fs::path(*o.out) : run / "datasets" / (run.filename().string() + "_d4rl.hdf5");
+    require_replaceable_file(d4rl_path, "lockstep dataset", "--out");
+  }
   const uint64_t seed =
       o.seed >= 0 ? static_cast<uint64_t>(o.seed) : config.seed + 1'000'003;  // not a training seed
   Collected c = collect(o, config, checkpoint, seed);
@@ -524,22 +550,16 @@ int export_command(const ExportOptions& o) {
   const auto start = std::chrono::steady_clock::now();
   std::string where;
   if (o.format == "minari") {
-    const std::string id =
-        o.dataset_id.empty() ? "lockstep/" + run.filename().string() + "-v0" : o.dataset_id;
-    const size_t dash = id.rfind("-v");
-    if (dash == std::string::npos || dash + 2 >= id.size() ||
-        id.find_first_not_of("0123456789", dash + 2) != std::string::npos)
-      throw InputError("--dataset-id must end in -v<N>, got '" + id + "'");
-    const fs::path root = o.out.empty() ? run / "datasets" : fs::path(o.out);
-    const fs::path data_dir = root / id / "data";
-    write_minari(data_dir, id, spec, c, seed, algorithm);
-    where = data_dir.string();
+    // The dataset folder is written beside an older export of the same id and
+    // takes its place at the end (only an export of lockstep's is replaced).
+    const fs::path root = o.out ? fs::path(*o.out) : run / "datasets";
+    OutputFolder folder(root / dataset_id, true, false, require_lockstep_dataset_folder);
+    write_minari(folder.path() / "data", dataset_id, spec, c, seed, algorithm);
+    folder.commit();
+    where = (root / dataset_id / "data").string();
   } else {
-    const fs::path path = o.out.empty()
-                              ? run / "datasets" / (run.filename().string() + "_d4rl.hdf5")
-                              : fs::path(o.out);
-    write_d4rl(path, spec, c, seed, algorithm, policy_step);
-    where = path.string();
+    write_d4rl(d4rl_path, spec, c, seed, algorithm, policy_step);
+    where = d4rl_path.string();
   }
   const double write_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

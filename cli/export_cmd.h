@@ -1,6 +1,7 @@
 #pragma once
 // `lockstep export RUN_DIR --format minari|d4rl`.
 #include <cstdint>
+#include <optional>
 #include <string>
 
 namespace lockstep::cli {
@@ -12,7 +13,8 @@ struct ExportOptions {
   uint64_t steps = 0;             // ... or once the complete episodes hold this many steps
   std::string policy = "latest";  // latest, random, checkpoint:step_N
   size_t instances = 64;
-  std::string out;         // Minari: the datasets root; D4RL: the file (defaults in RUN_DIR)
+  std::optional<std::string>
+      out;                 // Minari: the datasets root; D4RL: the file (defaults in RUN_DIR)
   std::string dataset_id;  // Minari: namespace/name-vN (default lockstep/<run>-v0)
   bool deterministic = false;
   long long seed = -1;  // -1: derived from the run's seed

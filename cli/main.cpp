@@ -354,6 +354,11 @@ int run(int argc, char** argv) {
     return 2;
   }
 
+  // An empty value given is still given (CLI11 leaves the optional unset):
+  // `--out ""` must be refused, not mean the default folder.
+  if (train->count("--out") && !train_options.out) train_options.out = "";
+  if (export_cmd->count("--out") && !export_options.out) export_options.out = "";
+
   if (version) {
     print_version();
     return 0;

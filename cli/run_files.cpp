@@ -1,6 +1,7 @@
 #include "cli/run_files.h"
 
 #include <algorithm>
+#include <charconv>
 
 #include "engine/build_info.h"
 #include "engine/error.h"
@@ -20,6 +21,7 @@ void write_info(io::H5Writer& out, const RunInfo& info, const std::string& kind)
   out.attribute("config", info.config_text);
   out.attribute("", "seed", static_cast<int64_t>(info.seed));
   out.attribute("", "threads", static_cast<int64_t>(info.threads));
+  out.attribute("run_id", run_id(info));
 }
 
 // Columns of a log, as extendible 1-D datasets (pandas: DataFrame({k: f[g][k][:]})).
@@ -56,6 +58,9 @@ void write_logs(io::H5Writer& out, const RunLog& log) {
   put(out, "updates/approx_kl", column(u, &UpdateStats::approx_kl));
   put(out, "updates/clip_fraction", column(u, &UpdateStats::clip_fraction));
   put(out, "updates/grad_norm", column(u, &UpdateStats::grad_norm));
+  // Logging only (no digest covers it): seconds since the run started, over
+  // all its sessions, so totals survive a resume.
+  put(out, "updates/wall_seconds", column(u, &UpdateStats::wall_seconds));
   // The digest chain: one XXH3-128 (high, low) per update, whole and by part.
   const std::pair<const char*, Digest128 algos::StateDigest::*> parts[] = {
       {"total", &algos::StateDigest::total},
@@ -72,14 +77,82 @@ void write_logs(io::H5Writer& out, const RunLog& log) {
     out.write_array(std::string("digests/") + name, Dtype::UInt64, words.data(), {u.size(), 2},
                     true);
   }
+  std::vector<uint64_t> words;
+  for (const Digest128& d : log_chain(log)) {
+    words.push_back(d.high);
+    words.push_back(d.low);
+  }
+  out.write_array("digests/log", Dtype::UInt64, words.data(), {u.size(), 2}, true);
+}
+
+// The updates' episodes: those that ended by each update's step, in log order.
+template <class Fn>
+void for_each_update(const RunLog& log, Fn&& fn) {
+  size_t first = 0;
+  for (const auto& u : log.updates) {
+    size_t last = first;
+    while (last < log.episodes.size() && log.episodes[last].step <= u.steps) ++last;
+    fn(u, std::span<const algos::EpisodeRecord>(log.episodes.data() + first, last - first));
+    first = last;
+  }
 }
 
 }  // namespace
 
+std::optional<uint64_t> checkpoint_steps(const std::string& file) {
+  if (file.size() <= 8 || file.rfind("step_", 0) != 0 || !file.ends_with(".h5")) return {};
+  uint64_t steps = 0;
+  const char* first = file.data() + 5;
+  const char* last = file.data() + file.size() - 3;
+  const auto [end, error] = std::from_chars(first, last, steps);
+  if (error != std::errc() || end != last || *first == '+') return {};
+  return steps;
+}
+
+std::string run_id(const RunInfo& info) {
+  Hasher h;
+  const std::string text = "lockstep run\n" + info.algo + "\n" + info.config_text;
+  h.update(text.data(), text.size());
+  return h.finish().hex();
+}
+
+Digest128 log_digest(const Digest128& previous, const algos::UpdateStats& u,
+                     std::span<const algos::EpisodeRecord> episodes) {
+  Hasher h;
+  auto add = [&](const auto& value) { h.update(&value, sizeof value); };
+  add(previous.high);
+  add(previous.low);
+  // The logged fields one by one (no padding bytes); wall time is not a result.
+  for (const uint64_t v : {u.update, u.steps}) add(v);
+  for (const double v :
+       {u.lr, u.policy_loss, u.value_loss, u.entropy, u.approx_kl, u.clip_fraction, u.grad_norm})
+    add(v);
+  for (const auto& e : episodes) {
+    add(e.step);
+    add(e.instance);
+    add(e.length);
+    add(e.episode_return);
+    const uint8_t terminated = e.terminated ? 1 : 0;
+    add(terminated);
+  }
+  return h.finish();
+}
+
+std::vector<Digest128> log_chain(const RunLog& log) {
+  std::vector<Digest128> chain;
+  chain.reserve(log.updates.size());
+  Digest128 previous;
+  for_each_update(log, [&](const algos::UpdateStats& u, std::span<const algos::EpisodeRecord> e) {
+    previous = log_digest(previous, u, e);
+    chain.push_back(previous);
+  });
+  return chain;
+}
+
 void write_checkpoint(const fs::path& path, const RunInfo& info,
                       const std::vector<BufferView>& state, const RunLog& log, uint64_t update,
                       uint64_t steps) {
-  io::H5Writer out(path.string());
+  io::H5Writer out(path.string(), true, true);
   write_info(out, info, "lockstep checkpoint");
   out.attribute("", "update", static_cast<int64_t>(update));
   out.attribute("", "steps", static_cast<int64_t>(steps));
@@ -90,7 +163,7 @@ void write_checkpoint(const fs::path& path, const RunInfo& info,
 
 void write_run_file(const fs::path& path, const RunInfo& info, const RunLog& log,
                     const std::string& last_checkpoint) {
-  io::H5Writer out(path.string());
+  io::H5Writer out(path.string(), true, true);
   write_info(out, info, "lockstep run");
   out.attribute("", "updates", static_cast<int64_t>(log.updates.size()));
   out.attribute("", "steps",
@@ -128,12 +201,14 @@ RunLog read_log(const io::H5Reader& f) {
   const auto kl = f.read_all<double>("updates/approx_kl");
   const auto cf = f.read_all<double>("updates/clip_fraction");
   const auto gn = f.read_all<double>("updates/grad_norm");
+  const auto wall = f.has("updates/wall_seconds") ? f.read_all<double>("updates/wall_seconds")
+                                                  : std::vector<double>(update.size(), 0.0);
   std::vector<uint64_t> digests[5];
   const char* names[5] = {"total", "parameters", "optimizer", "environment", "rng"};
   for (int p = 0; p < 5; ++p) digests[p] = f.read_all<uint64_t>(std::string("digests/") + names[p]);
   const size_t n = update.size();
   if (steps.size() != n || lr.size() != n || pl.size() != n || vl.size() != n || ent.size() != n ||
-      kl.size() != n || cf.size() != n || gn.size() != n)
+      kl.size() != n || cf.size() != n || gn.size() != n || wall.size() != n)
     throw InputError(f.path() + ": the update log's columns differ in length");
   for (int p = 0; p < 5; ++p)
     if (digests[p].size() != 2 * n)
@@ -151,12 +226,57 @@ RunLog read_log(const io::H5Reader& f) {
     u.approx_kl = kl[k];
     u.clip_fraction = cf[k];
     u.grad_norm = gn[k];
+    u.wall_seconds = wall[k];
     Digest128* parts[5] = {&u.digest.total, &u.digest.parameters, &u.digest.optimizer,
                            &u.digest.environment, &u.digest.rng};
     for (int p = 0; p < 5; ++p) *parts[p] = {digests[p][2 * k], digests[p][2 * k + 1]};
     log.updates.push_back(u);
   }
+  const auto stored = f.read_all<uint64_t>("digests/log");
+  if (stored.size() != 2 * n)
+    throw InputError(f.path() + ": the log's digest chain has " +
+                     std::to_string(stored.size() / 2) + " entries for " + std::to_string(n) +
+                     " updates");
+  const std::vector<Digest128> chain = log_chain(log);
+  for (size_t k = 0; k < n; ++k)
+    if (!(chain[k] == Digest128{stored[2 * k], stored[2 * k + 1]}))
+      throw InputError(f.path() + ": the log of update " + std::to_string(k + 1) +
+                       " does not match its digest (digests/log)");
   return log;
+}
+
+void load_checkpoint(const fs::path& run, const fs::path& path,
+                     const std::vector<BufferView>& state, RunLog* log) {
+  const io::H5Reader run_file((run / "run.h5").string());
+  if (file_kind(run_file) != "lockstep run") throw InputError(run_file.path() + ": not a run file");
+  try {
+    const io::H5Reader checkpoint(path.string());
+    if (file_kind(checkpoint) != "lockstep checkpoint")
+      throw InputError(checkpoint.path() + ": not a checkpoint");
+    if (!checkpoint.has_attribute("", "run_id") || !run_file.has_attribute("", "run_id"))
+      throw InputError(checkpoint.path() + ": has no run identity (written by an older lockstep)");
+    if (checkpoint.attribute("run_id") != run_file.attribute("run_id"))
+      throw InputError(checkpoint.path() + ": a checkpoint of another run (another config or " +
+                       "seed: run id " + checkpoint.attribute("run_id") + ", " + run_file.path() +
+                       " has " + run_file.attribute("run_id") + ")");
+    checkpoint.read("state", state);
+    if (log) *log = read_log(checkpoint);
+  } catch (const InputError& e) {
+    throw InputError(e.what() + previous_checkpoint_hint(run, path));
+  }
+}
+
+std::string previous_checkpoint_hint(const fs::path& run, const fs::path& checkpoint) {
+  const uint64_t steps = checkpoint_steps(checkpoint.filename().string()).value_or(UINT64_MAX);
+  std::optional<uint64_t> previous;
+  std::error_code error;
+  for (const auto& e : fs::directory_iterator(run / "checkpoints", error)) {
+    const auto s = checkpoint_steps(e.path().filename().string());
+    if (s && *s < steps && (!previous || *s > *previous)) previous = s;
+  }
+  if (!previous) return "; there is no earlier checkpoint";
+  const std::string earlier = "step_" + std::to_string(*previous);
+  return "; the previous checkpoint is " + earlier + " (--from " + earlier + ")";
 }
 
 fs::path checkpoint_path(const fs::path& run, uint64_t steps) {
@@ -175,14 +295,10 @@ fs::path find_checkpoint(const fs::path& run, const std::string& name) {
   uint64_t newest_steps = 0;
   if (fs::is_directory(run / "checkpoints"))
     for (const auto& entry : fs::directory_iterator(run / "checkpoints")) {
-      const std::string file = entry.path().filename().string();
-      if (file.rfind("step_", 0) != 0 || entry.path().extension() != ".h5") continue;
-      const std::string digits = file.substr(5, file.size() - 8);
-      if (digits.empty() || digits.find_first_not_of("0123456789") != std::string::npos) continue;
-      const uint64_t steps = std::stoull(digits);
-      if (!newest || steps > newest_steps) {
+      const auto steps = checkpoint_steps(entry.path().filename().string());
+      if (steps && (!newest || *steps > newest_steps)) {
         newest = entry.path();
-        newest_steps = steps;
+        newest_steps = *steps;
       }
     }
   if (!newest)

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -26,6 +27,15 @@ struct RunInfo {
   uint64_t seed = 0;
   int threads = 0;
 };
+// The identity of a run: XXH3-128 of its algorithm and resolved config (which
+// holds the seed). run.h5 and every checkpoint carry it as "run_id".
+std::string run_id(const RunInfo& info);
+
+// The log's digest chain: entry k hashes entry k-1, update k's log row and the
+// episodes that ended in it ("digests/log"; what verify compares besides the state).
+Digest128 log_digest(const Digest128& previous, const algos::UpdateStats& update,
+                     std::span<const algos::EpisodeRecord> episodes);
+std::vector<Digest128> log_chain(const RunLog& log);
 
 void write_checkpoint(const std::filesystem::path& path, const RunInfo& info,
                       const std::vector<BufferView>& state, const RunLog& log, uint64_t update,
@@ -33,12 +43,25 @@ void write_checkpoint(const std::filesystem::path& path, const RunInfo& info,
 void write_run_file(const std::filesystem::path& path, const RunInfo& info, const RunLog& log,
                     const std::string& last_checkpoint);
 
-// The logs stored in a checkpoint or run file (InputError naming what is missing).
+// The logs stored in a checkpoint or run file (InputError naming what is
+// missing or corrupt: each column carries its digest, and the chain in
+// digests/log must match the rows).
 RunLog read_log(const io::H5Reader& file);
+// Reads a checkpoint of the run folder `run` into `state` (and its logs into
+// `log`, if given) after checking that it is a checkpoint of that run (its
+// run_id is run.h5's); every buffer is checked against the digest it carries.
+// InputError names the first corrupt part and suggests the previous checkpoint.
+void load_checkpoint(const std::filesystem::path& run, const std::filesystem::path& checkpoint,
+                     const std::vector<BufferView>& state, RunLog* log = nullptr);
+// "; the previous checkpoint is step_N (--from step_N)", or that there is none.
+std::string previous_checkpoint_hint(const std::filesystem::path& run,
+                                     const std::filesystem::path& checkpoint);
 // "lockstep run" or "lockstep checkpoint"; InputError for any other HDF5 file.
 std::string file_kind(const io::H5Reader& file);
 
 std::filesystem::path checkpoint_path(const std::filesystem::path& run, uint64_t steps);
+// N of a checkpoint's file name "step_N.h5", or nothing for any other name.
+std::optional<uint64_t> checkpoint_steps(const std::string& file_name);
 // The newest checkpoint of a run folder, or a named one ("step_N" or a path).
 // InputError naming the folder when there is none.
 std::filesystem::path find_checkpoint(const std::filesystem::path& run,

@@ -11,11 +11,14 @@
 #include <vector>
 
 #include "algos/tabular.h"
+#include "cli/run_files.h"
+#include "cli/run_folder.h"
 #include "engine/error.h"
 #include "envs/grid_worlds.h"
 #include "envs/registry.h"
 #include "io/config.h"
 #include "io/csv.h"
+#include "io/paths.h"
 #include "io/png.h"
 
 namespace lockstep::cli {
@@ -164,9 +167,7 @@ void write_pictures(const fs::path& run, const algos::TabularConfig& c,
 }
 
 void write_file(const fs::path& path, const std::string& text) {
-  std::ofstream out(path);
-  out << text;
-  if (!out.flush()) throw InputError(path.string() + ": cannot write");
+  io::write_file_atomic(path, text);
 }
 
 }  // namespace
@@ -176,8 +177,8 @@ int train_tabular_command(const TrainOptions& options) {
   uint64_t path_checks = 0;
   algos::TabularConfig c = read_tabular(config, path_checks);
   if (options.seed >= 0) c.seed = static_cast<uint64_t>(options.seed);
-  const fs::path run = options.out.empty() ? fs::path("runs") / fs::path(options.config_path).stem()
-                                           : fs::path(options.out);
+  const fs::path run = options.out ? fs::path(*options.out)
+                                   : fs::path("runs") / fs::path(options.config_path).stem();
   ThreadPool pool(options.threads);
   std::printf("training %s on %s: %zu agents x %llu episodes, %d threads\n", c.method.c_str(),
               c.env_id.c_str(), c.agents, static_cast<unsigned long long>(c.episodes),
@@ -214,13 +215,18 @@ int train_tabular_command(const TrainOptions& options) {
     held[k] = {usual->first, static_cast<double>(usual->second) / static_cast<double>(checks_done)};
   }
 
-  // Write everything under a temporary name, then rename: no half-written run folder.
-  const fs::path tmp = run.string() + ".tmp-" + std::to_string(::getpid());
-  fs::create_directories(tmp);
+  // The folder is claimed only now (a replacement is written beside the old
+  // run and takes its place at the end); run.h5 first, so that what is in it
+  // is provably lockstep's from the start.
+  OutputFolder folder(run, options.force, true, require_lockstep_run);
+  const fs::path tmp = folder.path();
   std::string resolved = config.resolved();
   if (options.seed >= 0)
     resolved += "# --seed " + std::to_string(options.seed) + " overrode the seed above\n";
-  write_file(tmp / "config.toml", "seed_used = " + std::to_string(c.seed) + "\n" + resolved);
+  resolved = "seed_used = " + std::to_string(c.seed) + "\n" + resolved;
+  write_run_file(tmp / "run.h5", RunInfo{"tabular", resolved, c.seed, pool.threads()}, RunLog{},
+                 "");
+  write_file(tmp / "config.toml", resolved);
   {
     std::ostringstream q;
     q << "agent,state,action,value\n";
@@ -255,14 +261,14 @@ int train_tabular_command(const TrainOptions& options) {
   write_file(tmp / "paths.json", paths.str());
   const double updates_per_s = static_cast<double>(result.updates) / result.seconds;
   std::ostringstream summary;
-  summary << "{\"method\": \"" << c.method << "\", \"env_id\": \"" << c.env_id
-          << "\", \"agents\": " << c.agents << ", \"episodes\": " << c.episodes
+  summary << "{\"kind\": \"lockstep summary\", \"method\": \"" << c.method << "\", \"env_id\": \""
+          << c.env_id << "\", \"agents\": " << c.agents << ", \"episodes\": " << c.episodes
           << ", \"steps\": " << result.steps << ", \"updates\": " << result.updates
           << ", \"wall_seconds\": " << result.seconds << ", \"updates_per_s\": " << updates_per_s
           << ", \"agents_reaching_goal\": " << goal << "}\n";
   write_file(tmp / "summary.json", summary.str());
-  if (fs::exists(run)) fs::remove_all(run);
-  fs::rename(tmp, run);
+  folder.commit();
+  if (!options.json_summary.empty()) write_file(options.json_summary, summary.str());
 
   std::printf("  %.2f s, %llu updates (%.3g per second)\n", result.seconds,
               static_cast<unsigned long long>(result.updates), updates_per_s);

@@ -19,11 +19,13 @@
 #include "algos/a2c.h"
 #include "algos/ppo.h"
 #include "cli/run_files.h"
+#include "cli/run_folder.h"
 #include "engine/build_info.h"
 #include "engine/error.h"
 #include "envs/registry.h"
 #include "io/config.h"
 #include "io/hdf5.h"
+#include "io/paths.h"
 
 namespace lockstep::cli {
 namespace fs = std::filesystem;
@@ -157,9 +159,11 @@ std::string duration(double seconds) {
 
 // --- Progress, logs and the summary ---------------------------------------------------------
 
+// SIGINT and SIGTERM (what cluster schedulers send first) end training after
+// the current update, with a final checkpoint; the exit status is 128 + signal.
 volatile std::sig_atomic_t interrupted = 0;
-extern "C" void on_sigint(int) {
-  interrupted = 1;
+extern "C" void on_stop_signal(int signal) {
+  interrupted = signal;
 }
 
 // Logs every update into the run's log, shows progress, tracks the reward
@@ -253,8 +257,8 @@ std::string summary_json(const std::string& algo, const std::string& env_id, uin
   const double wall = p.wall();
   std::ostringstream out;
   out.precision(10);
-  out << "{\"algo\": \"" << algo << "\", \"env_id\": \"" << env_id << "\", \"seed\": " << seed
-      << ", \"threads\": " << threads << ", \"steps\": " << p.steps()
+  out << "{\"kind\": \"lockstep summary\", \"algo\": \"" << algo << "\", \"env_id\": \"" << env_id
+      << "\", \"seed\": " << seed << ", \"threads\": " << threads << ", \"steps\": " << p.steps()
       << ", \"episodes\": " << p.episodes() << ", \"wall_seconds\": " << wall
       << ", \"steps_per_s\": " << static_cast<double>(p.steps()) / wall
       << ", \"final_mean_return\": ";
@@ -272,23 +276,18 @@ std::string summary_json(const std::string& algo, const std::string& env_id, uin
 }
 
 void write_text(const fs::path& path, const std::string& text) {
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream out(tmp);
-    out << text;
-    if (!out.flush()) throw InputError(path.string() + ": cannot write");
-  }
-  fs::rename(tmp, path);
+  io::write_file_atomic(path, text);
 }
 
 struct SessionOptions {
-  fs::path run;
+  fs::path run;  // the run folder (for a new run: where it will be)
   int threads = 0;
   uint64_t checkpoint_every = 0;  // updates; 0: a tenth of the run
   uint64_t until_step = 0;        // 0: the config's total_steps
   std::string json_summary;
-  std::string resume_from;  // a checkpoint path: resume instead of starting
-  bool force = false;       // a new run may replace an existing folder
+  bool resume = false;      // continue the run in `run` (from resume_from, or from step 0)
+  std::string resume_from;  // a checkpoint path; empty: the run has none yet
+  bool force = false;       // a new run may replace an existing run folder
 };
 
 // Trains (or resumes) an on-policy algorithm in its run folder: checkpoints
@@ -302,38 +301,45 @@ int run_session(const std::string& algo_name, const AlgoConfig& c, const std::st
   algos::OnPolicyRun& run = built->run();
   const EnvSpec& spec = run.env.spec();
   RunLog log;
-  if (!o.resume_from.empty()) {
-    const io::H5Reader checkpoint(o.resume_from);
-    if (file_kind(checkpoint) != "lockstep checkpoint")
-      throw InputError(o.resume_from + ": not a checkpoint");
-    checkpoint.read("state", run.state_buffers());
-    log = read_log(checkpoint);
-    if (log.updates.size() != run.update())
-      throw InputError(o.resume_from + ": its log has " + std::to_string(log.updates.size()) +
-                       " updates, its state " + std::to_string(run.update()));
+  const RunInfo info{algo_name, config_text, c.seed, pool.threads()};
+  // A new run claims its folder only now, with the config valid and the
+  // algorithm built; with --force it is written beside the old one, which it
+  // replaces at the end.
+  std::optional<OutputFolder> folder;
+  io::FolderLock lock;
+  fs::path dir = o.run;  // where this session writes
+  if (o.resume) {
+    lock = io::FolderLock(o.run);
+    remove_stale_temporaries(o.run);
+    if (!o.resume_from.empty()) {
+      load_checkpoint(o.run, o.resume_from, run.state_buffers(), &log);
+      if (log.updates.size() != run.update() ||
+          (!log.updates.empty() && !(log.updates.back().digest == run.state_digest())))
+        throw InputError(o.resume_from + ": its state does not match its log (update " +
+                         std::to_string(run.update()) + ")" +
+                         previous_checkpoint_hint(o.run, o.resume_from));
+    }
     std::printf("resuming %s on %s from %s (update %llu, step %llu), %d threads\n",
-                algo_name.c_str(), spec.id.c_str(), o.resume_from.c_str(),
+                algo_name.c_str(), spec.id.c_str(),
+                o.resume_from.empty() ? "the start (no checkpoint yet)" : o.resume_from.c_str(),
                 static_cast<unsigned long long>(run.update()),
                 static_cast<unsigned long long>(run.steps()), pool.threads());
   } else {
-    // The config is valid and the algorithm built: only now is anything written.
-    if (fs::exists(o.run)) {
-      if (!o.force)
-        throw InputError(o.run.string() +
-                         ": already exists (resume it with `lockstep resume`, or pass --force to "
-                         "replace it)");
-      fs::remove_all(o.run);
-    }
-    fs::create_directories(o.run / "checkpoints");
-    write_text(o.run / "config.toml", config_text);
+    folder.emplace(o.run, o.force, true, require_lockstep_run);
+    dir = folder->path();
+    fs::create_directories(dir / "checkpoints");
+    write_text(dir / "config.toml", config_text);
+    write_run_file(dir / "run.h5", info, log, "");  // the folder is a lockstep run from here on
     std::printf("training %s on %s: %zu instances x %zu steps per update, %llu steps, %d threads\n",
                 algo_name.c_str(), spec.id.c_str(), c.env.num_envs, c.rollout_steps,
                 static_cast<unsigned long long>(run.total_updates * c.steps_per_update()),
                 pool.threads());
+    if (folder->replacing())
+      std::printf("  writing in %s; it replaces %s when the run ends\n", dir.c_str(),
+                  o.run.c_str());
   }
   std::fflush(stdout);
   log.updates.reserve(run.total_updates);  // the log grows only by episodes during training
-  const RunInfo info{algo_name, config_text, c.seed, pool.threads()};
   const uint64_t every =
       o.checkpoint_every ? o.checkpoint_every : std::max<uint64_t>(1, run.total_updates / 10);
   // Checkpoints are written by a background thread from a snapshot of the
@@ -365,11 +371,11 @@ int run_session(const std::string& algo_name, const AlgoConfig& c, const std::st
     snap->log = log;
     snap->update = run.update();
     snap->steps = run.steps();
-    writer = std::thread([snap, &info, &o, &writer_error] {
+    writer = std::thread([snap, &info, &dir, &writer_error] {
       try {
-        const fs::path path = checkpoint_path(o.run, snap->steps);
+        const fs::path path = checkpoint_path(dir, snap->steps);
         write_checkpoint(path, info, snap->views, snap->log, snap->update, snap->steps);
-        write_run_file(o.run / "run.h5", info, snap->log, path.filename().string());
+        write_run_file(dir / "run.h5", info, snap->log, path.filename().string());
       } catch (...) {
         writer_error = std::current_exception();
       }
@@ -379,15 +385,26 @@ int run_session(const std::string& algo_name, const AlgoConfig& c, const std::st
     checkpoint_seconds += std::chrono::duration<double>(Clock::now() - start).count();
   };
   const uint64_t total_steps = run.total_updates * c.steps_per_update();
+  // Training stops at the end of an update: --until-step is rounded up to one.
+  const uint64_t per_update = c.steps_per_update();
+  const uint64_t until =
+      o.until_step ? std::min(total_steps, o.until_step / per_update * per_update +
+                                               (o.until_step % per_update ? per_update : 0))
+                   : total_steps;
+  if (o.until_step && until != o.until_step)
+    std::printf("  --until-step %llu is rounded up to the end of an update: step %llu\n",
+                static_cast<unsigned long long>(o.until_step),
+                static_cast<unsigned long long>(until));
   Progress progress(
-      o.until_step ? std::min(o.until_step, total_steps) : total_steps, spec.reward_threshold, log,
+      until, spec.reward_threshold, log,
       [&](const algos::UpdateStats& u) {
         if (u.update % every == 0) checkpoint();
       },
       false);
   const uint64_t start_steps = run.steps();
   interrupted = 0;
-  std::signal(SIGINT, on_sigint);
+  std::signal(SIGINT, on_stop_signal);
+  std::signal(SIGTERM, on_stop_signal);
   try {
     built->train(&progress, o.until_step);
   } catch (...) {
@@ -395,14 +412,17 @@ int run_session(const std::string& algo_name, const AlgoConfig& c, const std::st
     throw;
   }
   std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
   if (checkpointed != run.update()) checkpoint();
   wait_for_writer();
+  if (folder) folder->commit();  // a replacement takes the old run's place (interrupted too)
   const std::string digest = run.agent.param_digest().hex();
   if (interrupted) {
     std::printf(
-        "\ninterrupted at step %llu: checkpoint written; continue with `lockstep resume %s`\n",
-        static_cast<unsigned long long>(run.steps()), o.run.c_str());
-    return 130;
+        "\ninterrupted (%s) at step %llu: checkpoint written; continue with `lockstep resume %s`\n",
+        interrupted == SIGTERM ? "SIGTERM" : "SIGINT", static_cast<unsigned long long>(run.steps()),
+        o.run.c_str());
+    return 128 + interrupted;
   }
   const std::string summary =
       summary_json(algo_name, spec.id, c.seed, pool.threads(), progress, digest);
@@ -446,24 +466,59 @@ int start_session(io::Config& config, const std::string& algo, const SessionOpti
     const auto c = read_ppo(config);
     return run_session<algos::Ppo>("ppo", c, config.resolved(), config, o);
   }
-  const auto c = read_a2c(config);
-  return run_session<algos::A2c>("a2c", c, config.resolved(), config, o);
+  if (algo == "a2c") {
+    const auto c = read_a2c(config);
+    return run_session<algos::A2c>("a2c", c, config.resolved(), config, o);
+  }
+  throw InputError(config.source() + ": a " + algo + " run has no checkpoints to resume");
+}
+
+// The output checks, before anything is read: no protected path; an existing
+// run folder only with --force and only if it is lockstep's; a summary file
+// only over a summary lockstep wrote.
+void check_outputs(const std::optional<fs::path>& run, bool force,
+                   const std::string& json_summary) {
+  if (run) {
+    io::refuse_protected(*run, "--out");
+    if (fs::exists(fs::symlink_status(*run))) {
+      if (!force)
+        throw InputError(run->string() +
+                         ": already exists (resume it with `lockstep resume`, or pass --force to "
+                         "replace it)");
+      require_lockstep_run(*run);
+    }
+  }
+  if (!json_summary.empty()) {
+    io::refuse_protected(json_summary, "--json-summary");
+    require_replaceable_file(json_summary, "lockstep summary", "--json-summary");
+  }
+}
+
+bool has_checkpoint(const fs::path& run) {
+  std::error_code error;
+  for (const auto& e : fs::directory_iterator(run / "checkpoints", error))
+    if (checkpoint_steps(e.path().filename().string())) return true;
+  return false;
 }
 
 }  // namespace
 
 int train_command(const TrainOptions& options) {
+  // Where it writes is checked before anything is read.
+  const fs::path out = options.out ? fs::path(*options.out)
+                                   : fs::path("runs") / fs::path(options.config_path).stem();
+  check_outputs(out, options.force, options.json_summary);
   io::Config config = io::Config::load(options.config_path, with_cli_overrides(options));
   const std::string algo = read_algo(config);
   if (algo == "tabular") {
     TrainOptions tabular = options;
     tabular.overrides = with_cli_overrides(options);
     tabular.seed = tabular.total_steps = -1;  // now overrides
+    tabular.out = out.string();
     return train_tabular_command(tabular);
   }
   SessionOptions o;
-  o.run = options.out.empty() ? fs::path("runs") / fs::path(options.config_path).stem()
-                              : fs::path(options.out);
+  o.run = out;
   o.threads = options.threads;
   o.checkpoint_every = options.checkpoint_every;
   o.json_summary = options.json_summary;
@@ -473,20 +528,19 @@ int train_command(const TrainOptions& options) {
 
 int resume_command(const ResumeOptions& r) {
   const fs::path run(r.run_dir);
-  const fs::path checkpoint = find_checkpoint(run, r.from);
-  const io::H5Reader file(checkpoint.string());
-  if (file_kind(file) != "lockstep checkpoint")
-    throw InputError(checkpoint.string() + ": not a checkpoint");
+  if (!r.json_summary.empty()) check_outputs(std::nullopt, false, r.json_summary);
+  if (!fs::is_directory(run)) throw InputError(r.run_dir + ": no such run folder");
+  // The run's own config (run.h5), never the editable config.toml.
+  const io::H5Reader file((run / "run.h5").string());
+  if (file_kind(file) != "lockstep run") throw InputError(file.path() + ": not a run file");
   const std::string text = file.attribute("config");
-  // A checkpoint belongs to the run whose config it carries.
-  if (fs::exists(run / "config.toml")) {
-    std::ifstream in(run / "config.toml");
-    const std::string run_config((std::istreambuf_iterator<char>(in)), {});
-    if (run_config != text)
-      throw InputError(checkpoint.string() + ": a checkpoint of another config than " +
-                       (run / "config.toml").string());
-  }
-  io::Config config = io::Config::parse(text, checkpoint.string() + " (stored config)");
+  std::string checkpoint;
+  if (!r.from.empty() || has_checkpoint(run))
+    checkpoint = find_checkpoint(run, r.from).string();
+  else if (file.attribute("updates") != "0")
+    throw InputError(file.path() + ": records " + file.attribute("updates") +
+                     " updates, but no checkpoint is left in " + (run / "checkpoints").string());
+  io::Config config = io::Config::parse(text, file.path() + " (stored config)");
   const std::string algo = read_algo(config);
   SessionOptions o;
   o.run = run;
@@ -494,7 +548,8 @@ int resume_command(const ResumeOptions& r) {
   o.checkpoint_every = r.checkpoint_every;
   o.until_step = r.until_step;
   o.json_summary = r.json_summary;
-  o.resume_from = checkpoint.string();
+  o.resume = true;
+  o.resume_from = checkpoint;
   return start_session(config, algo, o);
 }
 
@@ -583,42 +638,59 @@ algos::OnPolicyConfig read_on_policy_config(const std::string& text, const std::
 
 namespace {
 
-// Compares each update's state digest with the stored chain; stops at the
-// first difference or at the end of the chain.
+// Compares each update's state digest and log (its row and the episodes that
+// ended in it, through the log digest chain) with the stored run; stops at
+// the first difference or at the end of the chain.
 class ChainCheck final : public algos::TrainObserver {
  public:
-  explicit ChainCheck(const std::vector<algos::UpdateStats>& chain) : chain_(chain) {}
-  void on_update(const algos::UpdateStats& u, std::span<const algos::EpisodeRecord>,
+  ChainCheck(const std::vector<algos::UpdateStats>& chain, const RunLog& stored, uint64_t start)
+      : chain_(chain), log_chain_(log_chain(stored)) {
+    if (start > 0) previous_log_ = log_chain_[start - 1];
+  }
+  void on_update(const algos::UpdateStats& u, std::span<const algos::EpisodeRecord> episodes,
                  const algos::PhaseTimes&) override {
     const size_t k = static_cast<size_t>(u.update - 1);
     if (k >= chain_.size()) return;
+    previous_log_ = log_digest(previous_log_, u, episodes);
     if (!(u.digest == chain_[k].digest)) {
       first_bad_ = u.update;
       bad_digest_ = u.digest;
+    } else if (!(previous_log_ == log_chain_[k])) {
+      first_bad_ = u.update;
+      log_differs_ = true;
     }
     last_ = u.update;
   }
   bool stop_requested() override { return first_bad_ != 0 || last_ >= chain_.size(); }
   uint64_t first_bad() const { return first_bad_; }
+  bool log_differs() const { return log_differs_; }
   uint64_t last() const { return last_; }
   const algos::StateDigest& bad_digest() const { return bad_digest_; }
 
  private:
   const std::vector<algos::UpdateStats>& chain_;
+  const std::vector<Digest128> log_chain_;
+  Digest128 previous_log_;
   uint64_t first_bad_ = 0, last_ = 0;
+  bool log_differs_ = false;
   algos::StateDigest bad_digest_;
 };
 
-std::string differing_parts(const algos::StateDigest& a, const algos::StateDigest& b) {
+// The parts whose digests differ, each with both digests: "parameters
+// (re-run 1a2b..., stored 3c4d...)"; the whole-state digest when no part does.
+std::string differing_parts(const algos::StateDigest& rerun, const algos::StateDigest& stored) {
   std::string parts;
   auto add = [&](const char* name, const Digest128& x, const Digest128& y) {
-    if (!(x == y)) parts += std::string(parts.empty() ? "" : ", ") + name;
+    if (!(x == y))
+      parts += std::string(parts.empty() ? "" : "; ") + name + ": re-run " + x.hex() + ", stored " +
+               y.hex();
   };
-  add("parameters", a.parameters, b.parameters);
-  add("optimizer", a.optimizer, b.optimizer);
-  add("environment", a.environment, b.environment);
-  add("rng", a.rng, b.rng);
-  return parts.empty() ? "the whole-state digest only" : parts;
+  add("parameters", rerun.parameters, stored.parameters);
+  add("optimizer", rerun.optimizer, stored.optimizer);
+  add("environment", rerun.environment, stored.environment);
+  add("rng", rerun.rng, stored.rng);
+  if (parts.empty()) add("the whole-state digest only", rerun.total, stored.total);
+  return parts;
 }
 
 template <class Algo, class AlgoConfig>
@@ -634,10 +706,7 @@ int verify_session(const AlgoConfig& c, const io::Config& config, const RunLog& 
   uint64_t start = 0;
   if (!o.from_checkpoint.empty()) {
     const fs::path path = find_checkpoint(run_dir, o.from_checkpoint);
-    const io::H5Reader checkpoint(path.string());
-    if (file_kind(checkpoint) != "lockstep checkpoint")
-      throw InputError(path.string() + ": not a checkpoint");
-    checkpoint.read("state", run.state_buffers());
+    load_checkpoint(run_dir, path, run.state_buffers());
     start = run.update();
     if (start == 0 || start > stored.updates.size())
       throw InputError(path.string() + ": its update " + std::to_string(start) +
@@ -655,14 +724,20 @@ int verify_session(const AlgoConfig& c, const io::Config& config, const RunLog& 
                 static_cast<unsigned long long>(start));
     return 0;
   }
-  ChainCheck check(chain);
+  ChainCheck check(chain, stored, start);
   built->train(&check);
+  if (check.log_differs()) {
+    std::printf(
+        "update %llu differs from the run (log: its row in updates/ or the episodes that "
+        "ended in it; the state digests agree)\n",
+        static_cast<unsigned long long>(check.first_bad()));
+    return 1;
+  }
   if (check.first_bad()) {
     const auto& want = chain[check.first_bad() - 1].digest;
-    std::printf("update %llu differs from the run (%s): digest %s, stored %s\n",
+    std::printf("update %llu differs from the run (%s)\n",
                 static_cast<unsigned long long>(check.first_bad()),
-                differing_parts(check.bad_digest(), want).c_str(),
-                check.bad_digest().total.hex().c_str(), want.total.hex().c_str());
+                differing_parts(check.bad_digest(), want).c_str());
     return 1;
   }
   if (check.last() < chain.size()) {
@@ -742,15 +817,14 @@ int eval_command(const EvalOptions& o) {
   const fs::path run(o.run_dir);
   if (!fs::is_directory(run)) throw InputError(o.run_dir + ": no such run folder");
   if (o.episodes < 1) throw InputError("--episodes must be at least 1");
-  io::Config config = io::Config::load((run / "config.toml").string(), {});
-  const std::string algo = read_algo(config);
-  algos::OnPolicyConfig c;
-  if (algo == "ppo")
-    c = read_ppo(config);
-  else if (algo == "a2c")
-    c = read_a2c(config);
-  else
+  // The run's own config (run.h5), never the editable config.toml.
+  const io::H5Reader file((run / "run.h5").string());
+  if (file_kind(file) != "lockstep run") throw InputError(file.path() + ": not a run file");
+  std::string algo;
+  if (file.attribute("algo") == "tabular")
     throw InputError(o.run_dir + ": eval runs ppo and a2c runs; use `lockstep show` for tabular");
+  const algos::OnPolicyConfig c =
+      read_on_policy_config(file.attribute("config"), file.path() + " (stored config)", algo);
   algos::EnvConfig env_config = c.env;
   const algos::NetConfig& net = c.net;
   const uint64_t seed = c.seed;
@@ -761,13 +835,9 @@ int eval_command(const EvalOptions& o) {
   ThreadPool pool(o.threads);
   algos::OnPolicyEnv env(env_config, pool, eval_seed, false);
   algos::ActorCritic agent(net, env.spec(), o.episodes, env_config.shard_size, seed);
-  const io::H5Reader state(find_checkpoint(run).string());
-  state.read("state", agent.state_buffers());
-  if (env_config.normalize_obs) {
-    std::vector<BufferView> stats;
-    env.obs_stats().append_state("obs_stats", stats);
-    state.read("state", stats);
-  }
+  std::vector<BufferView> policy = agent.state_buffers();
+  if (env_config.normalize_obs) env.obs_stats().append_state("obs_stats", policy);
+  load_checkpoint(run, find_checkpoint(run), policy);
   env.reset();
   std::vector<algos::EpisodeRecord> finished;
   finished.reserve(o.episodes);

@@ -32,7 +32,9 @@ class Config {
   void get(const std::string& key, std::vector<uint64_t>& value);
   // An array of [x, y] integer pairs.
   void get(const std::string& key, std::vector<std::pair<int, int>>& value);
-  // Throws for any key that was never read.
+  // InputError unless the key is present (no default would be right).
+  void require(const std::string& key) const;
+  // Throws for any key that was never read (or that has an empty name).
   void finish() const;
   // The resolved config, as TOML text (for the run folder).
   std::string resolved() const;
@@ -41,9 +43,11 @@ class Config {
  private:
   struct Impl;
   Config(std::string source, std::unique_ptr<Impl> impl);
+  const void* lookup(const std::string& key);       // the toml node (or null); marks it read
+  std::string where(const std::string& key) const;  // "--set k" or "file: key 'k'"
   std::string source_;
   std::unique_ptr<Impl> impl_;
-  std::set<std::string> read_;
+  std::set<std::string> read_, overridden_;
 };
 
 }  // namespace lockstep::io

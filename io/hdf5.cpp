@@ -9,7 +9,9 @@
 #include <filesystem>
 #include <stdexcept>
 
+#include "engine/digest.h"
 #include "engine/error.h"
+#include "io/paths.h"
 
 namespace lockstep::io {
 namespace {
@@ -44,6 +46,14 @@ hid_t native_type(Dtype dtype) {
     }
   }
   return H5T_NATIVE_UINT8;
+}
+
+// The digest a dataset's bytes carry (H5Writer with digests) and H5Reader checks.
+constexpr const char* kDigestAttribute = "xxh3_128";
+std::string bytes_digest(const void* data, size_t bytes) {
+  Hasher h;
+  h.update(data, bytes);
+  return h.finish().hex();
 }
 
 std::string join(const std::string& group, const std::string& name) {
@@ -87,8 +97,11 @@ hid_t group_properties() {
 
 }  // namespace
 
-H5Writer::H5Writer(std::string path, bool durable)
-    : path_(std::move(path)), tmp_(path_ + ".tmp"), durable_(durable) {
+H5Writer::H5Writer(std::string path, bool durable, bool digests)
+    : path_(std::move(path)),
+      tmp_(temporary_beside(path_).string()),
+      durable_(durable),
+      digests_(digests) {
   quiet();
   // No data sieving: a write smaller than the sieve buffer would first read
   // that much of the file back (zeros, for a file being written) to merge into.
@@ -151,6 +164,7 @@ void H5Writer::write_array(const std::string& path, Dtype dtype, const void* dat
   H5Sclose(space);
   H5Pclose(dcpl);
   if (status < 0) raise(tmp_ + ": cannot write dataset " + path + " (disk full?)");
+  if (digests_) attribute(path, kDigestAttribute, bytes_digest(data, count * dtype_size(dtype)));
 }
 
 int64_t H5Writer::begin_array(const std::string& path, Dtype dtype,
@@ -304,6 +318,9 @@ void H5Reader::read_raw(const std::string& name, Dtype dtype, void* out, size_t 
       count ? H5Dread(set, native_type(dtype), H5S_ALL, H5S_ALL, H5P_DEFAULT, out) : 0;
   H5Dclose(set);
   if (status < 0) raise(path_ + ": cannot read dataset '" + name + "' (corrupt?)");
+  if (has_attribute(name, kDigestAttribute) &&
+      attribute(name, kDigestAttribute) != bytes_digest(out, count * dtype_size(dtype)))
+    raise(path_ + ": dataset '" + name + "' is corrupt (its bytes do not match their digest)");
 }
 
 void H5Reader::read(const std::string& group, const std::vector<BufferView>& buffers) const {
@@ -324,15 +341,33 @@ std::string H5Reader::attribute(const std::string& object, const std::string& na
   const hid_t type = H5Aget_type(attr);
   std::string value;
   herr_t status = -1;
-  if (H5Tget_class(type) == H5T_STRING) {
+  const hid_t space = H5Aget_space(attr);
+  const bool scalar = H5Sget_simple_extent_npoints(space) == 1;
+  H5Sclose(space);
+  if (H5Tget_class(type) == H5T_STRING && scalar && H5Tis_variable_str(type) > 0) {
+    // h5py's default for a str attribute: a variable-length string.
+    const hid_t mem = H5Tcopy(H5T_C_S1);
+    H5Tset_size(mem, H5T_VARIABLE);
+    H5Tset_cset(mem, H5Tget_cset(type));
+    char* text = nullptr;
+    status = H5Aread(attr, mem, &text);
+    if (status >= 0 && text) value = text;
+    if (text) H5free_memory(text);
+    H5Tclose(mem);
+  } else if (H5Tget_class(type) == H5T_STRING && scalar) {
+    // Read as null-padded, so a full-length NULLPAD or SPACEPAD string keeps
+    // its last character (a null-terminated read would drop it).
     const size_t size = H5Tget_size(type);
     value.assign(size, '\0');
     const hid_t mem = H5Tcopy(H5T_C_S1);
     H5Tset_size(mem, size);
+    H5Tset_strpad(mem, H5T_STR_NULLPAD);
     H5Tset_cset(mem, H5Tget_cset(type));
     status = H5Aread(attr, mem, value.data());
     H5Tclose(mem);
     while (!value.empty() && value.back() == '\0') value.pop_back();
+  } else if (!scalar) {
+    status = -1;  // an array attribute: not one value
   } else if (H5Tget_class(type) == H5T_INTEGER) {
     int64_t v = 0;
     status = H5Aread(attr, H5T_NATIVE_INT64, &v);

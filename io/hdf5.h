@@ -15,9 +15,11 @@ namespace lockstep::io {
 
 class H5Writer {
  public:
-  // Creates path + ".tmp". durable: fsync before the rename (checkpoints);
-  // datasets that can be regenerated skip it.
-  explicit H5Writer(std::string path, bool durable = true);
+  // Creates a temporary beside path, unique to this process (io/paths.h). durable: fsync before the
+  // rename (checkpoints); datasets that can be regenerated skip it. digests: every dataset written
+  // whole (write, write_array) also gets an attribute "xxh3_128" of its bytes, which H5Reader
+  // checks on every read, so a flipped bit is named instead of used (run files and checkpoints).
+  explicit H5Writer(std::string path, bool durable = true, bool digests = false);
   ~H5Writer();  // without commit(): the temporary is removed
   H5Writer(const H5Writer&) = delete;
   H5Writer& operator=(const H5Writer&) = delete;
@@ -45,7 +47,7 @@ class H5Writer {
 
  private:
   std::string path_, tmp_;
-  bool durable_;
+  bool durable_, digests_;
   int64_t file_ = -1;
 };
 
@@ -60,6 +62,7 @@ class H5Reader {
   bool has(const std::string& object) const;
   // Reads group/name into each buffer; the dataset must exist with the
   // buffer's dtype and element count (InputError naming file and dataset).
+  // Every read of a dataset that carries an "xxh3_128" attribute checks it.
   void read(const std::string& group, const std::vector<BufferView>& buffers) const;
   std::vector<uint64_t> dims(const std::string& dataset) const;
   // A whole dataset as T (float, double, int32/64, uint8/32/64); InputError if

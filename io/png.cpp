@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "engine/error.h"
+#include "io/paths.h"
 
 namespace lockstep::io {
 
@@ -26,8 +27,15 @@ void write_png(const std::string& path, const Image& image) {
   png.width = image.width;
   png.height = image.height;
   png.format = PNG_FORMAT_RGB;
-  if (!png_image_write_to_file(&png, path.c_str(), 0, image.rgb.data(), 0, nullptr))
-    throw InputError(path + ": cannot write PNG (" + png.message + ")");
+  // Encoded in memory, then written beside the path and renamed into place.
+  png_alloc_size_t bytes = 0;
+  if (!png_image_write_get_memory_size(png, bytes, 0, image.rgb.data(), 0, nullptr))
+    throw InputError(path + ": cannot encode PNG (" + png.message + ")");
+  std::string encoded(bytes, '\0');
+  if (!png_image_write_to_memory(&png, encoded.data(), &bytes, 0, image.rgb.data(), 0, nullptr))
+    throw InputError(path + ": cannot encode PNG (" + png.message + ")");
+  encoded.resize(bytes);
+  write_file_atomic(path, encoded);
 }
 
 Image read_png(const std::string& path) {

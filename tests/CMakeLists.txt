@@ -1,7 +1,7 @@
 include(GoogleTest)
 
-add_executable(lockstep_tests test_golden.cpp test_kernels.cpp test_math.cpp test_on_policy.cpp test_rng.cpp
-  test_tabular.cpp test_vector_env.cpp)
+add_executable(lockstep_tests test_golden.cpp test_kernels.cpp test_math.cpp test_on_policy.cpp test_paths.cpp
+  test_rng.cpp test_tabular.cpp test_vector_env.cpp)
 target_link_libraries(lockstep_tests PRIVATE lockstep_cli lockstep_kernels lockstep_algos GTest::gtest_main)
 target_compile_definitions(lockstep_tests PRIVATE LOCKSTEP_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
 gtest_discover_tests(lockstep_tests PROPERTIES LABELS unit TIMEOUT 300)
@@ -68,7 +68,7 @@ cli_test(bad.unknown_command 2 "frobnicate" frobnicate)
 # Tabular training through the command line, and its bad input.
 set(CONFIGS ${PROJECT_SOURCE_DIR}/configs)
 cli_test(train.qlearning_cliff 0 "100/100 agents reach the goal. moves: 13 x100"
-         train ${CONFIGS}/book/qlearning_cliff.toml --set tabular.episodes=1000 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/q --threads 2)
+         train ${CONFIGS}/book/qlearning_cliff.toml --set tabular.episodes=1000 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/q --threads 2 --force)
 cli_test(bad.alpha_out_of_range 2 "alpha must be in \\(0, 1\\], got 1.5"
          train ${CONFIGS}/book/sarsa_cliff.toml --set tabular.alpha=1.5 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/bad)
 cli_test(bad.gamma_out_of_range 2 "gamma must be in \\[0, 1\\]"
@@ -77,16 +77,16 @@ cli_test(bad.epsilon_out_of_range 2 "epsilon must be in \\[0, 1\\]"
          train ${CONFIGS}/book/sarsa_cliff.toml --set tabular.epsilon=3 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/bad)
 cli_test(bad.unknown_key 2 "unknown key 'tabular.alhpa'"
          train ${CONFIGS}/book/sarsa_cliff.toml --set tabular.alhpa=0.1 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/bad)
-cli_test(bad.wrong_type 2 "key 'tabular.episodes' must be an integer"
+cli_test(bad.wrong_type 2 "--set tabular.episodes must be an integer"
          train ${CONFIGS}/book/sarsa_cliff.toml --set tabular.episodes=many --out ${CMAKE_CURRENT_BINARY_DIR}/runs/bad)
 cli_test(bad.toml_syntax 2 "bad_syntax.toml:2:.*TOML syntax error" train ${DATA}/bad/bad_syntax.toml)
 cli_test(bad.obstacle_outside_grid 2 "obstacle \\(x=12, y=1\\) is outside the 12x3 grid"
          train ${CONFIGS}/book/sarsa_gridworld.toml "--set=tabular.obstacles=[[4,1],[12,1]]" --out ${CMAKE_CURRENT_BINARY_DIR}/runs/bad)
 cli_test(train.custom_layout 0 "10/10 agents reach the goal"
          train ${CONFIGS}/book/sarsa_gridworld.toml --set num_envs=10 --set tabular.episodes=3000
-         "--set=tabular.obstacles=[[2,0],[2,1],[6,1],[6,2]]" --out ${CMAKE_CURRENT_BINARY_DIR}/runs/layout)
+         "--set=tabular.obstacles=[[2,0],[2,1],[6,1],[6,2]]" --out ${CMAKE_CURRENT_BINARY_DIR}/runs/layout --force)
 cli_test(train.path_checks 0 "path checks: 100 in the second half. each agent's usual route, moves: 13 x100. taken in 100.0% of checks"
-         train ${CONFIGS}/book/qlearning_cliff.toml --set tabular.episodes=2000 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/checks)
+         train ${CONFIGS}/book/qlearning_cliff.toml --set tabular.episodes=2000 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/checks --force)
 cli_test(bad.show_missing_run 2 "no such run folder" show ${CMAKE_CURRENT_BINARY_DIR}/runs/none)
 
 # Python checks use Debian's interpreter (python3-h5py, python3-numpy).
@@ -121,7 +121,7 @@ endfunction()
 bad_train_test(syntax "syntax_error.toml:4:.*TOML syntax error" ${DATA}/bad/syntax_error.toml)
 bad_train_test(unknown_key "cartpole.toml: unknown key 'ppo.learning_rate'"
                ${CONFIGS}/ppo/cartpole.toml --set ppo.learning_rate=1e-3)
-bad_train_test(wrong_type "cartpole.toml: key 'ppo.lr' must be a number, got string"
+bad_train_test(wrong_type "--set ppo.lr must be a number, got string"
                ${CONFIGS}/ppo/cartpole.toml --set ppo.lr=fast)
 bad_train_test(negative_lr "cartpole.toml: key 'ppo.lr' must be > 0"
                ${CONFIGS}/ppo/cartpole.toml --set ppo.lr=-0.001)
@@ -154,6 +154,11 @@ set_tests_properties(files.run_folders PROPERTIES LABELS files TIMEOUT 600)
 add_test(NAME files.kill_and_resume COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/kill_test.py
          ${LOCKSTEP} ${CONFIGS}/ppo/cartpole.toml)
 set_tests_properties(files.kill_and_resume PROPERTIES LABELS files TIMEOUT 600)
+# Safety: protected paths, what --force and export may replace, run-folder
+# locks under concurrent writers, corrupt and foreign checkpoints, signals.
+add_test(NAME files.safety COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_safety.py
+         ${LOCKSTEP} ${CONFIGS})
+set_tests_properties(files.safety PROPERTIES LABELS files TIMEOUT 600)
 # Export: Minari and D4RL layouts read back with h5py, replayed, reproducible.
 add_test(NAME files.export COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_export.py
          ${LOCKSTEP} ${CONFIGS})

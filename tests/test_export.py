@@ -169,7 +169,7 @@ class Export(unittest.TestCase):
                 (("--format", "parquet", "--episodes", 1), "--format must be minari or d4rl"),
                 (("--format", "d4rl"), "give one of --episodes E or --steps S"),
                 (("--format", "d4rl", "--episodes", 1, "--policy", "checkpoint:step_7"), "no such checkpoint"),
-                (("--format", "minari", "--episodes", 1, "--dataset-id", "nover"), "must end in -v<N>")):
+                (("--format", "minari", "--episodes", 1, "--dataset-id", "nover"), "must be namespace/name-vN")):
             p = subprocess.run([LOCKSTEP, "export", self.run_dir, *map(str, args)], capture_output=True, text=True)
             self.assertEqual(p.returncode, 2, p.stderr)
             self.assertIn(message, p.stderr)

@@ -14,6 +14,7 @@ import unittest
 
 import h5py
 import numpy as np
+import xxhash
 
 LOCKSTEP = CONFIGS = None
 
@@ -110,15 +111,26 @@ class RunFiles(unittest.TestCase):
             bits = params[:].view(np.uint32)
             bits[17] ^= 1 << 3  # one bit of one byte of one stored parameter
             params[:] = bits.view(np.float32)
-        out = run("verify", copy, "--from-checkpoint", "step_10240", expect=1)
-        self.assertIn("update 10 differs (parameters)", out)
-        # A tampered run file: the first update whose digest differs is named.
+        # The checkpoint's buffers carry their digests: the flipped one is named, not used.
+        out = run("verify", copy, "--from-checkpoint", "step_10240", expect=2)
+        self.assertIn("'state/actor_params' is corrupt", out)
+        self.assertIn("the previous checkpoint is step_5120", out)
+        # A run file whose chain differs from update 8 on (and whose digest
+        # attribute was rewritten to match, as a run of another build would be):
+        # the first update whose digest differs is named, with both digests.
         with h5py.File(f"{copy}/run.h5", "r+") as f:
             chain = f["digests/total"][:]
             chain[7, 0] ^= np.uint64(1)
             f["digests/total"][...] = chain
+            f["digests/total"].attrs["xxh3_128"] = xxhash.xxh3_128_hexdigest(chain.tobytes())
         out = run("verify", copy, "--threads", 2, expect=1)
-        self.assertIn("update 8 differs", out)
+        self.assertIn("update 8 differs from the run (the whole-state digest only: re-run ", out)
+        # Without the rewritten digest the tampered file is named as corrupt.
+        with h5py.File(f"{copy}/run.h5", "r+") as f:
+            chain[7, 0] ^= np.uint64(2)
+            f["digests/total"][...] = chain
+        out = run("verify", copy, expect=2)
+        self.assertIn("'digests/total' is corrupt", out)
 
     def test_corrupt_and_foreign_files_are_clean_errors(self):
         copy = f"{self.work}/ppo_corrupt"
@@ -141,9 +153,9 @@ class RunFiles(unittest.TestCase):
         shutil.copy(checkpoints(other)[-1], f"{self.work}/ppo/checkpoints/step_99.h5")
         try:
             out = run("verify", f"{self.work}/ppo", "--from-checkpoint", "step_99", expect=2)
-            self.assertIn("a checkpoint of another config", out)
+            self.assertIn("a checkpoint of another run", out)
             out = run("resume", f"{self.work}/ppo", "--from", "step_99", expect=2)
-            self.assertIn("a checkpoint of another config", out)
+            self.assertIn("a checkpoint of another run", out)
         finally:
             os.remove(f"{self.work}/ppo/checkpoints/step_99.h5")
         run("resume", f"{self.work}/no_such_run", expect=2)

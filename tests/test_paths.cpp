@@ -1,0 +1,77 @@
+// The path rules of io/paths.h, on paths that are only looked at: nothing
+// here creates, replaces or deletes anything outside a temporary folder.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+
+#include "engine/error.h"
+#include "io/paths.h"
+
+namespace lockstep {
+namespace {
+namespace fs = std::filesystem;
+
+TEST(Paths, RootCurrentFolderItsParentsAndHomeAreRefused) {
+  for (const char* root : {"/", "//", "/.", "/tmp/..", "/usr/../"})
+    EXPECT_THROW(io::refuse_protected(root, "--out"), InputError) << root;
+  EXPECT_THROW(io::refuse_protected("", "--out"), InputError);
+  EXPECT_THROW(io::refuse_protected(".", "--out"), InputError);
+  EXPECT_THROW(io::refuse_protected(fs::current_path(), "--out"), InputError);
+  EXPECT_THROW(io::refuse_protected(fs::current_path().parent_path(), "--out"), InputError);
+  if (const char* home = std::getenv("HOME"); home && *home && fs::path(home) != "/") {
+    EXPECT_THROW(io::refuse_protected(home, "--out"), InputError);
+  }
+  // A folder that is none of them, existing or not, passes.
+  EXPECT_NO_THROW(io::refuse_protected(fs::current_path() / "runs" / "x", "--out"));
+  EXPECT_NO_THROW(io::refuse_protected("runs/not_yet_there", "--out"));
+}
+
+TEST(Paths, SymlinksAreResolvedBeforeTheCheck) {
+  const fs::path dir = fs::temp_directory_path() / ("lockstep-paths-" + std::to_string(getpid()));
+  fs::create_directories(dir / "inside");
+  fs::create_symlink(fs::current_path(), dir / "to_cwd");
+  fs::create_symlink("/", dir / "to_root");
+  EXPECT_THROW(io::refuse_protected(dir / "to_cwd", "--out"), InputError);
+  EXPECT_THROW(io::refuse_protected(dir / "to_root", "--out"), InputError);
+  EXPECT_NO_THROW(io::refuse_protected(dir / "inside", "--out"));
+  fs::remove(dir / "to_cwd");
+  fs::remove(dir / "to_root");
+  fs::remove(dir / "inside");
+  fs::remove(dir);
+}
+
+TEST(Paths, TemporaryNamesAreUniqueAndRecognised) {
+  const fs::path a = io::temporary_beside("runs/x/run.h5"),
+                 b = io::temporary_beside("runs/x/run.h5");
+  EXPECT_NE(a, b);
+  long pid = 0;
+  EXPECT_TRUE(io::is_temporary_name(a.filename().string(), &pid));
+  EXPECT_EQ(pid, static_cast<long>(getpid()));
+  for (const char* name : {"run.h5", "run.h5.tmp", "x.tmp-", "x.tmp-12", "x.tmp-12-", "x.tmp--3",
+                           "x.tmp-1a-2", "x.tmp-1-2-3", "notes.tmp-old"})
+    EXPECT_FALSE(io::is_temporary_name(name)) << name;
+}
+
+TEST(Paths, ASecondLockOnAFolderIsRefusedUntilTheFirstIsDropped) {
+  const fs::path dir = fs::temp_directory_path() / ("lockstep-lock-" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  {
+    io::FolderLock first(dir);
+    try {
+      io::FolderLock second(dir);
+      ADD_FAILURE() << "a second lock was granted";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("in use by process " + std::to_string(getpid())),
+                std::string::npos)
+          << e.what();
+    }
+  }
+  EXPECT_NO_THROW(io::FolderLock again(dir));
+  fs::remove(dir / io::FolderLock::kFileName);
+  fs::remove(dir);
+}
+
+}  // namespace
+}  // namespace lockstep

@@ -1,0 +1,364 @@
+#!/usr/bin/env python3
+"""Nothing a user types may destroy data: protected paths, what --force and
+export may replace, run-folder locks, checkpoints and logs that carry their
+own digests, and the run's identity. Every test works in a temporary folder
+it makes (the current folder and $HOME of each command are inside it too);
+none touches a system path. Usage: test_safety.py LOCKSTEP CONFIGS_DIR"""
+import glob
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import unittest
+
+import h5py
+import numpy as np
+
+LOCKSTEP = CONFIGS = None
+WORK = None
+
+
+def env():
+    e = dict(os.environ)
+    e["HOME"] = f"{WORK}/home"
+    return e
+
+
+def popen(*args):
+    return subprocess.Popen([LOCKSTEP, *map(str, args)], stdout=subprocess.PIPE, text=True,
+                            cwd=WORK, env=env())
+
+
+def run(*args, expect=0, cwd=None):
+    p = subprocess.run([LOCKSTEP, *map(str, args)], capture_output=True, text=True,
+                       cwd=cwd or WORK, env=env())
+    out = p.stdout + p.stderr
+    if p.returncode != expect:
+        raise AssertionError(f"{args}: exit {p.returncode}, expected {expect}\n{out}")
+    if expect == 2:
+        assert out.count("error") == 1, f"{args}: expected one error line\n{out}"
+    return out
+
+
+def digest_of(out):
+    return [l.split()[-1] for l in out.splitlines() if "parameter digest" in l][0]
+
+
+def tree(path):
+    """Every file below path with its bytes: what must survive a refused command."""
+    files = {}
+    for root, _, names in os.walk(path):
+        for n in names:
+            if n == "lockstep.lock":  # the lock's own bookkeeping (the holder's pid)
+                continue
+            p = os.path.join(root, n)
+            with open(p, "rb") as f:
+                files[os.path.relpath(p, path)] = f.read()
+    return files
+
+
+def attr(f, name):
+    value = f.attrs[name]
+    return value.decode() if isinstance(value, bytes) else value
+
+
+def checkpoints(run_dir):
+    files = glob.glob(f"{run_dir}/checkpoints/step_*.h5")
+    return sorted(files, key=lambda p: int(os.path.basename(p)[5:-3]))
+
+
+def flip(path, dataset, index=3):
+    """One bit of one element, written back through h5py (attributes kept)."""
+    with h5py.File(path, "r+") as f:
+        data = f[dataset][:]
+        raw = data.view(np.uint8).reshape(-1)
+        raw[index] ^= 1 << 2
+        f[dataset][...] = raw.view(data.dtype).reshape(data.shape)
+
+
+PPO = None
+SHORT = ["--total-steps", 8 * 1024, "--checkpoint-every", 2, "--threads", 2]
+
+
+class Safety(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        global PPO
+        PPO = f"{CONFIGS}/ppo/cartpole.toml"
+        os.makedirs(f"{WORK}/home", exist_ok=True)
+        cls.reference = f"{WORK}/reference"
+        cls.digest = digest_of(run("train", PPO, "--out", cls.reference, *SHORT))
+
+    def fresh_run(self, name):
+        path = f"{WORK}/{name}"
+        shutil.rmtree(path, ignore_errors=True)
+        shutil.copytree(self.reference, path)
+        return path
+
+    # --- 1. It deletes only what it wrote ---------------------------------------------------
+
+    def test_protected_paths_are_refused_before_anything_is_read(self):
+        deep = f"{WORK}/a/b"
+        os.makedirs(deep, exist_ok=True)
+        for folder in (deep, f"{WORK}/a", f"{WORK}/home"):
+            open(f"{folder}/keep.txt", "w").write("mine")
+        link = f"{deep}/link_to_parent"
+        if not os.path.islink(link):
+            os.symlink(f"{WORK}/a", link)
+        before = tree(f"{WORK}/a"), tree(f"{WORK}/home")
+        for out in (".", "..", f"{WORK}/a", "link_to_parent", f"{WORK}/home", f"{WORK}/home/",
+                    ""):
+            # The config does not exist: the output is refused before it is read.
+            msg = run("train", f"{WORK}/no_such.toml", "--out", out, "--force", expect=2, cwd=deep)
+            self.assertNotIn("no_such.toml", msg)
+            run("export", self.reference, "--format", "d4rl", "--episodes", 1, "--out", out,
+                expect=2, cwd=deep)
+        run("train", PPO, "--total-steps", 1024, "--json-summary", ".", expect=2, cwd=deep)
+        self.assertEqual((tree(f"{WORK}/a"), tree(f"{WORK}/home")), before)
+
+    def test_force_replaces_only_a_lockstep_run(self):
+        user = f"{WORK}/user_folder"
+        os.makedirs(user, exist_ok=True)
+        open(f"{user}/thesis.tex", "w").write("years of work")
+        plain = f"{WORK}/plain_file"
+        open(plain, "w").write("data")
+        mixed = self.fresh_run("mixed")
+        open(f"{mixed}/notes.txt", "w").write("my notes")
+        os.makedirs(f"{mixed}/checkpoints/mine", exist_ok=True)
+        for out in (user, plain, mixed):
+            before = tree(out) if os.path.isdir(out) else open(out).read()
+            for config in (PPO, f"{CONFIGS}/book/qlearning_cliff.toml"):
+                msg = run("train", config, "--out", out, "--force", "--set",
+                          "tabular.episodes=10" if "cliff" in config else "ppo.rollout_steps=128",
+                          expect=2)
+                self.assertIn("lockstep", msg)
+                after = tree(out) if os.path.isdir(out) else open(out).read()
+                self.assertEqual(after, before, out)
+        # Without --force an existing folder is never replaced (tabular did: exit 0).
+        run("train", f"{CONFIGS}/book/qlearning_cliff.toml", "--set", "tabular.episodes=10",
+            "--out", user, expect=2)
+        self.assertEqual(open(f"{user}/thesis.tex").read(), "years of work")
+        # A lockstep run is replaced with --force, by a run of any algorithm.
+        target = self.fresh_run("replaced")
+        run("train", f"{CONFIGS}/book/qlearning_cliff.toml", "--set", "tabular.episodes=10",
+            "--out", target, "--force")
+        self.assertTrue(os.path.exists(f"{target}/values.csv"))
+        self.assertFalse(os.path.exists(f"{target}/checkpoints"))
+        out = run("train", PPO, "--out", target, "--force", *SHORT)
+        self.assertEqual(digest_of(out), self.digest)
+        self.assertEqual(glob.glob(f"{WORK}/replaced.tmp-*"), [])
+
+    def test_a_failed_force_run_leaves_the_old_run_intact(self):
+        old = self.fresh_run("kept")
+        before = tree(old)
+        p = popen("train", PPO, "--out", old, "--force", "--total-steps", 2_000_000, "--threads", 2)
+        p.stdout.readline()  # "training ...": the new run is being written beside the old one
+        time.sleep(0.3)
+        p.kill()
+        p.wait()
+        self.assertEqual(tree(old), before)
+        self.assertIn("reproduced 8 updates", run("verify", old))
+        for leftover in glob.glob(f"{WORK}/kept.tmp-*"):
+            shutil.rmtree(leftover)
+
+    def test_export_never_overwrites_its_inputs_or_leaves_its_root(self):
+        r = self.fresh_run("export_src")
+        before = tree(r)
+        newest = checkpoints(r)[-1]
+        for out in (f"{r}/run.h5", newest, f"{r}/config.toml", r):
+            run("export", r, "--format", "d4rl", "--episodes", 2, "--out", out, expect=2)
+        run("train", PPO, "--total-steps", 1024, "--out", f"{WORK}/x", "--force",
+            "--json-summary", f"{r}/run.h5", expect=2)
+        run("resume", r, "--json-summary", newest, expect=2)
+        for bad_id in ("../../escape-v0", "../escape-v0", f"{WORK}/abs/x-v0", "ns/x-v0\n",
+                       "ns/na\nme-v0", "ns/x", "./x-v0", "ns/../x-v0", "ns/x-v-1", "x-v0"):
+            run("export", r, "--format", "minari", "--episodes", 2, "--dataset-id", bad_id,
+                expect=2)
+        self.assertEqual(tree(r), before)
+        self.assertFalse(os.path.exists(f"{WORK}/escape-v0"))
+        self.assertFalse(os.path.exists(f"{WORK}/abs"))
+        # Its own datasets it replaces: a D4RL file and a Minari dataset, twice each.
+        for _ in range(2):
+            run("export", r, "--format", "d4rl", "--episodes", 2, "--out", f"{WORK}/d4rl.hdf5")
+            run("export", r, "--format", "minari", "--episodes", 2, "--out", f"{WORK}/minari",
+                "--dataset-id", "ns/name-v1")
+        self.assertEqual(sorted(os.listdir(f"{WORK}/minari/ns")), ["name-v1"])
+        self.assertEqual(sorted(os.listdir(f"{WORK}/minari/ns/name-v1/data")),
+                         ["main_data.hdf5", "metadata.json"])
+        json.load(open(f"{WORK}/minari/ns/name-v1/data/metadata.json"))
+        # ... but not a dataset folder holding someone else's file.
+        open(f"{WORK}/minari/ns/name-v1/data/mine.csv", "w").write("1,2")
+        run("export", r, "--format", "minari", "--episodes", 2, "--out", f"{WORK}/minari",
+            "--dataset-id", "ns/name-v1", expect=2)
+        self.assertTrue(os.path.exists(f"{WORK}/minari/ns/name-v1/data/mine.csv"))
+
+    # --- 2. One writer per run folder -------------------------------------------------------
+
+    def test_a_second_writer_is_refused_while_the_first_runs(self):
+        r = f"{WORK}/busy"
+        shutil.rmtree(r, ignore_errors=True)
+        p = popen("train", PPO, "--out", r, "--total-steps", 3_000_000, "--threads", 1)
+        try:
+            p.stdout.readline()
+            for args in (("resume", r), ("train", PPO, "--out", r, "--force")):
+                msg = run(*args, expect=2)
+                self.assertIn(f"in use by process {p.pid}", msg)
+        finally:
+            p.kill()
+            p.wait()
+
+    def test_concurrent_writers_never_corrupt_a_checkpoint(self):
+        base = f"{WORK}/stress_base"
+        shutil.rmtree(base, ignore_errors=True)
+        run("train", PPO, "--out", base, "--total-steps", 6 * 1024, "--checkpoint-every", 1,
+            "--threads", 1)
+        for trial in range(20):
+            r = f"{WORK}/stress"
+            shutil.rmtree(r, ignore_errors=True)
+            shutil.copytree(base, r)
+            for later in checkpoints(r)[1:]:
+                os.remove(later)
+            writers = 2 + trial % 3
+            procs = [subprocess.Popen([LOCKSTEP, "resume", r, "--threads", "1",
+                                       "--checkpoint-every", "1"],
+                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                      cwd=WORK, env=env()) for _ in range(writers)]
+            results = [(p.wait(), p.stdout.read() + p.stderr.read()) for p in procs]
+            codes = sorted(code for code, _ in results)
+            self.assertIn(0, codes, results)
+            self.assertTrue(all(c in (0, 2) for c in codes), results)
+            for code, out in results:
+                if code == 2:
+                    self.assertIn("in use by process", out)
+            for c in checkpoints(r):
+                with h5py.File(c, "r") as f:
+                    self.assertEqual(attr(f, "kind"), "lockstep checkpoint")
+                run("verify", r, "--from-checkpoint", os.path.basename(c)[:-3])
+            self.assertIn("reproduced 6 updates", run("verify", r))
+            self.assertEqual([n for n in os.listdir(f"{r}/checkpoints") if ".tmp" in n], [])
+
+    # --- 3. Resume, eval, export and verify check what they read ----------------------------
+
+    def test_a_flipped_bit_in_a_checkpoint_is_named_not_used(self):
+        for dataset in ("state/actor_params", "state/adam_m_block0", "state/x",
+                        "episodes/return", "updates/lr"):
+            r = self.fresh_run("flipped")
+            newest = checkpoints(r)[-1]
+            with h5py.File(newest, "r") as f:
+                if dataset not in f:
+                    names = []
+                    f.visit(names.append)
+                    self.fail(f"{dataset} not in the checkpoint: {names}")
+            flip(newest, dataset)
+            msg = run("resume", r, expect=2)
+            self.assertIn(dataset, msg)
+            self.assertIn("previous checkpoint is step_6144 (--from step_6144)", msg)
+            if dataset == "state/actor_params":  # what eval and export read
+                run("eval", r, "--episodes", 2, expect=2)
+                run("export", r, "--format", "d4rl", "--episodes", 2, expect=2)
+            out = run("resume", r, "--from", "step_6144")
+            self.assertEqual(digest_of(out), self.digest)
+
+    def test_a_flipped_bit_in_the_run_file_fails_verify(self):
+        for dataset in ("episodes/return", "episodes/length", "updates/lr", "digests/log"):
+            r = self.fresh_run("flipped_run")
+            flip(f"{r}/run.h5", dataset)
+            msg = run("verify", r, expect=2)
+            self.assertIn(dataset if dataset != "digests/log" else "digest", msg)
+
+    def test_a_foreign_checkpoint_is_refused(self):
+        other = f"{WORK}/seed2"
+        shutil.rmtree(other, ignore_errors=True)
+        run("train", PPO, "--out", other, "--seed", 2, *SHORT)
+        r = self.fresh_run("adopted")
+        os.remove(f"{r}/config.toml")
+        shutil.copy(checkpoints(other)[-1], f"{r}/checkpoints/step_99999.h5")
+        for args in (("resume", r), ("eval", r), ("export", r, "--format", "d4rl", "--episodes", 1),
+                     ("verify", r, "--from-checkpoint", "step_99999")):
+            self.assertIn("a checkpoint of another run", run(*args, expect=2))
+
+    def test_eval_and_export_use_the_stored_config(self):
+        r = self.fresh_run("edited")
+        with open(f"{r}/config.toml", "a") as f:
+            f.write('\nenv_id = "Acrobot-v1"\n')
+        self.assertIn("CartPole-v1", run("eval", r, "--episodes", 2))
+        self.assertIn("CartPole-v1", run("export", r, "--format", "d4rl", "--episodes", 2))
+        run("export", r, "--format", "d4rl", "--episodes", 2, "--policy", "random",
+            "--out", f"{WORK}/random.hdf5")
+
+    # --- 5. Interruptions -------------------------------------------------------------------
+
+    def test_kill_before_the_first_checkpoint_resumes_from_step_zero(self):
+        r = f"{WORK}/early"
+        shutil.rmtree(r, ignore_errors=True)
+        p = popen("train", PPO, "--out", r, *SHORT)
+        p.stdout.readline()
+        p.kill()
+        p.wait()
+        for c in checkpoints(r):
+            os.remove(c)  # as if it had died before the first one
+        with h5py.File(f"{r}/run.h5", "r") as f:
+            self.assertEqual(attr(f, "kind"), "lockstep run")
+        if int(h5py.File(f"{r}/run.h5", "r").attrs["updates"]) == 0:
+            out = run("resume", r, "--threads", 2)
+            self.assertIn("no checkpoint yet", out)
+            self.assertEqual(digest_of(out), self.digest)
+
+    def test_stale_temporaries_are_removed_by_the_next_writer(self):
+        r = self.fresh_run("stale")
+        dead = 4_000_000
+        while os.path.exists(f"/proc/{dead}"):
+            dead += 1
+        stale = [f"{r}/checkpoints/step_8192.h5.tmp-{dead}-0", f"{r}/run.h5.tmp-{dead}-3"]
+        for s in stale:
+            open(s, "w").write("half written")
+        live = f"{r}/run.h5.tmp-{os.getpid()}-0"  # a live process's: kept
+        open(live, "w").write("being written")
+        run("resume", r)
+        self.assertFalse(any(os.path.exists(s) for s in stale))
+        self.assertTrue(os.path.exists(live))
+        os.remove(live)
+
+    def test_sigterm_writes_a_checkpoint_like_sigint(self):
+        r = f"{WORK}/term"
+        shutil.rmtree(r, ignore_errors=True)
+        p = popen("train", PPO, "--out", r, "--total-steps", 3_000_000, "--threads", 2)
+        p.stdout.readline()
+        time.sleep(0.5)
+        p.send_signal(signal.SIGTERM)
+        self.assertEqual(p.wait(), 143)
+        self.assertTrue(checkpoints(r))
+        self.assertIn("reproduced", run("verify", r))
+
+    def test_summary_totals_survive_a_resume(self):
+        r = f"{WORK}/totals"
+        shutil.rmtree(r, ignore_errors=True)
+        run("train", PPO, "--out", r, "--total-steps", 8 * 1024, "--threads", 2)
+        first = json.load(open(f"{r}/summary.json"))
+        msg = run("resume", r, "--until-step", 1000)
+        second = json.load(open(f"{r}/summary.json"))
+        with h5py.File(f"{r}/run.h5", "r") as f:
+            trained = f["updates/wall_seconds"][-1]  # the first session's, up to its last update
+        self.assertEqual(second["steps"], first["steps"])
+        self.assertGreaterEqual(second["wall_seconds"], trained)
+        self.assertGreater(trained, 0)
+        self.assertLess(second["steps_per_s"], 2 * first["steps_per_s"])
+        self.assertEqual(second["steps_to_threshold"], first["steps_to_threshold"])
+        r2 = self.fresh_run("rounded")
+        for c in checkpoints(r2)[2:]:
+            os.remove(c)
+        msg = run("resume", r2, "--until-step", 5000)
+        self.assertIn("rounded up to the end of an update: step 5120", msg)
+
+
+if __name__ == "__main__":
+    LOCKSTEP, CONFIGS = os.path.abspath(sys.argv[1]), os.path.abspath(sys.argv[2])
+    WORK = tempfile.mkdtemp(prefix="lockstep-safety-")
+    try:
+        unittest.main(argv=sys.argv[:1], verbosity=2)
+    finally:
+        shutil.rmtree(WORK, ignore_errors=True)

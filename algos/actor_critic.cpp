@@ -1,11 +1,14 @@
 #include "algos/actor_critic.h"
 
+#include "engine/memory.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
 
 #include "engine/error.h"
+#include "engine/memory.h"
 #include "envs/registry.h"
 #include "envs/shaping.h"
 #include "kernels/distributions.h"
@@ -427,10 +430,85 @@ std::vector<BufferView> BlockOptimizer::state_buffers() {
 
 // --- The shared half of an on-policy update ------------------------------------------------
 
-void validate(const OnPolicyConfig& c, const std::string& t) {
+namespace {
+
+// Sizes beyond these are typos, not experiments; within them the memory
+// budget below decides.
+constexpr uint64_t kMaxCount = uint64_t{1} << 24;  // instances, rollout steps, samples per shard
+constexpr uint64_t kMaxWidth = uint64_t{1} << 16;  // units in one hidden layer
+constexpr uint64_t kMaxSteps = uint64_t{1} << 50;  // environment steps of one run
+
+void check_count(const std::string& key, uint64_t value, uint64_t max) {
+  if (value > max)
+    throw InputError("key '" + key + "' must be at most " + std::to_string(max) + ", got " +
+                     std::to_string(value));
+}
+
+void check_layers(const std::string& key, const std::vector<size_t>& widths) {
+  if (widths.size() > 64) throw InputError("key '" + key + "' has more than 64 layers");
+  for (size_t w : widths) {
+    if (w < 1) throw InputError("key '" + key + "': every layer needs at least one unit");
+    check_count(key, w, kMaxWidth);
+  }
+}
+
+// Parameters of a stack of dense layers from `in` inputs to `out` outputs.
+long double dense_params(long double in, const std::vector<size_t>& hidden, long double out,
+                         long double& widths) {
+  long double params = 0;
+  for (size_t h : hidden) {
+    params += (in + 1) * static_cast<long double>(h);
+    widths += static_cast<long double>(h);
+    in = static_cast<long double>(h);
+  }
+  widths += out;
+  return params + (in + 1) * out;
+}
+
+}  // namespace
+
+void validate(const OnPolicyConfig& c, const std::string& t, uint64_t max_batch) {
+  check_count("num_envs", c.env.num_envs, kMaxCount);
+  check_count("shard_size", c.env.shard_size, kMaxCount);
+  check_count(t + ".rollout_steps", c.rollout_steps, kMaxCount);
+  check_count("total_steps", c.total_steps, kMaxSteps);
+  check_layers("net.trunk", c.net.trunk);
+  check_layers("net.actor_hidden", c.net.actor_hidden);
+  check_layers("net.critic_hidden", c.net.critic_hidden);
   validate(c.env);
   validate(c.optim, t);
   if (c.rollout_steps < 1) throw InputError("key '" + t + ".rollout_steps' must be at least 1");
+  // What the run allocates, before it does: rollout, networks with their
+  // gradients, Adam moments and per-shard partials, activations, the
+  // environments and the update log.
+  const EnvSpec& spec = envs::find_env(c.env.env_id).spec;
+  const long double obs = static_cast<long double>(spec.observation_space.flat_size());
+  const long double actions = spec.action_space.is_discrete()
+                                  ? static_cast<long double>(spec.action_space.n)
+                                  : 2.0L * static_cast<long double>(spec.action_space.flat_size());
+  long double widths = 0, params = 0;
+  long double in = obs;
+  if (!c.net.trunk.empty()) {
+    params += dense_params(obs, {c.net.trunk.begin(), c.net.trunk.end() - 1},
+                           static_cast<long double>(c.net.trunk.back()), widths);
+    in = static_cast<long double>(c.net.trunk.back());
+  }
+  params += dense_params(in, c.net.actor_hidden, actions, widths) +
+            dense_params(in, c.net.critic_hidden, 1, widths);
+  const long double batch = static_cast<long double>(max_batch ? max_batch : c.steps_per_update());
+  const long double shards =
+      std::ceil(batch / static_cast<long double>(std::max<size_t>(c.env.shard_size, 1)));
+  const long double envs = static_cast<long double>(c.env.num_envs);
+  MemoryBudget()
+      .add("the rollout", {static_cast<long double>(c.rollout_steps), envs, obs + actions + 8, 4})
+      .add("the networks", {params, 4, 5 + shards})
+      .add("their activations", {batch, widths + obs, 4, 3})
+      .add("the environments", {envs, obs * 16 + 256})
+      .add("the update log",
+           {static_cast<long double>(c.total_steps) /
+                static_cast<long double>(std::max<uint64_t>(c.steps_per_update(), 1)),
+            200, 3})
+      .check("this config");
   if (c.total_steps < c.steps_per_update())
     throw InputError("key 'total_steps' (" + std::to_string(c.total_steps) +
                      ") must be at least one rollout, '" + t +

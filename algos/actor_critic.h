@@ -321,8 +321,10 @@ struct OnPolicyConfig {
   bool norm_adv = true;      // normalise advantages (PPO: per minibatch)
   uint64_t steps_per_update() const { return rollout_steps * env.num_envs; }
 };
-// Rejects out-of-range values, naming the key (`table`: "ppo" or "a2c").
-void validate(const OnPolicyConfig& config, const std::string& table);
+// Rejects out-of-range values, naming the key (`table`: "ppo" or "a2c"), and
+// configs whose buffers would not fit this machine's memory (`max_batch`: the
+// samples of one gradient step; 0: the whole rollout).
+void validate(const OnPolicyConfig& config, const std::string& table, uint64_t max_batch = 0);
 
 // (x - mean) / (std + 1e-8) with torch's unbiased std, as CleanRL, in double.
 void normalize_advantages(float* values, size_t n);

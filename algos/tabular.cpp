@@ -14,6 +14,7 @@
 #include <cmath>
 
 #include "engine/error.h"
+#include "engine/memory.h"
 #include "engine/rng.h"
 #include "envs/grid_worlds.h"
 #include "envs/registry.h"
@@ -93,8 +94,21 @@ void validate(const TabularConfig& c) {
   if (c.traces != "replacing" && c.traces != "accumulating")
     throw InputError("traces must be 'replacing' or 'accumulating', got '" + c.traces + "'");
   if (c.agents == 0) throw InputError("agents must be at least 1");
+  if (c.agents > (uint64_t{1} << 24))
+    throw InputError("num_envs (agents) must be at most 16777216, got " + std::to_string(c.agents));
   if (c.episodes == 0) throw InputError("episodes must be at least 1");
+  if (c.episodes > (uint64_t{1} << 40))
+    throw InputError("episodes must be at most 2^40, got " + std::to_string(c.episodes));
+  if (c.shard_size == 0 || c.shard_size > (uint64_t{1} << 24))
+    throw InputError("shard_size must be in [1, 16777216], got " + std::to_string(c.shard_size));
   const envs::EnvInfo& info = envs::find_env(c.env_id);
+  // Tables (Q and traces, float64) and each agent's environment and stream.
+  const auto states = static_cast<long double>(info.spec.observation_space.n),
+             actions = static_cast<long double>(info.spec.action_space.n);
+  MemoryBudget()
+      .add("the tables", {static_cast<long double>(c.agents), states, actions, 8, 3})
+      .add("the agents", {static_cast<long double>(c.agents), 512})
+      .check("this config");
   if (c.book_rules && c.env_id != "book/CliffWalking" && c.env_id != "book/GridWorld")
     throw InputError(
         "book_rules applies to the book's grids (book/CliffWalking, book/GridWorld), "

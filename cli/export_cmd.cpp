@@ -23,6 +23,7 @@
 #include "cli/run_folder.h"
 #include "cli/train_cmd.h"
 #include "engine/error.h"
+#include "engine/memory.h"
 #include "engine/rng.h"
 #include "envs/registry.h"
 #include "io/config.h"
@@ -69,6 +70,10 @@ class LaneColumn {
   void push(size_t lane, T value) { data_[lane * capacity_ + rows_[lane]++] = value; }
   const T* lane(size_t i) const { return data_ + i * capacity_ * width_; }
   size_t width() const { return width_; }
+  bool full() const { return !rows_.empty() && rows_[0] == capacity_; }  // the next step grows it
+  long double bytes() const {
+    return static_cast<long double>(lanes_) * capacity_ * width_ * sizeof(T);
+  }
 
  private:
   void allocate(size_t capacity) {
@@ -101,6 +106,19 @@ struct Trace {
   LaneColumn<uint8_t> terminations, truncations;
   std::vector<std::string> state_names;
   std::vector<LaneColumn<double>> state;  // per physics component, before each step
+
+  // Every column doubles at once when the rows run out: refused (one line)
+  // when the doubled trace would not fit this machine, before allocating.
+  void check_growth(uint64_t transitions) const {
+    if (!observations.full()) return;
+    long double bytes = observations.bytes() + int_actions.bytes() + float_actions.bytes() +
+                        rewards.bytes() + terminations.bytes() + truncations.bytes();
+    for (const auto& column : state) bytes += column.bytes();
+    MemoryBudget()
+        .add("the collected steps", {bytes, 3})  // doubled, plus the old copy while it grows
+        .check("the export (" + std::to_string(transitions) +
+               " transitions so far; export fewer episodes or steps at a time)");
+  }
 };
 
 // One finished episode: steps [first, last] of one instance, and its final observation.
@@ -293,7 +311,9 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
     return o.episodes ? out.episodes.size() >= o.episodes : complete_steps >= o.steps;
   };
   for (uint64_t step = 0; !done(); ++step) {
-    if (step > 100'000'000) throw std::runtime_error("export: no episode ends");
+    if (step > 100'000'000)
+      throw InputError("export: the policy did not end enough episodes in 100000000 steps");
+    tr.check_growth(complete_steps);
     if (agent) {
       env.draw_actions(pool, *agent, step, o.deterministic, int_actions, float_actions);
     } else if (discrete) {

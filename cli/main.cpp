@@ -4,10 +4,14 @@
 #include <CLI/CLI.hpp>
 
 #include <algorithm>
+#include <charconv>
 #include <chrono>
+#include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <new>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -185,14 +189,46 @@ int cmd_bench_kernels(int threads, double seconds, bool json) {
   return 0;
 }
 
-// CLI11's PositiveNumber prints the whole double range; this names the bound.
-const CLI::Validator kAtLeastOne(
-    [](std::string& value) {
-      return value.find_first_not_of("0123456789") == std::string::npos && std::stoull(value) >= 1
-                 ? std::string()
-                 : "must be at least 1, got " + value;
-    },
-    "INT>=1");
+// A whole number in [lo, hi], digits only. CLI11 alone would wrap "-1" into
+// an unsigned option, read "1e12" as a float and 2^64 as garbage; this refuses
+// them with one line naming the range.
+CLI::Validator whole(uint64_t lo, uint64_t hi) {
+  return CLI::Validator(
+      [lo, hi](std::string& value) -> std::string {
+        uint64_t v = 0;
+        const char* end = value.data() + value.size();
+        const auto [stop, error] = std::from_chars(value.data(), end, v);
+        const bool digits =
+            !value.empty() && value.find_first_not_of("0123456789") == std::string::npos;
+        if (digits && error == std::errc() && stop == end && v >= lo && v <= hi) return {};
+        std::string shown;
+        for (unsigned char c : value.substr(0, 40)) shown += c < 0x20 || c == 0x7f ? '?' : char(c);
+        return "must be a whole number from " + std::to_string(lo) + " to " + std::to_string(hi) +
+               ", got '" + shown + "'";
+      },
+      "INT in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+}
+
+// Seconds: a finite number in [lo, hi].
+CLI::Validator seconds(double lo, double hi) {
+  return CLI::Validator(
+      [lo, hi](std::string& value) -> std::string {
+        double v = 0;
+        const char* end = value.data() + value.size();
+        const auto [stop, error] = std::from_chars(value.data(), end, v);
+        if (error == std::errc() && stop == end && std::isfinite(v) && v >= lo && v <= hi)
+          return {};
+        return "must be a number of seconds from " + std::to_string(lo) + " to " +
+               std::to_string(hi);
+      },
+      "SECONDS");
+}
+
+// The bounds every command shares.
+constexpr uint64_t kMaxThreads = 1024;  // 0: all cores
+constexpr uint64_t kMaxInstances = uint64_t{1} << 24;
+constexpr uint64_t kMaxSteps = uint64_t{1} << 50;  // environment steps
+constexpr uint64_t kMaxSeed = INT64_MAX;           // seeds are stored as int64 in run files
 
 int run(int argc, char** argv) {
   CLI::App app{"lockstep: deterministic batched RL simulation and training on CPUs"};
@@ -209,9 +245,12 @@ int run(int argc, char** argv) {
   envcheck->add_option("ENV_ID", check_env, "environment id")->required();
   envcheck->add_option("FILE", check_file, "golden-format CSV")->required();
   envcheck->add_option("--physics", check_physics, "exact or fast");
-  envcheck->add_option("--numpy", check_numpy,
-                       "NumPy promotion semantics the file was recorded with (1 or 2)");
-  envcheck->add_option("--threads", check_threads, "threads (0: all cores)");
+  envcheck
+      ->add_option("--numpy", check_numpy,
+                   "NumPy promotion semantics the file was recorded with (1 or 2)")
+      ->check(whole(1, 2));
+  envcheck->add_option("--threads", check_threads, "threads (0: all cores)")
+      ->check(whole(0, kMaxThreads));
 
   auto* bench = app.add_subcommand("bench", "benchmarks");
   bench->require_subcommand(1);
@@ -221,33 +260,38 @@ int run(int argc, char** argv) {
   auto* bench_env = bench->add_subcommand(
       "env", "step N instances with random actions; report steps/s and a digest");
   bench_env->add_option("ENV_ID", bench_config.env_id, "environment id")->required();
-  bench_env->add_option("--num-envs", bench_config.num_envs, "instances")->check(kAtLeastOne);
-  bench_env->add_option("--threads", bench_config.threads, "threads (0: all cores)");
-  bench_env->add_option("--steps", bench_config.steps, "steps per instance")->check(kAtLeastOne);
-  bench_env->add_option("--seed", bench_config.seed, "seed");
+  bench_env->add_option("--num-envs", bench_config.num_envs, "instances")
+      ->check(whole(1, kMaxInstances));
+  bench_env->add_option("--threads", bench_config.threads, "threads (0: all cores)")
+      ->check(whole(0, kMaxThreads));
+  bench_env->add_option("--steps", bench_config.steps, "steps per instance")
+      ->check(whole(1, uint64_t{1} << 40));
+  bench_env->add_option("--seed", bench_config.seed, "seed")->check(whole(0, kMaxSeed));
   bench_env->add_option("--shard-size", bench_config.shard_size, "instances per shard")
-      ->check(kAtLeastOne);
+      ->check(whole(1, kMaxInstances));
   bench_env->add_option("--physics", bench_physics, "exact or fast");
   bench_env->add_flag("--json", bench_json, "print one JSON object");
   bool no_digest = false;
   int bench_repeat = 1;
   bench_env->add_option("--repeat", bench_repeat, "run R times, report the median")
-      ->check(kAtLeastOne);
+      ->check(whole(1, 1000));
   bench_env->add_flag("--no-digest", no_digest,
                       "skip hashing the outputs (digest reported as null)");
   double bench_warmup_seconds = 0.5;
   bench_env
       ->add_option("--warmup-seconds", bench_warmup_seconds,
                    "untimed runs first, for at least this long")
-      ->check(CLI::NonNegativeNumber);
+      ->check(seconds(0, 3600));
 
   int kernel_threads = 0;
   double kernel_seconds = 0.5;
   bool kernel_json = false;
   auto* bench_kernels =
       bench->add_subcommand("kernels", "network forward+backward throughput, fused vs unfused");
-  bench_kernels->add_option("--threads", kernel_threads, "threads (0: all cores)");
-  bench_kernels->add_option("--seconds", kernel_seconds, "minimum time per case");
+  bench_kernels->add_option("--threads", kernel_threads, "threads (0: all cores)")
+      ->check(whole(0, kMaxThreads));
+  bench_kernels->add_option("--seconds", kernel_seconds, "minimum time per case")
+      ->check(seconds(0.001, 3600));
   bench_kernels->add_flag("--json", kernel_json, "print one JSON object");
 
   TrainOptions train_options;
@@ -255,16 +299,22 @@ int run(int argc, char** argv) {
   train->add_option("CONFIG", train_options.config_path, "TOML config")->required();
   train->add_option("--set", train_options.overrides,
                     "override a key: dotted.key=value (repeatable)");
-  train->add_option("--threads", train_options.threads, "threads (0: all cores)");
+  train->add_option("--threads", train_options.threads, "threads (0: all cores)")
+      ->check(whole(0, kMaxThreads));
   train->add_option("--out", train_options.out, "run folder (default runs/<config name>)");
-  train->add_option("--seed", train_options.seed, "seed (overrides the config's)");
-  train->add_option("--total-steps", train_options.total_steps,
-                    "environment steps (overrides the config's total_steps)");
+  train->add_option("--seed", train_options.seed, "seed (overrides the config's)")
+      ->check(whole(0, kMaxSeed));
+  train
+      ->add_option("--total-steps", train_options.total_steps,
+                   "environment steps (overrides the config's total_steps)")
+      ->check(whole(1, kMaxSteps));
   train->add_option("--json-summary", train_options.json_summary,
                     "also write the summary as one JSON object to FILE");
 
-  train->add_option("--checkpoint-every", train_options.checkpoint_every,
-                    "checkpoint every K updates (default: a tenth of the run)");
+  train
+      ->add_option("--checkpoint-every", train_options.checkpoint_every,
+                   "checkpoint every K updates (default: a tenth of the run)")
+      ->check(whole(1, kMaxSteps));
   train->add_flag("--force", train_options.force, "replace an existing run folder");
 
   ResumeOptions resume_options;
@@ -272,36 +322,45 @@ int run(int argc, char** argv) {
       app.add_subcommand("resume", "continue a run from its newest (or a named) checkpoint");
   resume->add_option("RUN_DIR", resume_options.run_dir, "run folder")->required();
   resume->add_option("--from", resume_options.from, "checkpoint name, e.g. step_40960");
-  resume->add_option("--until-step", resume_options.until_step, "stop at this environment step");
-  resume->add_option("--threads", resume_options.threads, "threads (0: all cores)");
-  resume->add_option("--checkpoint-every", resume_options.checkpoint_every, "updates");
+  resume->add_option("--until-step", resume_options.until_step, "stop at this environment step")
+      ->check(whole(1, kMaxSteps));
+  resume->add_option("--threads", resume_options.threads, "threads (0: all cores)")
+      ->check(whole(0, kMaxThreads));
+  resume->add_option("--checkpoint-every", resume_options.checkpoint_every, "updates")
+      ->check(whole(1, kMaxSteps));
   resume->add_option("--json-summary", resume_options.json_summary, "write the summary as JSON");
 
   VerifyOptions verify_options;
   auto* verify = app.add_subcommand(
       "verify", "re-run a run from its stored config and seed; compare digests update by update");
   verify->add_option("RUN_DIR", verify_options.run_dir, "run folder")->required();
-  verify->add_option("--until-step", verify_options.until_step, "check up to this step");
+  verify->add_option("--until-step", verify_options.until_step, "check up to this step")
+      ->check(whole(1, kMaxSteps));
   verify->add_option("--from-checkpoint", verify_options.from_checkpoint,
                      "start from a checkpoint (step_N) instead of the seed");
-  verify->add_option("--threads", verify_options.threads, "threads (0: all cores)");
+  verify->add_option("--threads", verify_options.threads, "threads (0: all cores)")
+      ->check(whole(0, kMaxThreads));
 
   ExportOptions export_options;
   auto* export_cmd = app.add_subcommand("export", "write rollouts of a run's policy as a dataset");
   export_cmd->add_option("RUN_DIR", export_options.run_dir, "run folder")->required();
   export_cmd->add_option("--format", export_options.format, "minari or d4rl")->required();
-  export_cmd->add_option("--episodes", export_options.episodes, "complete episodes");
-  export_cmd->add_option("--steps", export_options.steps, "transitions (whole episodes)");
+  export_cmd->add_option("--episodes", export_options.episodes, "complete episodes")
+      ->check(whole(1, uint64_t{1} << 32));
+  export_cmd->add_option("--steps", export_options.steps, "transitions (whole episodes)")
+      ->check(whole(1, uint64_t{1} << 40));
   export_cmd->add_option("--policy", export_options.policy, "latest, random or checkpoint:step_N");
   export_cmd->add_option("--instances", export_options.instances, "instances stepped together")
-      ->check(kAtLeastOne);
+      ->check(whole(1, kMaxInstances));
   export_cmd->add_option("--out", export_options.out,
                          "Minari: datasets root (default RUN_DIR/datasets); D4RL: the file");
   export_cmd->add_option("--dataset-id", export_options.dataset_id,
                          "Minari id namespace/name-vN (default lockstep/<run>-v0)");
   export_cmd->add_flag("--deterministic", export_options.deterministic, "the policy's mode");
-  export_cmd->add_option("--seed", export_options.seed, "collection seed");
-  export_cmd->add_option("--threads", export_options.threads, "threads (0: all cores)");
+  export_cmd->add_option("--seed", export_options.seed, "collection seed")
+      ->check(whole(0, kMaxSeed));
+  export_cmd->add_option("--threads", export_options.threads, "threads (0: all cores)")
+      ->check(whole(0, kMaxThreads));
   export_cmd->add_flag("--json", export_options.json, "print one JSON object (with every return)");
 
   std::string inspect_path;
@@ -313,26 +372,29 @@ int run(int argc, char** argv) {
       "train", "a short timed training run: steps/s and the share of each phase");
   bench_train->add_option("CONFIG", bench_train_options.config_path, "TOML config")->required();
   bench_train->add_option("--set", bench_train_options.overrides, "override a key (repeatable)");
-  bench_train->add_option("--threads", bench_train_options.threads, "threads (0: all cores)");
-  bench_train->add_option("--warmup", bench_train_options.warmup_updates, "untimed updates first");
+  bench_train->add_option("--threads", bench_train_options.threads, "threads (0: all cores)")
+      ->check(whole(0, kMaxThreads));
+  bench_train->add_option("--warmup", bench_train_options.warmup_updates, "untimed updates first")
+      ->check(whole(0, 1000));
   bench_train
       ->add_option("--warmup-seconds", bench_train_options.warmup_seconds,
                    "... and untimed updates for at least this long")
-      ->check(CLI::NonNegativeNumber);
+      ->check(seconds(0, 3600));
   bench_train->add_option("--updates", bench_train_options.updates, "timed updates")
-      ->check(kAtLeastOne);
+      ->check(whole(1, 1000000));
   bench_train->add_flag("--json", bench_train_options.json, "print one JSON object");
 
   EvalOptions eval_options;
   auto* eval = app.add_subcommand("eval", "evaluate a trained policy on fresh seeds");
   eval->add_option("RUN_DIR", eval_options.run_dir, "run folder")->required();
   eval->add_option("--episodes", eval_options.episodes, "episodes (one per instance)")
-      ->check(kAtLeastOne);
+      ->check(whole(1, uint64_t{1} << 20));
   eval->add_flag("--deterministic", eval_options.deterministic,
                  "take the policy's mode instead of sampling");
-  eval->add_option("--threads", eval_options.threads, "threads (0: all cores)");
-  eval->add_option("--seed", eval_options.seed,
-                   "evaluation seed (default: derived from the run's)");
+  eval->add_option("--threads", eval_options.threads, "threads (0: all cores)")
+      ->check(whole(0, kMaxThreads));
+  eval->add_option("--seed", eval_options.seed, "evaluation seed (default: derived from the run's)")
+      ->check(whole(0, kMaxSeed));
   eval->add_flag("--json", eval_options.json, "print one JSON object");
 
   std::string show_dir;
@@ -340,7 +402,7 @@ int run(int argc, char** argv) {
   bool show_json = false;
   auto* show = app.add_subcommand("show", "show a tabular run: greedy path on the grid");
   show->add_option("RUN_DIR", show_dir, "run folder")->required();
-  show->add_option("--agent", show_agent, "which agent");
+  show->add_option("--agent", show_agent, "which agent")->check(whole(0, kMaxInstances));
   show->add_flag("--json", show_json, "every agent's greedy path as JSON");
 
   try {
@@ -392,6 +454,13 @@ int main(int argc, char** argv) {
     return lockstep::cli::run(argc, argv);
   } catch (const lockstep::InputError& e) {
     std::fprintf(stderr, "lockstep: error: %s\n", e.what());
+    return 2;
+  } catch (const std::bad_alloc&) {
+    // The sizes a user gives are checked against the machine before they are
+    // allocated; what still does not fit is reported as such, not as a bug.
+    std::fprintf(stderr,
+                 "lockstep: error: out of memory (a size in the config or arguments is "
+                 "more than this machine can hold)\n");
     return 2;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "lockstep: internal error: %s\n", e.what());

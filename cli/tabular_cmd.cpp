@@ -35,6 +35,7 @@ algos::TabularConfig read_tabular(io::Config& config, uint64_t& path_checks) {
   if (algo != "tabular")
     throw InputError(config.source() + ": key 'algo' must be \"tabular\" here, got \"" + algo +
                      "\"");
+  config.require("env_id");
   config.get("env_id", c.env_id);
   config.get("num_envs", c.agents);
   config.get("seed", c.seed);
@@ -52,6 +53,8 @@ algos::TabularConfig read_tabular(io::Config& config, uint64_t& path_checks) {
   config.get("tabular.obstacles", c.obstacles);
   config.get("tabular.path_checks", path_checks);
   config.finish();
+  if (path_checks > 100000)
+    throw InputError(config.source() + ": key 'tabular.path_checks' must be at most 100000");
   try {
     algos::validate(c);
   } catch (const InputError& e) {

@@ -36,6 +36,7 @@ using Clock = std::chrono::steady_clock;
 // --- Reading configs -------------------------------------------------------------------------
 
 void read_env(io::Config& config, algos::EnvConfig& c) {
+  config.require("env_id");  // no environment is a sensible default
   config.get("env_id", c.env_id);
   config.get("num_envs", c.num_envs);
   config.get("shard_size", c.shard_size);
@@ -334,6 +335,10 @@ int run_session(const std::string& algo_name, const AlgoConfig& c, const std::st
                 algo_name.c_str(), spec.id.c_str(), c.env.num_envs, c.rollout_steps,
                 static_cast<unsigned long long>(run.total_updates * c.steps_per_update()),
                 pool.threads());
+    if (c.total_steps % c.steps_per_update() != 0)
+      std::printf("  total_steps %llu is rounded down to whole updates of %llu steps\n",
+                  static_cast<unsigned long long>(c.total_steps),
+                  static_cast<unsigned long long>(c.steps_per_update()));
     if (folder->replacing())
       std::printf("  writing in %s; it replaces %s when the run ends\n", dir.c_str(),
                   o.run.c_str());
@@ -858,9 +863,8 @@ int eval_command(const EvalOptions& o) {
       }
   }
   if (remaining > 0)
-    throw std::runtime_error("eval: " + std::to_string(remaining) +
-                             " episodes did not end within " + std::to_string(max_steps) +
-                             " steps");
+    throw InputError("eval: " + std::to_string(remaining) + " episodes did not end within " +
+                     std::to_string(max_steps) + " steps");
   double sum = 0, sum_sq = 0, lo = 1e300, hi = -1e300, length = 0;
   size_t terminated = 0;
   for (const auto& e : first) {

@@ -4,6 +4,7 @@
 #include <toml++/toml.h>
 
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <sstream>
 
@@ -167,6 +168,12 @@ const void* Config::lookup(const std::string& key) {
 }
 
 namespace {
+std::string number_text(double v) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%g", v);
+  return text;
+}
+
 std::string type_name(const toml::node& node) {
   return std::string(toml::impl::node_type_friendly_names[static_cast<int>(node.type())]);
 }
@@ -182,7 +189,7 @@ void Config::get(const std::string& key, double& value) {
   // values float32 cannot hold are refused here, once for every key.
   if (!std::isfinite(v) || std::fabs(v) > std::numeric_limits<float>::max())
     throw InputError(where(key) + " must be a finite number within float32's range, got " +
-                     shown(node->is_floating_point() ? std::to_string(v) : "an integer"));
+                     number_text(v));
   value = v;
 }
 

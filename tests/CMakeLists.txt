@@ -62,7 +62,7 @@ cli_test(bad.float_action_for_discrete 2 "action 0.5 is outside Discrete\\(2\\)"
 cli_test(bad.wrong_env_for_file 2 "missing column 'position'" envcheck MountainCar-v0 ${DATA}/cartpole_transitions.csv)
 cli_test(bad.physics 2 "--physics must be 'exact' or 'fast'" bench env CartPole-v1 --physics turbo)
 cli_test(bad.no_fast_physics 2 "has no fast physics" envcheck MountainCar-v0 ${DATA}/mountaincar_transitions.csv --physics fast)
-cli_test(bad.zero_envs 2 "--num-envs: must be at least 1, got 0" bench env CartPole-v1 --num-envs 0)
+cli_test(bad.zero_envs 2 "--num-envs: must be a whole number from 1 to 16777216, got .0." bench env CartPole-v1 --num-envs 0)
 cli_test(bad.unknown_command 2 "frobnicate" frobnicate)
 
 # Tabular training through the command line, and its bad input.
@@ -163,3 +163,37 @@ set_tests_properties(files.safety PROPERTIES LABELS files TIMEOUT 600)
 add_test(NAME files.export COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_export.py
          ${LOCKSTEP} ${CONFIGS})
 set_tests_properties(files.export PROPERTIES LABELS files TIMEOUT 600)
+
+# Numbers on the command line and in configs: parsed as what they are,
+# range-checked, refused with one line naming them (never wrapped, never a crash).
+set(PPO_CONFIG ${CONFIGS}/ppo/cartpole.toml)
+cli_test(bad.negative_episodes 2 "--episodes: must be a whole number from 1 to" export ${RUNS}/none --format d4rl --episodes -1)
+cli_test(bad.steps_past_uint64 2 "--steps: must be a whole number from 1 to .*got '18446744073709551616'"
+         export ${RUNS}/none --format d4rl --steps 18446744073709551616)
+cli_test(bad.exponent_episodes 2 "--episodes: must be a whole number" export ${RUNS}/none --format d4rl --episodes 1e12)
+cli_test(bad.negative_seed 2 "--seed: must be a whole number from 0" train ${PPO_CONFIG} --seed -5)
+cli_test(bad.negative_total_steps 2 "--total-steps: must be a whole number from 1" train ${PPO_CONFIG} --total-steps -1)
+cli_test(bad.huge_total_steps 2 "--total-steps: must be a whole number from 1 to" train ${PPO_CONFIG} --total-steps 9223372036854775807)
+cli_test(bad.negative_threads 2 "--threads: must be a whole number from 0 to 1024" train ${PPO_CONFIG} --threads -3)
+cli_test(bad.too_many_threads 2 "--threads: must be a whole number from 0 to 1024" train ${PPO_CONFIG} --threads 100000)
+cli_test(bad.negative_checkpoint_every 2 "--checkpoint-every: must be a whole number" train ${PPO_CONFIG} --checkpoint-every -1)
+cli_test(bad.negative_until_step 2 "--until-step: must be a whole number" resume ${RUNS}/none --until-step -1)
+cli_test(bad.negative_agent 2 "--agent: must be a whole number from 0" show ${RUNS}/none --agent -1)
+cli_test(bad.huge_shard_size 2 "--shard-size: must be a whole number from 1 to 16777216"
+         bench env CartPole-v1 --shard-size 18446744073709551615)
+bad_train_test(lr_beyond_float32 "--set ppo.lr must be a finite number within float32's range, got 1e\\+39"
+               ${PPO_CONFIG} --set ppo.lr=1e39)
+bad_train_test(inf_vf_coef "--set ppo.vf_coef must be a finite number" ${PPO_CONFIG} --set ppo.vf_coef=inf)
+bad_train_test(nan_grad_norm "--set ppo.max_grad_norm must be a finite number" ${PPO_CONFIG} --set ppo.max_grad_norm=nan)
+bad_train_test(num_envs_wraps "key 'num_envs' must be at most 16777216" ${PPO_CONFIG} --set num_envs=144115188075855872)
+bad_train_test(rollout_needs_more_memory "this config needs about [0-9.]+ GiB .*this machine has"
+               ${PPO_CONFIG} --set num_envs=10000000)
+bad_train_test(huge_hidden_layers "this config needs about [0-9.]+ GiB .the networks"
+               ${PPO_CONFIG} "--set=net.actor_hidden=[60000, 60000]")
+bad_train_test(empty_key_part "--set .ppo.lr=1: a dotted key has an empty part" ${PPO_CONFIG} --set .ppo.lr=1)
+bad_train_test(empty_value "--set ppo.lr=: no value after '='" ${PPO_CONFIG} --set ppo.lr=)
+bad_train_test(two_lines_in_one_set "one key=value, on one line" ${PPO_CONFIG} "--set=ppo.lr=1\nfoo=2")
+bad_train_test(empty_table_name "empty_table_name.toml: an empty key name" ${DATA}/bad/empty_table_name.toml)
+bad_train_test(no_env_id "no_env_id.toml: key 'env_id' is required" ${DATA}/bad/no_env_id.toml)
+# (`--out ""` itself is refused as "--out: the path is empty": tests/test_safety.py; CMake drops empty arguments.)
+cli_test(bad.empty_out 2 "--out: 1 required TEXT missing" train ${PPO_CONFIG} --out=)

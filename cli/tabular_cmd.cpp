@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -310,6 +311,8 @@ int show_command(const std::string& run_dir, size_t agent, bool json) {
   c.seed = seed_used;
   const ColumnTable table = io::read_csv((run / "values.csv").string());
   const std::vector<double> values = table.numbers("value"), actions = table.numbers("action");
+  const std::vector<double> agents = table.numbers("agent"), states = table.numbers("state");
+  table.require_all_used();
   algos::TabularResult result;
   const EnvSpec& spec = envs::find_env(c.env_id).spec;
   result.num_states = static_cast<size_t>(spec.observation_space.n);
@@ -323,6 +326,19 @@ int show_command(const std::string& run_dir, size_t agent, bool json) {
   if (values.size() != expected)
     throw InputError((run / "values.csv").string() + ": " + std::to_string(values.size()) +
                      " values, expected " + std::to_string(expected));
+  // Rows in the order train wrote them (agent, state, action), finite values.
+  for (size_t r = 0; r < values.size(); ++r) {
+    const size_t A = result.num_actions, S = result.num_states;
+    const double want[3] = {static_cast<double>(r / (S * A)), static_cast<double>(r / A % S),
+                            static_cast<double>(r % A)};
+    if (agents[r] != want[0] || states[r] != want[1] || actions[r] != want[2])
+      throw InputError(table.source + ":" + std::to_string(table.lines[r]) + ": expected agent " +
+                       std::to_string(r / (S * A)) + ", state " + std::to_string(r / A % S) +
+                       ", action " + std::to_string(r % A) + " (rows out of order?)");
+    if (!std::isfinite(values[r]))
+      throw InputError(table.source + ":" + std::to_string(table.lines[r]) + ": value " +
+                       excerpt(table.text("value")[r]) + " is not finite");
+  }
   result.q = values;
   if (json) {
     algos::GreedyPathFinder find_path(c);

@@ -775,17 +775,20 @@ int verify_command(const VerifyOptions& o) {
 // --- inspect ---------------------------------------------------------------------------------
 
 namespace {
-void list_members(const io::H5Reader& f, const std::string& group, int depth) {
-  for (const auto& [name, kind] : f.members(group)) {
-    const std::string path = group.empty() ? name : group + "/" + name;
-    if (kind == "group") {
-      std::printf("  %*s%s/\n", 2 * depth, "", name.c_str());
-      list_members(f, path, depth + 1);
+void list_members(const io::H5Reader& f) {
+  for (const auto& m : f.tree()) {
+    const std::string name = m.path.substr(m.path.rfind('/') + 1);
+    if (m.kind == "group") {
+      std::printf("  %*s%s/\n", 2 * (m.depth + 1), "", name.c_str());
+      continue;
+    }
+    if (m.kind != "dataset") {
+      std::printf("  %*s%-28s (%s)\n", 2 * (m.depth + 1), "", name.c_str(), m.kind.c_str());
       continue;
     }
     std::string shape;
-    for (uint64_t d : f.dims(path)) shape += (shape.empty() ? "" : " x ") + std::to_string(d);
-    std::printf("  %*s%-28s [%s]\n", 2 * depth, "", name.c_str(), shape.c_str());
+    for (uint64_t d : f.dims(m.path)) shape += (shape.empty() ? "" : " x ") + std::to_string(d);
+    std::printf("  %*s%-28s [%s]\n", 2 * (m.depth + 1), "", name.c_str(), shape.c_str());
   }
 }
 }  // namespace
@@ -812,7 +815,7 @@ int inspect_command(const std::string& path) {
                 static_cast<unsigned long long>(total_steps));
   }
   std::printf("  datasets:\n");
-  list_members(f, "", 1);
+  list_members(f);
   return 0;
 }
 

@@ -114,6 +114,32 @@ struct Comparer {
   }
 };
 
+// The columns every golden file has beside the state: episode and t (whole
+// numbers), state_dtype (what Gymnasium held: float32, float64, tuple or int;
+// shared/golden/README.md), terminated and truncated (0 or 1).
+void check_golden_columns(const ColumnTable& table) {
+  table.counts("episode");
+  table.counts("t");
+  table.counts("terminated", true);
+  table.counts("truncated", true);
+  const auto& dtype = table.text("state_dtype");
+  for (size_t r = 0; r < dtype.size(); ++r)
+    if (dtype[r] != "float32" && dtype[r] != "float64" && dtype[r] != "tuple" && dtype[r] != "int")
+      throw InputError(table.source + ":" + std::to_string(table.lines[r]) +
+                       ": column 'state_dtype': '" + excerpt(dtype[r]) +
+                       "' is not float32, float64, tuple or int");
+}
+
+// A recorded state must be a state: NaN and inf are bad input, not a mismatch.
+std::vector<double> finite_column(const ColumnTable& table, const std::string& name) {
+  std::vector<double> column = table.numbers(name);
+  for (size_t r = 0; r < column.size(); ++r)
+    if (!std::isfinite(column[r]))
+      throw InputError(table.source + ":" + std::to_string(table.lines[r]) + ": column '" + name +
+                       "': " + excerpt(table.text(name)[r]) + " is not a finite state");
+  return column;
+}
+
 template <class Kernel>
 ReplayReport replay(const EnvSpec& spec, const ColumnTable& table,
                     const VectorEnvOptions& base_options, ThreadPool& pool,
@@ -121,6 +147,7 @@ ReplayReport replay(const EnvSpec& spec, const ColumnTable& table,
   using Action = typename Kernel::Action;
   const size_t rows = table.rows();
   if (rows == 0) throw InputError(table.source + ": no rows");
+  check_golden_columns(table);
   VectorEnvOptions options = base_options;
   options.num_envs = rows;
   Kernel kernel(options);
@@ -130,14 +157,15 @@ ReplayReport replay(const EnvSpec& spec, const ColumnTable& table,
   kernel.visit_state([&](const char* name, auto& values) {
     using T = typename std::decay_t<decltype(values)>::value_type;
     if constexpr (std::is_same_v<T, double>) {
-      const std::vector<double> column = table.numbers(name);
+      const std::vector<double> column = finite_column(table, name);
       values.assign(column.begin(), column.end());
     } else if constexpr (std::is_same_v<T, int32_t>) {  // integer states (grid worlds)
-      const std::vector<double> column = table.numbers(name);
+      const std::vector<double> column = finite_column(table, name);
       for (size_t r = 0; r < rows; ++r) {
         if (column[r] != std::floor(column[r]) || std::fabs(column[r]) > 1e9)
           throw InputError(table.source + ":" + std::to_string(table.lines[r]) + ": column '" +
-                           name + "': " + table.text(name)[r] + " is not an integer state");
+                           name + "': " + excerpt(table.text(name)[r]) +
+                           " is not an integer state");
         values[r] = static_cast<int32_t>(column[r]);
       }
     } else if constexpr (std::is_same_v<T, uint8_t>) {  // state_is_float32
@@ -155,7 +183,7 @@ ReplayReport replay(const EnvSpec& spec, const ColumnTable& table,
       if (!(recorded[r] >= 0 && recorded[r] < Kernel::kNumActions) ||
           recorded[r] != std::floor(recorded[r]))
         throw InputError(table.source + ":" + std::to_string(table.lines[r]) + ": action " +
-                         table.text(Kernel::kActionColumn)[r] + " is outside Discrete(" +
+                         excerpt(table.text(Kernel::kActionColumn)[r]) + " is outside Discrete(" +
                          std::to_string(Kernel::kNumActions) + ")");
       actions[r] = static_cast<int32_t>(recorded[r]);
     } else {
@@ -196,6 +224,7 @@ ReplayReport replay(const EnvSpec& spec, const ColumnTable& table,
     truncated[r] = spec.max_episode_steps > 0 && t[r] + 1 >= spec.max_episode_steps;
   comparer.compare_flags("truncated", table.numbers("truncated"), truncated);
 
+  table.require_all_used();
   ReplayReport report{spec.id, rows, 0, std::move(comparer.columns)};
   for (uint8_t bad : comparer.row_bad) report.mismatched_rows += bad;
   return report;

@@ -31,10 +31,20 @@ ColumnTable read_csv(const std::string& path) {
   size_t line_number = 0;
   while (std::getline(in, line)) {
     ++line_number;
+    if (line_number == 1 && line.rfind("\xEF\xBB\xBF", 0) == 0) line.erase(0, 3);  // a UTF-8 BOM
     if (!line.empty() && line.back() == '\r') line.pop_back();
+    const std::string where = path + ":" + std::to_string(line_number) + ": ";
+    if (line.find('\0') != std::string::npos)
+      throw InputError(where + "a NUL byte (not a text file?)");
+    if (line.find('\r') != std::string::npos)
+      throw InputError(where + "a carriage return inside a line (CR-only line endings? use LF)");
     if (line.empty()) continue;
     std::vector<std::string> cells = split(line);
     if (table.names.empty()) {
+      for (size_t c = 0; c < cells.size(); ++c)
+        for (size_t k = 0; k < c; ++k)
+          if (cells[c] == cells[k])
+            throw InputError(where + "column '" + excerpt(cells[c]) + "' appears twice");
       table.names = std::move(cells);
       table.cells.resize(table.names.size());
       continue;

@@ -7,6 +7,8 @@
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
+#include <map>
 #include <stdexcept>
 
 #include "engine/digest.h"
@@ -267,6 +269,8 @@ void H5Writer::commit() {
 H5Reader::H5Reader(std::string path) : path_(std::move(path)) {
   quiet();
   if (!std::filesystem::exists(path_)) raise(path_ + ": no such file");
+  // A FIFO or device would block the signature read; a folder is not a file.
+  if (!std::filesystem::is_regular_file(path_)) raise(path_ + ": not a regular file");
   if (H5Fis_hdf5(path_.c_str()) <= 0) raise(path_ + ": not an HDF5 file");
   file_ = H5Fopen(path_.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   if (file_ < 0) raise(path_ + ": cannot open HDF5 file (corrupt?)");
@@ -379,20 +383,51 @@ std::string H5Reader::attribute(const std::string& object, const std::string& na
   return value;
 }
 
-std::vector<std::pair<std::string, std::string>> H5Reader::members(const std::string& group) const {
-  std::vector<std::pair<std::string, std::string>> out;
-  const hid_t g = H5Gopen2(file_, group.empty() ? "/" : group.c_str(), H5P_DEFAULT);
-  if (g < 0) raise(path_ + ": no group '" + group + "'");
-  H5G_info_t info;
-  H5Gget_info(g, &info);
-  for (hsize_t k = 0; k < info.nlinks; ++k) {
-    char name[512];
-    H5Lget_name_by_idx(g, ".", H5_INDEX_NAME, H5_ITER_INC, k, name, sizeof name, H5P_DEFAULT);
-    H5O_info_t object;
-    H5Oget_info_by_name(g, name, &object, H5P_DEFAULT);
-    out.emplace_back(name, object.type == H5O_TYPE_GROUP ? "group" : "dataset");
-  }
-  H5Gclose(g);
+std::vector<H5Reader::Member> H5Reader::tree() const {
+  std::vector<Member> out;
+  std::map<haddr_t, std::string> seen;  // object address -> the first path that reached it
+  const std::function<void(const std::string&, int)> walk = [&](const std::string& group,
+                                                                int depth) {
+    const hid_t g = H5Gopen2(file_, group.empty() ? "/" : group.c_str(), H5P_DEFAULT);
+    if (g < 0) raise(path_ + ": cannot open group '" + group + "'");
+    H5G_info_t info;
+    if (H5Gget_info(g, &info) < 0) {
+      H5Gclose(g);
+      raise(path_ + ": cannot read group '" + group + "'");
+    }
+    for (hsize_t k = 0; k < info.nlinks; ++k) {
+      const ssize_t size =
+          H5Lget_name_by_idx(g, ".", H5_INDEX_NAME, H5_ITER_INC, k, nullptr, 0, H5P_DEFAULT);
+      if (size < 0) continue;
+      std::string name(static_cast<size_t>(size) + 1, '\0');
+      H5Lget_name_by_idx(g, ".", H5_INDEX_NAME, H5_ITER_INC, k, name.data(), name.size(),
+                         H5P_DEFAULT);
+      name.resize(static_cast<size_t>(size));
+      const std::string path = group.empty() ? name : group + "/" + name;
+      H5L_info_t link;
+      if (H5Lget_info(g, name.c_str(), &link, H5P_DEFAULT) < 0 || link.type != H5L_TYPE_HARD) {
+        out.push_back({path, "link", depth});
+        continue;
+      }
+      H5O_info_t object;
+      if (H5Oget_info_by_name(g, name.c_str(), &object, H5P_DEFAULT) < 0) {
+        out.push_back({path, "unreadable", depth});
+        continue;
+      }
+      const auto [first, inserted] = seen.emplace(object.addr, path);
+      if (!inserted) {
+        out.push_back({path, "hard link to " + first->second, depth});
+        continue;
+      }
+      const bool is_group = object.type == H5O_TYPE_GROUP;
+      out.push_back({path, is_group ? "group" : "dataset", depth});
+      if (is_group) walk(path, depth + 1);
+    }
+    H5Gclose(g);
+  };
+  H5O_info_t root;
+  if (H5Oget_info_by_name(file_, "/", &root, H5P_DEFAULT) >= 0) seen.emplace(root.addr, "/");
+  walk("", 0);
   return out;
 }
 

@@ -72,8 +72,16 @@ class H5Reader {
   bool has_attribute(const std::string& object, const std::string& name) const;
   std::string attribute(const std::string& object, const std::string& name) const;
   std::string attribute(const std::string& name) const { return attribute("", name); }
-  // Names of a group's members, sorted; with their kind ("group" / "dataset").
-  std::vector<std::pair<std::string, std::string>> members(const std::string& group) const;
+  // Every object below the root, depth first, names sorted: its path, kind
+  // ("group", "dataset", "link" for a soft or external link, which is not
+  // followed) and depth. An object reached again by another hard link (a
+  // cycle, or a shared dataset) is listed with kind "hard link to ..." and
+  // not entered again, so the walk always ends.
+  struct Member {
+    std::string path, kind;
+    int depth;
+  };
+  std::vector<Member> tree() const;
 
  private:
   void read_raw(const std::string& dataset, Dtype dtype, void* out, size_t count) const;

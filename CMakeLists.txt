@@ -13,6 +13,7 @@ list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 set(LOCKSTEP_ISA "x86-64-v3" CACHE STRING "Target ISA passed to -march (x86-64, x86-64-v2, x86-64-v3, x86-64-v4)")
 option(LOCKSTEP_WERROR "Treat warnings as errors" ON)
 option(LOCKSTEP_BUILD_BENCH "Build the Google Benchmark binaries" ON)
+option(LOCKSTEP_FUZZ "Build the libFuzzer targets (tests/fuzz; the fuzz preset, clang)" OFF)
 
 set(LOCKSTEP_FP_FLAGS "-ffp-contract=off -fno-fast-math; kernels, algos: -fno-math-errno")
 # Networks and training loops: sqrt without the errno branch, so loops such as
@@ -69,6 +70,9 @@ add_subdirectory(cli)
 
 enable_testing()
 add_subdirectory(tests)
+if(LOCKSTEP_FUZZ)
+  add_subdirectory(tests/fuzz)
+endif()
 if(LOCKSTEP_BUILD_BENCH)
   add_subdirectory(bench)
 endif()

@@ -4,6 +4,7 @@
 #   make test   build, then every ctest suite
 #   make demo   build, then the main job
 #   make bench  build, then the benchmarks (figures go to bench/RESULTS.md by hand)
+#   make fuzz   the libFuzzer targets (tests/fuzz), a minute each; make fuzz-smoke: seconds each
 
 PRESET ?= release
 BUILD_DIR := build/$(PRESET)
@@ -16,14 +17,16 @@ DEB_PACKAGES := gcc g++ cmake ninja-build pkg-config git \
   libcli11-dev libtomlplusplus-dev libspdlog-dev libfmt-dev \
   librandom123-dev libxxhash-dev libhwy-dev libsleef-dev \
   libgtest-dev libgmock-dev libbenchmark-dev \
-  libcairo2-dev libpng-dev python3 python3-h5py python3-numpy python3-xxhash
+  libcairo2-dev libpng-dev python3 python3-h5py python3-numpy python3-xxhash \
+  clang-14 libclang-rt-14-dev
 
+SHELL := /bin/bash
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 MISSING = $(shell dpkg-query -W -f='$${Package} $${Status}\n' $(DEB_PACKAGES) 2>/dev/null \
   | awk '$$NF == "installed" {print $$1}' | sort > .deps-have; \
   echo $(DEB_PACKAGES) | tr ' ' '\n' | sort | comm -23 - .deps-have; rm -f .deps-have)
 
-.PHONY: deps build test demo bench clean format
+.PHONY: deps build test demo bench fuzz fuzz-smoke clean format
 
 deps:
 	@missing="$(MISSING)"; \
@@ -39,6 +42,26 @@ build: deps
 
 test: build
 	ctest --preset $(PRESET) -j $(JOBS)
+	$(MAKE) --no-print-directory fuzz-smoke
+
+# libFuzzer (clang, with ASan and UBSan) on the config, CSV and HDF5 readers,
+# from the seed corpus in tests/fuzz/corpus/<target>/; what it adds to the
+# corpus stays in build/fuzz/corpus/, a crashing input in build/fuzz/.
+FUZZ_SECONDS ?= 60
+FUZZ_TARGETS := config csv hdf5
+fuzz: deps
+	cmake --preset fuzz >/dev/null
+	cmake --build --preset fuzz -j $(JOBS)
+	@for t in $(FUZZ_TARGETS); do \
+	  mkdir -p build/fuzz/corpus/$$t; \
+	  echo "fuzz_$$t: $(FUZZ_SECONDS) s"; \
+	  build/fuzz/bin/fuzz_$$t -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
+	    -artifact_prefix=build/fuzz/$$t- build/fuzz/corpus/$$t tests/fuzz/corpus/$$t \
+	    2>&1 | grep -E 'stat::number_of_executed_units|stat::new_units_added|ERROR|SUMMARY|Test unit written'; \
+	  test $${PIPESTATUS[0]} -eq 0 || exit 1; \
+	done
+fuzz-smoke:
+	$(MAKE) --no-print-directory fuzz FUZZ_SECONDS=5
 
 # The main job: PPO on CartPole-v1 with the default preset, then its summary.
 demo: build

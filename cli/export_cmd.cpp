@@ -555,6 +555,11 @@ int export_command(const ExportOptions& o) {
     d4rl_path =
         o.out ? fs::path(*o.out) : run / "datasets" / (run.filename().string() + "_d4rl.hdf5");
     require_replaceable_file(d4rl_path, "lockstep dataset", "--out");
+    const fs::path folder = d4rl_path.parent_path();
+    if (folder.filename() == "checkpoints" && fs::exists(folder.parent_path() / "run.h5"))
+      throw InputError("--out '" + d4rl_path.string() +
+                       "' is inside a run's checkpoints folder, where resume looks for its "
+                       "checkpoints; write it elsewhere");
   }
   const uint64_t seed =
       o.seed >= 0 ? static_cast<uint64_t>(o.seed) : config.seed + 1'000'003;  // not a training seed

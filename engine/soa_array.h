@@ -33,8 +33,9 @@ struct PageAlignedAllocator {
     if (n > (static_cast<size_t>(-1) - kPage) / sizeof(T)) throw std::bad_array_new_length();
     return static_cast<T*>(::operator new (bytes(n), std::align_val_t{kPage}));
   }
-  void deallocate(T* p, size_t n) noexcept {
-    ::operator delete (p, bytes(n), std::align_val_t{kPage});
+  void deallocate(T* p, size_t) noexcept {
+    // The unsized form: clang declares sized deallocation only with -fsized-deallocation.
+    ::operator delete (p, std::align_val_t{kPage});
   }
 
   template <class U>

@@ -184,7 +184,10 @@ void Config::get(const std::string& key, double& value) {
   if (!node) return;
   if (!node->is_number())
     throw InputError(where(key) + " must be a number, got " + type_name(*node));
-  const double v = node->value<double>().value();
+  // An integer converts to the nearest double (toml++'s value<double>() gives
+  // nothing for one a double cannot hold exactly).
+  const double v = node->is_integer() ? static_cast<double>(node->as_integer()->get())
+                                      : node->as_floating_point()->get();
   // Every number ends up in float32 or float64 arithmetic: inf, nan and
   // values float32 cannot hold are refused here, once for every key.
   if (!std::isfinite(v) || std::fabs(v) > std::numeric_limits<float>::max())

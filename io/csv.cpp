@@ -1,6 +1,7 @@
 #include "io/csv.h"
 
 #include <fstream>
+#include <sstream>
 
 #include "engine/error.h"
 
@@ -20,11 +21,7 @@ std::vector<std::string> split(const std::string& line) {
   return cells;
 }
 
-}  // namespace
-
-ColumnTable read_csv(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw InputError(path + ": cannot open file");
+ColumnTable read_table(std::istream& in, const std::string& path) {
   ColumnTable table;
   table.source = path;
   std::string line;
@@ -58,6 +55,19 @@ ColumnTable read_csv(const std::string& path) {
   }
   if (table.names.empty()) throw InputError(path + ": empty file (no header row)");
   return table;
+}
+
+}  // namespace
+
+ColumnTable read_csv(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path + ": cannot open file");
+  return read_table(in, path);
+}
+
+ColumnTable parse_csv(const std::string& text, const std::string& source) {
+  std::istringstream in(text);
+  return read_table(in, source);
 }
 
 }  // namespace lockstep::io

@@ -9,5 +9,7 @@ namespace lockstep::io {
 // InputError naming the file and line for a missing file, an empty file or a
 // row whose cell count differs from the header's.
 ColumnTable read_csv(const std::string& path);
+// The same from text in memory; `source` names it in errors.
+ColumnTable parse_csv(const std::string& text, const std::string& source);
 
 }  // namespace lockstep::io

@@ -157,8 +157,14 @@ set_tests_properties(files.kill_and_resume PROPERTIES LABELS files TIMEOUT 600)
 # Safety: protected paths, what --force and export may replace, run-folder
 # locks under concurrent writers, corrupt and foreign checkpoints, signals.
 add_test(NAME files.safety COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_safety.py
-         ${LOCKSTEP} ${CONFIGS})
+         ${LOCKSTEP} ${CONFIGS} ${DATA})
 set_tests_properties(files.safety PROPERTIES LABELS files TIMEOUT 600)
+# Robustness: 400 generated argument vectors, configs, CSV and HDF5 files over
+# every command: exit 0, 1 or 2 only, one error line, nothing written outside
+# the sandbox (a fixed seed; `fuzz_cli.py ... CASES SEED` for other cases).
+add_test(NAME files.fuzz_cli COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_cli.py
+         ${LOCKSTEP} ${CONFIGS} ${DATA} 400)
+set_tests_properties(files.fuzz_cli PROPERTIES LABELS files TIMEOUT 900)
 # Export: Minari and D4RL layouts read back with h5py, replayed, reproducible.
 add_test(NAME files.export COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_export.py
          ${LOCKSTEP} ${CONFIGS})

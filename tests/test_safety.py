@@ -3,7 +3,7 @@
 export may replace, run-folder locks, checkpoints and logs that carry their
 own digests, and the run's identity. Every test works in a temporary folder
 it makes (the current folder and $HOME of each command are inside it too);
-none touches a system path. Usage: test_safety.py LOCKSTEP CONFIGS_DIR"""
+none touches a system path. Usage: test_safety.py LOCKSTEP CONFIGS_DIR DATA_DIR"""
 import glob
 import json
 import os
@@ -18,7 +18,7 @@ import unittest
 import h5py
 import numpy as np
 
-LOCKSTEP = CONFIGS = None
+LOCKSTEP = CONFIGS = DATA = None
 WORK = None
 
 
@@ -169,7 +169,7 @@ class Safety(unittest.TestCase):
         r = self.fresh_run("export_src")
         before = tree(r)
         newest = checkpoints(r)[-1]
-        for out in (f"{r}/run.h5", newest, f"{r}/config.toml", r):
+        for out in (f"{r}/run.h5", newest, f"{r}/config.toml", r, f"{r}/checkpoints/step_99.h5"):
             run("export", r, "--format", "d4rl", "--episodes", 2, "--out", out, expect=2)
         run("train", PPO, "--total-steps", 1024, "--out", f"{WORK}/x", "--force",
             "--json-summary", f"{r}/run.h5", expect=2)
@@ -223,10 +223,13 @@ class Safety(unittest.TestCase):
             for later in checkpoints(r)[1:]:
                 os.remove(later)
             writers = 2 + trial % 3
-            procs = [subprocess.Popen([LOCKSTEP, "resume", r, "--threads", "1",
-                                       "--checkpoint-every", "1"],
-                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                      cwd=WORK, env=env()) for _ in range(writers)]
+            commands = [["resume", r, "--threads", "1", "--checkpoint-every", "1"]] * writers
+            if trial % 2:  # one of them starts the run again over the same folder
+                commands[-1] = ["train", PPO, "--out", r, "--force", "--total-steps", 6 * 1024,
+                                "--checkpoint-every", 1, "--threads", 1]
+            procs = [subprocess.Popen([LOCKSTEP, *map(str, c)], stdout=subprocess.PIPE,
+                                      stderr=subprocess.PIPE, text=True, cwd=WORK, env=env())
+                     for c in commands]
             results = [(p.wait(), p.stdout.read() + p.stderr.read()) for p in procs]
             codes = sorted(code for code, _ in results)
             self.assertIn(0, codes, results)
@@ -240,6 +243,7 @@ class Safety(unittest.TestCase):
                 run("verify", r, "--from-checkpoint", os.path.basename(c)[:-3])
             self.assertIn("reproduced 6 updates", run("verify", r))
             self.assertEqual([n for n in os.listdir(f"{r}/checkpoints") if ".tmp" in n], [])
+            self.assertEqual(glob.glob(f"{r}.tmp-*"), [])
 
     # --- 3. Resume, eval, export and verify check what they read ----------------------------
 
@@ -289,6 +293,66 @@ class Safety(unittest.TestCase):
         self.assertIn("CartPole-v1", run("export", r, "--format", "d4rl", "--episodes", 2))
         run("export", r, "--format", "d4rl", "--episodes", 2, "--policy", "random",
             "--out", f"{WORK}/random.hdf5")
+
+    # --- 5. Files that are not what they claim ---------------------------------------------
+
+    def test_envcheck_refuses_malformed_golden_files(self):
+        golden = open(f"{DATA}/cartpole_transitions.csv").read().splitlines()[:6]
+        header, rows = golden[0], golden[1:]
+        col = header.split(",")
+
+        def edit(column, value, row=0):
+            out = [r.split(",") for r in rows]
+            out[row][col.index(column)] = value
+            return "\n".join([header] + [",".join(r) for r in out]) + "\n"
+
+        cases = {
+            "nul": ("\n".join(golden).replace("episode", "epi\0sode", 1) + "\n", "a NUL byte"),
+            "cr_only": ("\r".join(golden) + "\r", "carriage return inside a line"),
+            "duplicate": ("\n".join([header + ",x"] + [r + ",1" for r in rows]).replace(
+                ",x", ",reward", 1) + "\n", "column 'reward' appears twice"),
+            "extra": ("\n".join([header + ",note"] + [r + ",hi" for r in rows]) + "\n",
+                      "unknown column 'note'"),
+            "no_episode": ("\n".join(",".join(r.split(",")[1:]) for r in golden) + "\n",
+                           "missing column 'episode'"),
+            "dtype": (edit("state_dtype", "bogus"), "'bogus' is not float32"),
+            "negative_t": (edit("t", "-1"), "'-1' is not a non-negative whole number"),
+            "fractional_t": (edit("t", "0.5"), "'0.5' is not a non-negative whole number"),
+            "terminated_2": (edit("terminated", "2"), "column 'terminated': '2' is not 0 or 1"),
+            "nan_state": (edit("x", "nan"), "column 'x': nan is not a finite state"),
+            "inf_state": (edit("theta", "inf", 2), "column 'theta': inf is not a finite state"),
+            "huge_cell": (edit("x_dot", "7" * 200_000), "(200000 characters)"),
+        }
+        for name, (text, message) in cases.items():
+            path = f"{WORK}/golden_{name}.csv"
+            with open(path, "w", newline="") as f:
+                f.write(text)
+            out = run("envcheck", "CartPole-v1", path, expect=2)
+            self.assertIn(message, out, name)
+            self.assertLess(len(out), 400, name)
+        with open(f"{WORK}/golden_bom.csv", "w", newline="") as f:
+            f.write("\ufeff" + "\n".join(golden) + "\n")
+        self.assertIn(" 0 mismatching rows", run("envcheck", "CartPole-v1", f"{WORK}/golden_bom.csv"))
+
+    def test_show_refuses_shuffled_or_non_finite_values(self):
+        r = f"{WORK}/tabular_show"
+        shutil.rmtree(r, ignore_errors=True)
+        run("train", f"{CONFIGS}/book/qlearning_cliff.toml", "--set", "tabular.episodes=200",
+            "--set", "num_envs=2", "--out", r)
+        run("show", r)
+        lines = open(f"{r}/values.csv").read().splitlines()
+        good = "\n".join(lines) + "\n"
+        shuffled = [lines[0]] + [lines[2], lines[1]] + lines[3:]
+        for name, text, message in (
+                ("shuffled", "\n".join(shuffled) + "\n", "rows out of order"),
+                ("nan", good.replace(lines[5], ",".join(lines[5].split(",")[:3] + ["nan"])),
+                 "is not finite"),
+                ("inf", good.replace(lines[7], ",".join(lines[7].split(",")[:3] + ["-inf"])),
+                 "is not finite")):
+            open(f"{r}/values.csv", "w").write(text)
+            self.assertIn(message, run("show", r, expect=2), name)
+        open(f"{r}/values.csv", "w").write(good)
+        run("show", r)
 
     # --- 5. Interruptions -------------------------------------------------------------------
 
@@ -356,7 +420,7 @@ class Safety(unittest.TestCase):
 
 
 if __name__ == "__main__":
-    LOCKSTEP, CONFIGS = os.path.abspath(sys.argv[1]), os.path.abspath(sys.argv[2])
+    LOCKSTEP, CONFIGS, DATA = map(os.path.abspath, sys.argv[1:4])
     WORK = tempfile.mkdtemp(prefix="lockstep-safety-")
     try:
         unittest.main(argv=sys.argv[:1], verbosity=2)

@@ -1,0 +1,61 @@
+// libFuzzer target: the HDF5 run-file and checkpoint reader behind resume,
+// verify, eval, export and inspect, on mutated real files (the seed corpus
+// holds a small run's run.h5 and checkpoint). The input is written to a
+// temporary file, as HDF5 opens files by name.
+#include <unistd.h>
+
+#include <cstddef>
+#include <cstdint>
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "algos/ppo.h"
+#include "cli/run_files.h"
+#include "cli/train_cmd.h"
+#include "engine/error.h"
+#include "io/hdf5.h"
+
+namespace {
+
+// The state buffers of the corpus run's config, to read a checkpoint into.
+struct Target {
+  lockstep::ThreadPool pool{1};
+  std::unique_ptr<lockstep::algos::Ppo> ppo;
+  Target() {
+    lockstep::algos::PpoConfig c;
+    c.env.env_id = "CartPole-v1";
+    c.env.num_envs = 2;
+    c.rollout_steps = 16;
+    c.minibatches = 2;
+    c.net.actor_hidden = {4};
+    c.net.critic_hidden = {4};
+    c.total_steps = 64;
+    ppo = std::make_unique<lockstep::algos::Ppo>(c, pool);
+  }
+};
+
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  static Target target;
+  static const std::string path = "/tmp/lockstep-fuzz-hdf5-" + std::to_string(getpid()) + ".h5";
+  if (FILE* f = std::fopen(path.c_str(), "wb")) {
+    std::fwrite(data, 1, size, f);
+    std::fclose(f);
+  } else {
+    return 0;
+  }
+  try {
+    const lockstep::io::H5Reader file(path);
+    for (const auto& member : file.tree())
+      if (member.kind == "dataset") file.dims(member.path);
+    for (const char* name : {"kind", "config", "run_id", "updates", "steps", "algo"})
+      if (file.has_attribute("", name)) file.attribute(name);
+    if (lockstep::cli::file_kind(file) == "lockstep checkpoint")
+      file.read("state", target.ppo->run().state_buffers());
+    lockstep::cli::read_log(file);
+  } catch (const lockstep::InputError&) {
+  }
+  return 0;
+}

@@ -630,6 +630,18 @@ int bench_train_command(const BenchTrainOptions& o) {
   throw InputError(o.config_path + ": bench train runs ppo and a2c configs; this one is " + algo);
 }
 
+algos::PpoConfig read_ppo_config(const std::string& text, const std::string& source) {
+  io::Config config = io::Config::parse(text, source);
+  if (read_algo(config) != "ppo") throw InputError(source + ": not a ppo config");
+  return read_ppo(config);
+}
+
+algos::A2cConfig read_a2c_config(const std::string& text, const std::string& source) {
+  io::Config config = io::Config::parse(text, source);
+  if (read_algo(config) != "a2c") throw InputError(source + ": not an a2c config");
+  return read_a2c(config);
+}
+
 algos::OnPolicyConfig read_on_policy_config(const std::string& text, const std::string& source,
                                             std::string& algo) {
   io::Config config = io::Config::parse(text, source);

@@ -3,7 +3,9 @@
 #include <string>
 #include <vector>
 
+#include "algos/a2c.h"
 #include "algos/actor_critic.h"
+#include "algos/ppo.h"
 #include "cli/tabular_cmd.h"
 
 namespace lockstep::cli {
@@ -35,6 +37,9 @@ int inspect_command(const std::string& path);
 // algorithm's name goes to `algo`. For eval and export.
 algos::OnPolicyConfig read_on_policy_config(const std::string& text, const std::string& source,
                                             std::string& algo);
+// The whole config of a ppo / a2c run, read and validated as `lockstep train` does.
+algos::PpoConfig read_ppo_config(const std::string& text, const std::string& source);
+algos::A2cConfig read_a2c_config(const std::string& text, const std::string& source);
 
 struct BenchTrainOptions {
   std::string config_path;

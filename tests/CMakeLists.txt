@@ -1,9 +1,10 @@
 include(GoogleTest)
 
 add_executable(lockstep_tests test_golden.cpp test_kernels.cpp test_math.cpp test_on_policy.cpp test_paths.cpp
-  test_rng.cpp test_tabular.cpp test_vector_env.cpp)
+  test_pinned.cpp test_rng.cpp test_tabular.cpp test_vector_env.cpp)
 target_link_libraries(lockstep_tests PRIVATE lockstep_cli lockstep_kernels lockstep_algos GTest::gtest_main)
-target_compile_definitions(lockstep_tests PRIVATE LOCKSTEP_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
+target_compile_definitions(lockstep_tests PRIVATE LOCKSTEP_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
+  LOCKSTEP_CONFIGS="${PROJECT_SOURCE_DIR}/configs")
 gtest_discover_tests(lockstep_tests PROPERTIES LABELS unit TIMEOUT 300)
 
 # Its own binary: it replaces malloc for the whole process, which sanitizers

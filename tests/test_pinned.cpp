@@ -1,0 +1,180 @@
+// Pinned digests: the bits of short reference runs, as constants. A change of
+// any bit of training (PPO, A2C, tabular) or of any environment's stepping
+// fails here until it is deliberate: the commit that changes a constant says
+// why. LOCKSTEP_PRINT_DIGESTS=1 prints the values this build gives.
+// Training constants are those of the default build (x86-64-v3); another ISA
+// level may change training bits (never the environments'), so training is
+// skipped there.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <iterator>
+#include <string>
+#include <vector>
+
+#include "algos/tabular.h"
+#include "cli/bench_env.h"
+#include "cli/train_cmd.h"
+#include "engine/build_info.h"
+#include "envs/registry.h"
+#include "io/config.h"
+
+namespace lockstep {
+namespace {
+
+void expect_pinned(const std::string& name, const Digest128& got, const char* pinned) {
+  if (const char* p = std::getenv("LOCKSTEP_PRINT_DIGESTS"); p && *p == '1')
+    std::printf("  %-60s %s\n", name.c_str(), got.hex().c_str());
+  EXPECT_EQ(got.hex(), pinned) << name << ": the bits changed; if on purpose, update the "
+                               << "constant and say why in the commit";
+}
+
+bool default_isa() {
+  if (std::strcmp(build_info::kIsa, "x86-64-v3") == 0) return true;
+  std::printf("training digests are pinned for x86-64-v3; this build is %s\n", build_info::kIsa);
+  return false;
+}
+
+// A preset with overrides, resolved as `lockstep train` resolves it.
+std::string preset(const std::string& name, const std::vector<std::string>& overrides) {
+  const std::string path = std::string(LOCKSTEP_CONFIGS) + "/" + name;
+  std::ifstream in(path);
+  const std::string text((std::istreambuf_iterator<char>(in)), {});
+  return io::Config::parse(text, path, overrides).resolved();
+}
+
+template <class Algo, class AlgoConfig>
+Digest128 final_state(const AlgoConfig& c, int threads) {
+  ThreadPool pool(threads);
+  Algo algo(c, pool);
+  algo.train(nullptr);
+  return algo.run().state_digest().total;
+}
+
+struct Pin {
+  const char* preset;
+  std::vector<std::string> overrides;
+  const char* digest;  // the whole-state digest after the last update, any thread count
+};
+
+TEST(Pinned, PpoRuns) {
+  if (!default_isa()) GTEST_SKIP();
+  const Pin pins[] = {
+      {"ppo/cartpole.toml", {"total_steps=8192"}, "96b6ed945667bb92f9e006811810a768"},
+      {"ppo/pendulum.toml", {"total_steps=8192"}, "929cd80ca9e9be23c1b1e237e69023aa"},
+      {"book/ppo_mountaincar_continuous.toml",
+       {"total_steps=8192", "total_episodes=0"},
+       "d25e2701a2d0d3c3291de8b2208e8ff1"},
+  };
+  for (const Pin& pin : pins)
+    for (int threads : {1, 2})
+      expect_pinned(
+          std::string(pin.preset) + ", " + std::to_string(threads) + " threads",
+          final_state<algos::Ppo>(
+              cli::read_ppo_config(preset(pin.preset, pin.overrides), pin.preset), threads),
+          pin.digest);
+}
+
+TEST(Pinned, A2cRuns) {
+  if (!default_isa()) GTEST_SKIP();
+  const Pin pins[] = {
+      {"a2c/cartpole.toml", {"total_steps=16384"}, "df8a6446eb2f6d37b614a3c325d0b39f"},
+      {"book/a2c_cartpole.toml", {"total_steps=4096"}, "3f7d3e97410b17e31a628a356f70de4b"},
+  };
+  for (const Pin& pin : pins)
+    for (int threads : {1, 2})
+      expect_pinned(
+          std::string(pin.preset) + ", " + std::to_string(threads) + " threads",
+          final_state<algos::A2c>(
+              cli::read_a2c_config(preset(pin.preset, pin.overrides), pin.preset), threads),
+          pin.digest);
+}
+
+TEST(Pinned, TabularRuns) {
+  if (!default_isa()) GTEST_SKIP();
+  struct TabularPin {
+    const char* method;
+    const char* env_id;
+    bool book_rules;
+    const char* digest;  // of the Q tables
+  };
+  const TabularPin pins[] = {
+      {"sarsa", "book/CliffWalking", true, "7bfd3948c2ae7c96545ee02bad0ac883"},
+      {"q_learning", "book/CliffWalking", true, "71478161e0c42a2e7da1215beadd8a40"},
+      {"sarsa", "book/GridWorld", true, "582eec80221df6cedceeff989938759f"},
+      {"sarsa", "CliffWalking-v1", false, "771178654f4b73b8e7b145f2835274c1"},
+  };
+  for (const TabularPin& pin : pins)
+    for (int threads : {1, 2}) {
+      algos::TabularConfig c;  // the book's numbers (configs/book/*.toml), 20 agents, 300 episodes
+      c.method = pin.method;
+      c.env_id = pin.env_id;
+      c.book_rules = pin.book_rules;
+      c.agents = 20;
+      c.episodes = 300;
+      c.shard_size = 8;
+      c.alpha = 0.1;
+      c.gamma = 0.95;
+      c.epsilon = 0.1;
+      c.seed = 1;
+      ThreadPool pool(threads);
+      const algos::TabularResult r = algos::train_tabular(c, pool);
+      Hasher h;
+      h.update(r.q);
+      expect_pinned(std::string(pin.method) + " on " + pin.env_id + ", " + std::to_string(threads) +
+                        " threads",
+                    h.finish(), pin.digest);
+    }
+}
+
+// Environments: `lockstep bench env`'s digest of every registered id (and its
+// fast physics), 512 instances x 300 steps of random actions: pinned for every
+// ISA level, since the physics keeps Gymnasium's bits on all of them.
+TEST(Pinned, EveryEnvironmentsBenchDigest) {
+  struct EnvPin {
+    const char* id;
+    Physics physics;
+    const char* digest;
+  };
+  const EnvPin pins[] = {
+      {"CartPole-v1", Physics::Exact, "837d00c9e7be8d26156c7604602f2c31"},
+      {"CartPole-v1", Physics::Fast, "837d00c9e7be8d26156c7604602f2c31"},
+      {"CartPole-v0", Physics::Exact, "837d00c9e7be8d26156c7604602f2c31"},
+      {"CartPole-v0", Physics::Fast, "837d00c9e7be8d26156c7604602f2c31"},
+      {"MountainCar-v0", Physics::Exact, "27fe70a7e7aecaf961ff374ef5ff84a9"},
+      {"MountainCarContinuous-v0", Physics::Exact, "3c4d6e3c6643cb885389af292d795a63"},
+      {"Pendulum-v1", Physics::Exact, "076d6e7ba59fe51e998e961aa9aeca92"},
+      {"Pendulum-v1", Physics::Fast, "be1ee57b237f89c5d86a555681239d34"},
+      {"Pendulum-v0", Physics::Exact, "076d6e7ba59fe51e998e961aa9aeca92"},
+      {"Pendulum-v0", Physics::Fast, "be1ee57b237f89c5d86a555681239d34"},
+      {"Acrobot-v1", Physics::Exact, "af23fe02cc0f3f6b6c16d6cbd7c977ae"},
+      {"Acrobot-v1", Physics::Fast, "4dbcc7d5dd59ef60b84a917692eb7865"},
+      {"CliffWalking-v1", Physics::Exact, "793839d64c46532e9101614c55785fcf"},
+      {"book/CliffWalking", Physics::Exact, "b1c788fe90613c9eb61f6c21a53cd4ee"},
+      {"book/GridWorld", Physics::Exact, "99edf0b92ad76db7b0da91ef9a5f0bdb"},
+  };
+  size_t pinned = 0;
+  for (const envs::EnvInfo& info : envs::registered_envs())
+    for (Physics physics : {Physics::Exact, Physics::Fast}) {
+      if (physics == Physics::Fast && !info.has_fast_physics) continue;
+      cli::BenchEnvConfig c;
+      c.env_id = info.spec.id;
+      c.num_envs = 512;
+      c.steps = 300;
+      c.threads = 2;
+      c.physics = physics;
+      const std::string name =
+          info.spec.id + (physics == Physics::Fast ? " (fast physics)" : " (exact physics)");
+      const char* want = "not pinned";
+      for (const EnvPin& pin : pins)
+        if (info.spec.id == pin.id && physics == pin.physics) want = pin.digest;
+      pinned += std::strcmp(want, "not pinned") != 0;
+      expect_pinned(name, cli::run_bench_env(c).digest, want);
+    }
+  EXPECT_EQ(pinned, std::size(pins)) << "a pinned id is no longer registered";
+}
+
+}  // namespace
+}  // namespace lockstep

@@ -17,6 +17,12 @@ namespace {
 bool is_file(const fs::directory_entry& e) {
   return fs::is_regular_file(e.symlink_status());  // a link is never lockstep's
 }
+// An entry a concurrent writer renamed or removed while the folder was read:
+// what is gone cannot be deleted, so it does not count against the folder.
+bool vanished(const fs::directory_entry& e) {
+  std::error_code error;
+  return !fs::exists(fs::symlink_status(e.path(), error));
+}
 bool is_folder(const fs::directory_entry& e) {
   return fs::is_directory(e.symlink_status());
 }
@@ -56,6 +62,7 @@ bool is_lockstep_summary(const fs::path& file) {
 void require_dataset_tree(const fs::path& dir, const fs::path& owner, const std::string& what) {
   for (const auto& e : fs::directory_iterator(dir)) {
     const std::string name = e.path().filename().string();
+    if (vanished(e)) continue;
     if (is_folder(e)) {
       require_dataset_tree(e.path(), owner, what);
       continue;
@@ -92,6 +99,7 @@ void require_lockstep_run(const fs::path& dir) {
     if (is_folder(e) && name == "checkpoints") {
       for (const auto& c : fs::directory_iterator(e.path())) {
         const std::string file = c.path().filename().string();
+        if (vanished(c)) continue;
         if (is_file(c) &&
             (io::is_temporary_name(file) ||
              (numbered(file, "step_", ".h5") && is_lockstep_hdf5(c.path(), "lockstep checkpoint"))))
@@ -104,6 +112,7 @@ void require_lockstep_run(const fs::path& dir) {
       require_dataset_tree(e.path(), dir, what);
       continue;
     }
+    if (vanished(e)) continue;
     const bool own = name == "run.h5" || name == "config.toml" || name == "values.csv" ||
                      name == "paths.json" || name == io::FolderLock::kFileName ||
                      (name == "summary.json" && is_lockstep_summary(e.path())) ||
@@ -159,8 +168,11 @@ OutputFolder::OutputFolder(fs::path final_path, bool replace, bool lock,
       throw InputError(final_.string() +
                        ": already exists (resume it with `lockstep resume`, or pass --force to "
                        "replace it)");
-    require_owned_(final_);
-    if (lock) old_lock_ = io::FolderLock(final_);
+    require_owned_(final_);  // before the lock: no lock file goes into a folder not lockstep's
+    if (lock) {
+      old_lock_ = io::FolderLock(final_);
+      require_owned_(final_);  // again, now that no other lockstep process writes it
+    }
     writing_ = io::temporary_beside(final_);
   }
   std::error_code error;

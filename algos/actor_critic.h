@@ -156,7 +156,7 @@ class ActorCritic {
 // per block is exactly the joint optimiser), with global-norm clipping across
 // all blocks as torch.nn.utils.clip_grad_norm_ over model.parameters().
 struct OptimizerConfig {
-  std::string kind = "adam";  // adam, rmsprop (torch style), sgd
+  std::string kind = "adam";  // adam, or rmsprop (torch style)
   double lr = 2.5e-4;
   double final_lr = 0.0;  // with anneal_lr
   bool anneal_lr = true;  // linear from lr to final_lr over the run (CleanRL)
@@ -183,7 +183,6 @@ class BlockOptimizer {
   kernels::LrSchedule schedule_;
   std::vector<kernels::Adam> adam_;
   std::vector<kernels::RmsProp> rmsprop_;
-  std::vector<kernels::Sgd> sgd_;
 };
 
 // T steps x N instances, time-major: index [t * N + i].

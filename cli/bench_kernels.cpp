@@ -157,4 +157,11 @@ double peak_gflops(int threads) {
   return static_cast<double>(threads) * mhz * 1e-3 * 2 * 8 * 2;
 }
 
+std::string load_average() {
+  std::ifstream in("/proc/loadavg");
+  std::string one, five, fifteen;
+  in >> one >> five >> fifteen;
+  return one.empty() ? "unknown" : one + " " + five + " " + fifteen;
+}
+
 }  // namespace lockstep::cli

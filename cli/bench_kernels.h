@@ -24,5 +24,7 @@ std::vector<KernelBenchResult> run_bench_kernels(int threads, double seconds);
 double peak_gflops(int threads);
 // The same, measured: independent AVX2 FMA chains on `threads` threads.
 double measured_fma_gflops(int threads);
+// /proc/loadavg's 1, 5 and 15 minute figures, which every benchmark reports.
+std::string load_average();
 
 }  // namespace lockstep::cli

@@ -37,13 +37,6 @@ Physics parse_physics(const std::string& s) {
   throw InputError("--physics must be 'exact' or 'fast', got '" + s + "'");
 }
 
-std::string load_average() {
-  std::ifstream in("/proc/loadavg");
-  std::string one, five, fifteen;
-  in >> one >> five >> fifteen;
-  return one.empty() ? "unknown" : one + " " + five + " " + fifteen;
-}
-
 void print_version() {
   std::printf("lockstep %s (commit %s)\n  isa: %s\n  fp flags: %s\n  compiler: %s\n  build: %s\n",
               build_info::kVersion, build_info::kGitCommit, build_info::kIsa, build_info::kFpFlags,

@@ -18,8 +18,10 @@
 
 #include "algos/a2c.h"
 #include "algos/ppo.h"
+#include "cli/bench_kernels.h"
 #include "cli/run_files.h"
 #include "cli/run_folder.h"
+#include "cli/tabular_cmd.h"
 #include "engine/build_info.h"
 #include "engine/error.h"
 #include "envs/registry.h"
@@ -139,13 +141,6 @@ std::string read_algo(io::Config& config) {
     throw InputError(config.source() + ": key 'algo' must be one of tabular, ppo, a2c; got \"" +
                      algo + "\"");
   return algo;
-}
-
-std::string load_average() {
-  std::ifstream in("/proc/loadavg");
-  std::string one, five, fifteen;
-  in >> one >> five >> fifteen;
-  return one.empty() ? "unknown" : one + " " + five + " " + fifteen;
 }
 
 std::string duration(double seconds) {

@@ -1,14 +1,27 @@
 #pragma once
 // `lockstep train` (every algorithm), `lockstep bench train` and `lockstep eval`.
+#include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "algos/a2c.h"
 #include "algos/actor_critic.h"
 #include "algos/ppo.h"
-#include "cli/tabular_cmd.h"
 
 namespace lockstep::cli {
+
+struct TrainOptions {
+  std::string config_path;
+  std::vector<std::string> overrides;  // --set key=value
+  int threads = 0;
+  std::optional<std::string> out;  // run folder; default runs/<config file stem>
+  long long seed = -1;             // --seed; -1: the config's
+  long long total_steps = -1;      // --total-steps; -1: the config's
+  std::string json_summary;        // --json-summary FILE
+  uint64_t checkpoint_every = 0;   // --checkpoint-every K updates; 0: a tenth of the run
+  bool force = false;              // --force: replace an existing run folder
+};
 
 // Dispatches on the config's `algo` key: tabular, ppo, a2c.
 int train_command(const TrainOptions& options);

@@ -38,10 +38,6 @@ struct WrapperOptions {
   double reward_scale = 1.0;
   RewardShaping shaping = nullptr;
   uint64_t noise_seed = 0;
-  bool active() const {
-    return action_every != 1 || action_noise != 0.0 || clip_actions || reward_scale != 1.0 ||
-           shaping != nullptr;
-  }
 };
 
 class WrappedVectorEnv final : public VectorEnv {

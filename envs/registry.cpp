@@ -233,8 +233,8 @@ ReplayReport replay(const EnvSpec& spec, const ColumnTable& table,
 // --- the registry ------------------------------------------------------------
 
 template <class Kernel>
-Entry entry(EnvSpec spec, bool fast, bool numpy1) {
-  return {{std::move(spec), fast, numpy1}, &make_env<Kernel>, &replay<Kernel>};
+Entry entry(EnvSpec spec, bool fast) {
+  return {{std::move(spec), fast}, &make_env<Kernel>, &replay<Kernel>};
 }
 
 EnvSpec spec(std::string id, Space obs, Space action, int limit, std::optional<double> threshold) {
@@ -252,30 +252,28 @@ const std::vector<Entry>& entries() {
                                          {1.0, 1.0, 1.0, 1.0, 4 * kPi, 9 * kPi}, Dtype::Float32);
     const Space torque = Space::box({-2.0}, {2.0}, Dtype::Float32);
     std::vector<Entry> e;
-    e.push_back(entry<CartPole>(spec("CartPole-v1", cartpole_obs, Space::discrete(2), 500, 475.0),
-                                true, false));
-    e.push_back(entry<CartPole>(spec("CartPole-v0", cartpole_obs, Space::discrete(2), 200, 195.0),
-                                true, false));
+    e.push_back(
+        entry<CartPole>(spec("CartPole-v1", cartpole_obs, Space::discrete(2), 500, 475.0), true));
+    e.push_back(
+        entry<CartPole>(spec("CartPole-v0", cartpole_obs, Space::discrete(2), 200, 195.0), true));
     e.push_back(entry<MountainCar>(
-        spec("MountainCar-v0", mountain_obs, Space::discrete(3), 200, -110.0), false, false));
+        spec("MountainCar-v0", mountain_obs, Space::discrete(3), 200, -110.0), false));
     e.push_back(
         entry<MountainCarContinuous>(spec("MountainCarContinuous-v0", mountain_obs,
                                           Space::box({-1.0}, {1.0}, Dtype::Float32), 999, 90.0),
-                                     false, true));
+                                     false));
     e.push_back(
-        entry<Pendulum>(spec("Pendulum-v1", pendulum_obs, torque, 200, std::nullopt), true, true));
+        entry<Pendulum>(spec("Pendulum-v1", pendulum_obs, torque, 200, std::nullopt), true));
     e.push_back(
-        entry<Pendulum>(spec("Pendulum-v0", pendulum_obs, torque, 200, std::nullopt), true, true));
-    e.push_back(entry<Acrobot>(spec("Acrobot-v1", acrobot_obs, Space::discrete(3), 500, -100.0),
-                               true, false));
+        entry<Pendulum>(spec("Pendulum-v0", pendulum_obs, torque, 200, std::nullopt), true));
+    e.push_back(
+        entry<Acrobot>(spec("Acrobot-v1", acrobot_obs, Space::discrete(3), 500, -100.0), true));
     // Grid worlds: 48 cells, 4 moves, no time limit.
     const Space cells = Space::discrete(48), moves = Space::discrete(4);
+    e.push_back(entry<CliffWalking>(spec("CliffWalking-v1", cells, moves, 0, std::nullopt), false));
     e.push_back(
-        entry<CliffWalking>(spec("CliffWalking-v1", cells, moves, 0, std::nullopt), false, false));
-    e.push_back(entry<BookCliffWalking>(spec("book/CliffWalking", cells, moves, 0, std::nullopt),
-                                        false, false));
-    e.push_back(
-        entry<BookGridWorld>(spec("book/GridWorld", cells, moves, 0, std::nullopt), false, false));
+        entry<BookCliffWalking>(spec("book/CliffWalking", cells, moves, 0, std::nullopt), false));
+    e.push_back(entry<BookGridWorld>(spec("book/GridWorld", cells, moves, 0, std::nullopt), false));
     return e;
   }();
   return table;

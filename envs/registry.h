@@ -15,7 +15,6 @@ namespace lockstep::envs {
 struct EnvInfo {
   EnvSpec spec;
   bool has_fast_physics;
-  bool has_numpy1_semantics;  // the step's bits differ under NumPy 1 promotion
 };
 
 const std::vector<EnvInfo>& registered_envs();

@@ -136,7 +136,7 @@ bad_train_test(a2c_negative_gamma "cartpole.toml: key 'a2c.gamma' must be in \\[
                ${CONFIGS}/a2c/cartpole.toml --set a2c.gamma=-0.5)
 bad_train_test(missing_config "no_such.toml: cannot open file" ${CONFIGS}/ppo/no_such.toml)
 
-cli_test(train.ppo_summary 0 "reward threshold 500 reached|parameter digest [0-9a-f]{32}"
+cli_test(train.ppo_summary 0 "reward threshold 475 (reached at step [0-9]+ |not reached)"
          train ${CONFIGS}/ppo/cartpole.toml --total-steps 20480 --out ${RUNS}/ppo_short --threads 2 --force)
 cli_test(bench_train_json 0 "\"steps_per_s\": [0-9.]+, \"share\": \\{\"env\""
          bench train ${CONFIGS}/ppo/cartpole.toml --warmup 1 --updates 2 --json)

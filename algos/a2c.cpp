@@ -11,6 +11,9 @@
 namespace lockstep::algos {
 
 void validate(const A2cConfig& c) {
+  A2cConfig declared = c;
+  config::RangeCheck range_check;
+  visit_fields(range_check, declared);
   validate(static_cast<const OnPolicyConfig&>(c), "a2c");
 }
 

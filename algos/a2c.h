@@ -25,6 +25,11 @@ struct A2cConfig : OnPolicyConfig {
     norm_adv = false;
   }
 };
+template <class V>
+void visit_fields(V& v, A2cConfig& c) {
+  visit_fields(v, static_cast<OnPolicyConfig&>(c), "a2c");
+  v("a2c.sum_losses", c.sum_losses, "sum the losses over the batch (the book's A3C)");
+}
 void validate(const A2cConfig& config);
 
 class A2c {

@@ -27,15 +27,8 @@ float softplus(float x) {
 
 void validate(const EnvConfig& c) {
   const envs::EnvInfo& info = envs::find_env(c.env_id);
-  if (c.num_envs < 1) throw InputError("key 'num_envs' must be at least 1");
-  if (c.shard_size < 1) throw InputError("key 'shard_size' must be at least 1");
-  if (c.physics != "exact" && c.physics != "fast")
-    throw InputError("key 'env.physics' must be \"exact\" or \"fast\", got \"" + c.physics + "\"");
   if (c.physics == "fast" && !info.has_fast_physics)
     throw InputError("key 'env.physics': " + c.env_id + " has no fast physics");
-  if (c.max_episode_steps < -1) throw InputError("key 'env.max_episode_steps' must be >= -1");
-  if (c.action_every < 1) throw InputError("key 'wrappers.action_every' must be at least 1");
-  if (!(c.action_noise >= 0)) throw InputError("key 'wrappers.action_noise' must be >= 0");
   if (c.action_noise > 0 && info.spec.action_space.is_discrete())
     throw InputError("key 'wrappers.action_noise' needs continuous actions; " + c.env_id +
                      " is discrete");
@@ -45,24 +38,6 @@ void validate(const EnvConfig& c) {
   if (!std::isfinite(c.reward_scale) || c.reward_scale == 0)
     throw InputError("key 'wrappers.reward_scale' must be a finite non-zero number");
   envs::find_reward_shaping(c.reward_shaping, c.env_id);
-  if (!(c.obs_clip > 0)) throw InputError("key 'env.obs_clip' must be > 0");
-  if (!(c.reward_clip > 0)) throw InputError("key 'env.reward_clip' must be > 0");
-}
-
-void validate(const OptimizerConfig& c, const std::string& table) {
-  if (c.kind != "adam" && c.kind != "rmsprop")
-    throw InputError("key '" + table + ".optimizer' must be \"adam\" or \"rmsprop\", got \"" +
-                     c.kind + "\"");
-  if (!(c.lr > 0) || !std::isfinite(c.lr))
-    throw InputError("key '" + table + ".lr' must be > 0, got " + std::to_string(c.lr));
-  if (!(c.final_lr >= 0)) throw InputError("key '" + table + ".final_lr' must be >= 0");
-  if (!(c.adam_eps > 0)) throw InputError("key '" + table + ".adam_eps' must be > 0");
-  if (!(c.beta1 >= 0 && c.beta1 < 1) || !(c.beta2 >= 0 && c.beta2 < 1))
-    throw InputError("keys '" + table + ".beta1' and '" + table + ".beta2' must be in [0, 1)");
-  if (!(c.rmsprop_alpha >= 0 && c.rmsprop_alpha < 1))
-    throw InputError("key '" + table + ".rmsprop_alpha' must be in [0, 1)");
-  if (!(c.rmsprop_eps > 0)) throw InputError("key '" + table + ".rmsprop_eps' must be > 0");
-  if (!(c.weight_decay >= 0)) throw InputError("key '" + table + ".weight_decay' must be >= 0");
 }
 
 WrapperOptions wrapper_options(const EnvConfig& c, uint64_t seed, bool training) {
@@ -434,21 +409,15 @@ namespace {
 
 // Sizes beyond these are typos, not experiments; within them the memory
 // budget below decides.
-constexpr uint64_t kMaxCount = uint64_t{1} << 24;  // instances, rollout steps, samples per shard
 constexpr uint64_t kMaxWidth = uint64_t{1} << 16;  // units in one hidden layer
-constexpr uint64_t kMaxSteps = uint64_t{1} << 50;  // environment steps of one run
-
-void check_count(const std::string& key, uint64_t value, uint64_t max) {
-  if (value > max)
-    throw InputError("key '" + key + "' must be at most " + std::to_string(max) + ", got " +
-                     std::to_string(value));
-}
 
 void check_layers(const std::string& key, const std::vector<size_t>& widths) {
   if (widths.size() > 64) throw InputError("key '" + key + "' has more than 64 layers");
   for (size_t w : widths) {
     if (w < 1) throw InputError("key '" + key + "': every layer needs at least one unit");
-    check_count(key, w, kMaxWidth);
+    if (w > kMaxWidth)
+      throw InputError("key '" + key + "' must be at most " + std::to_string(kMaxWidth) +
+                       " units a layer, got " + std::to_string(w));
   }
 }
 
@@ -468,16 +437,10 @@ long double dense_params(long double in, const std::vector<size_t>& hidden, long
 }  // namespace
 
 void validate(const OnPolicyConfig& c, const std::string& t, uint64_t max_batch) {
-  check_count("num_envs", c.env.num_envs, kMaxCount);
-  check_count("shard_size", c.env.shard_size, kMaxCount);
-  check_count(t + ".rollout_steps", c.rollout_steps, kMaxCount);
-  check_count("total_steps", c.total_steps, kMaxSteps);
   check_layers("net.trunk", c.net.trunk);
   check_layers("net.actor_hidden", c.net.actor_hidden);
   check_layers("net.critic_hidden", c.net.critic_hidden);
   validate(c.env);
-  validate(c.optim, t);
-  if (c.rollout_steps < 1) throw InputError("key '" + t + ".rollout_steps' must be at least 1");
   // What the run allocates, before it does: rollout, networks with their
   // gradients, Adam moments and per-shard partials, activations, the
   // environments and the update log.
@@ -513,11 +476,6 @@ void validate(const OnPolicyConfig& c, const std::string& t, uint64_t max_batch)
     throw InputError("key 'total_steps' (" + std::to_string(c.total_steps) +
                      ") must be at least one rollout, '" + t +
                      ".rollout_steps' x 'num_envs' = " + std::to_string(c.steps_per_update()));
-  if (!(c.gamma >= 0 && c.gamma <= 1)) throw InputError("key '" + t + ".gamma' must be in [0, 1]");
-  if (!(c.gae_lambda >= 0 && c.gae_lambda <= 1))
-    throw InputError("key '" + t + ".gae_lambda' must be in [0, 1]");
-  if (!(c.vf_coef >= 0)) throw InputError("key '" + t + ".vf_coef' must be >= 0");
-  if (!(c.ent_coef >= 0)) throw InputError("key '" + t + ".ent_coef' must be >= 0");
 }
 
 void normalize_advantages(float* values, size_t n) {

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "algos/train_log.h"
+#include "engine/config_fields.h"
 #include "engine/digest.h"
 #include "engine/rng.h"
 #include "engine/running_stats.h"
@@ -69,8 +70,59 @@ struct EnvConfig {
   // (true), or treat the time limit as termination (false: CleanRL).
   bool bootstrap_truncated = true;
 };
-// Rejects out-of-range values, naming the key; `env_id` must be registered.
+// Every key of the environment pipeline, declared once (engine/config_fields.h).
+template <class V>
+void visit_fields(V& v, EnvConfig& c) {
+  using namespace config;
+  constexpr double kMaxCount = 1 << 24;
+  v("env_id", c.env_id, "the environment (`lockstep envs` lists the ids)");
+  v("num_envs", c.num_envs, "instances stepped in lockstep", between(1, kMaxCount));
+  v("shard_size", c.shard_size,
+    "instances and samples per shard: fixed by the config, never by --threads",
+    between(1, kMaxCount));
+  v("env.physics", c.physics, "exact: Gymnasium's bits; fast: vector sin/cos within a tolerance",
+    OneOf{"exact", "fast"});
+  v("env.max_episode_steps", c.max_episode_steps, "time limit; -1: the environment's own",
+    at_least(-1));
+  v("env.normalize_obs", c.normalize_obs, "Gymnasium's NormalizeObservation (training state)");
+  v("env.normalize_reward", c.normalize_reward, "Gymnasium's NormalizeReward (training state)");
+  v("env.obs_clip", c.obs_clip, "normalised observations are clipped to +-this", positive);
+  v("env.reward_clip", c.reward_clip, "normalised rewards are clipped to +-this", positive);
+  v("env.bootstrap_truncated", c.bootstrap_truncated,
+    "add gamma V(final observation) at a time limit (false: CleanRL's termination)");
+  v("wrappers.action_every", c.action_every, "hold each action for this many steps", at_least(1));
+  v("wrappers.action_noise", c.action_noise, "the book's random-walk noise added to actions",
+    non_negative);
+  v("wrappers.clip_actions", c.clip_actions, "clip actions to the space (CleanRL's ClipAction)");
+  v("wrappers.reward_scale", c.reward_scale, "training rewards are multiplied by this");
+  v("wrappers.reward_shaping", c.reward_shaping, "none, or book_mountain_car (training only)");
+}
+// What the declared checks cannot say: fast physics, noise and clipping need
+// the environment's kind; the shaping must exist. `env_id` must be registered.
 void validate(const EnvConfig& config);
+
+template <class V>
+void visit_fields(V& v, NetConfig& c) {
+  using namespace config;
+  v("net.trunk", c.trunk, "shared hidden layers feeding both heads; []: separate networks");
+  v("net.actor_hidden", c.actor_hidden, "the actor's hidden layers (after the trunk)");
+  v("net.critic_hidden", c.critic_hidden, "the critic's hidden layers (after the trunk)");
+  v("net.activation", c.activation,
+    "hidden activation: identity, relu, tanh, elu, sigmoid or softplus");
+  v("net.init", c.init, "orthogonal (CleanRL) or xavier (the book)", OneOf{"orthogonal", "xavier"});
+  v("net.bias", c.bias, "every layer's initial bias (the book: 0.05)");
+  v("net.actor_out_gain", c.actor_out_gain, "the policy head's init gain");
+  v("net.critic_out_gain", c.critic_out_gain, "the value head's init gain");
+  v("net.critic_out_uniform", c.critic_out_uniform, "> 0: value-head weights U(-a, a)",
+    non_negative);
+  v("net.actor_out_uniform", c.actor_out_uniform, "> 0: policy-head weights U(-a, a)",
+    non_negative);
+  v("net.head", c.head,
+    "auto, categorical, gaussian (state-independent log-std) or gaussian_sigma (the book's)",
+    OneOf{"auto", "categorical", "gaussian", "gaussian_sigma"});
+  v("net.init_log_std", c.init_log_std, "gaussian: the initial log-std");
+  v("net.sigma_offset", c.sigma_offset, "gaussian_sigma: sigma = softplus(.) + this");
+}
 
 enum class PolicyHead { Categorical, Gaussian, GaussianSigma };
 
@@ -166,7 +218,22 @@ struct OptimizerConfig {
   double weight_decay = 0.0;   // L2 on the gradient (the book's 5e-4)
   double max_grad_norm = 0.5;  // <= 0: no clipping
 };
-void validate(const OptimizerConfig& config, const std::string& table);
+template <class V>
+void visit_fields(V& v, OptimizerConfig& c, const std::string& t) {
+  using namespace config;
+  v(t + ".optimizer", c.kind, "adam, or rmsprop (torch's)", OneOf{"adam", "rmsprop"});
+  v(t + ".lr", c.lr, "step size", positive);
+  v(t + ".final_lr", c.final_lr, "the step size at the end, with anneal_lr", non_negative);
+  v(t + ".anneal_lr", c.anneal_lr, "linear from lr to final_lr over the run (CleanRL)");
+  v(t + ".adam_eps", c.adam_eps, "Adam's epsilon", positive);
+  v(t + ".beta1", c.beta1, "Adam's first-moment decay", fraction);
+  v(t + ".beta2", c.beta2, "Adam's second-moment decay", fraction);
+  v(t + ".rmsprop_alpha", c.rmsprop_alpha, "RMSprop's decay", fraction);
+  v(t + ".rmsprop_eps", c.rmsprop_eps, "RMSprop's epsilon", positive);
+  v(t + ".weight_decay", c.weight_decay, "L2 added to the gradient (the book's 5e-4)",
+    non_negative);
+  v(t + ".max_grad_norm", c.max_grad_norm, "global-norm clipping; <= 0: none");
+}
 
 class BlockOptimizer {
  public:
@@ -320,9 +387,30 @@ struct OnPolicyConfig {
   bool norm_adv = true;      // normalise advantages (PPO: per minibatch)
   uint64_t steps_per_update() const { return rollout_steps * env.num_envs; }
 };
-// Rejects out-of-range values, naming the key (`table`: "ppo" or "a2c"), and
-// configs whose buffers would not fit this machine's memory (`max_batch`: the
-// samples of one gradient step; 0: the whole rollout).
+
+// The keys PPO and A2C share; `t` is the algorithm's table ("ppo", "a2c").
+template <class V>
+void visit_fields(V& v, OnPolicyConfig& c, const std::string& t) {
+  using namespace config;
+  visit_fields(v, c.env);
+  v("total_steps", c.total_steps, "environment steps over all instances",
+    between(1, static_cast<double>(uint64_t{1} << 50)));
+  v("total_episodes", c.total_episodes,
+    "> 0: also stop after the update in which this many episodes ended");
+  v("seed", c.seed, "every random stream's seed");
+  visit_fields(v, c.net);
+  visit_fields(v, c.optim, t);
+  v(t + ".rollout_steps", c.rollout_steps, "steps per instance per update", between(1, 1 << 24));
+  v(t + ".gamma", c.gamma, "discount", unit_interval);
+  v(t + ".gae_lambda", c.gae_lambda, "GAE's lambda; 1: n-step returns", unit_interval);
+  v(t + ".vf_coef", c.vf_coef, "weight of the value loss 0.5 (V - R)^2", non_negative);
+  v(t + ".ent_coef", c.ent_coef, "entropy bonus", non_negative);
+  v(t + ".norm_adv", c.norm_adv, "normalise advantages (PPO: per minibatch)");
+}
+// What the declared checks (visit_fields) cannot say, naming the key
+// (`table`: "ppo" or "a2c"): layer shapes, total_steps against one rollout,
+// the environment's kind, and buffers that would not fit this machine's
+// memory (`max_batch`: the samples of one gradient step; 0: the whole rollout).
 void validate(const OnPolicyConfig& config, const std::string& table, uint64_t max_batch = 0);
 
 // (x - mean) / (std + 1e-8) with torch's unbiased std, as CleanRL, in double.

@@ -12,17 +12,14 @@
 namespace lockstep::algos {
 
 void validate(const PpoConfig& c) {
-  if (c.epochs < 1) throw InputError("key 'ppo.epochs' must be at least 1");
-  if (c.epochs > 100000) throw InputError("key 'ppo.epochs' must be at most 100000");
-  if (c.minibatches < 1) throw InputError("key 'ppo.minibatches' must be at least 1");
-  validate(static_cast<const OnPolicyConfig&>(c), "ppo",
-           c.steps_per_update() / std::max<uint64_t>(c.minibatches, 1));
+  PpoConfig declared = c;
+  config::RangeCheck range_check;
+  visit_fields(range_check, declared);
+  validate(static_cast<const OnPolicyConfig&>(c), "ppo", c.steps_per_update() / c.minibatches);
   if (c.steps_per_update() % c.minibatches != 0)
     throw InputError("keys 'ppo.rollout_steps' x 'num_envs' (" +
                      std::to_string(c.steps_per_update()) + ") must be a multiple of " +
                      "'ppo.minibatches' (" + std::to_string(c.minibatches) + ")");
-  if (!(c.clip > 0)) throw InputError("key 'ppo.clip' must be > 0");
-  if (!(c.target_kl >= 0)) throw InputError("key 'ppo.target_kl' must be >= 0");
 }
 
 namespace {

@@ -17,7 +17,19 @@ struct PpoConfig : OnPolicyConfig {
   bool clip_value_loss = true;  // value clipping with the same epsilon
   double target_kl = 0.0;       // > 0: stop the epochs once approx KL exceeds it
 };
-// Rejects out-of-range values, naming the key.
+template <class V>
+void visit_fields(V& v, PpoConfig& c) {
+  using namespace config;
+  visit_fields(v, static_cast<OnPolicyConfig&>(c), "ppo");
+  v("ppo.epochs", c.epochs, "passes over the rollout per update", between(1, 100000));
+  v("ppo.minibatches", c.minibatches, "per epoch; rollout_steps x num_envs must divide evenly",
+    at_least(1));
+  v("ppo.clip", c.clip, "the surrogate's clipping epsilon", positive);
+  v("ppo.clip_value_loss", c.clip_value_loss, "clip the value loss with the same epsilon");
+  v("ppo.target_kl", c.target_kl, "> 0: stop the epochs once approx KL exceeds it", non_negative);
+}
+// Every declared check, then what they cannot say (the memory budget, the
+// minibatches dividing the batch, ...), naming the key.
 void validate(const PpoConfig& config);
 
 class Ppo {

@@ -80,27 +80,9 @@ double expected_value(const double* q, size_t actions, double epsilon) {
 }  // namespace
 
 void validate(const TabularConfig& c) {
-  parse_method(c.method);
-  if (!(c.alpha > 0 && c.alpha <= 1))
-    throw InputError("alpha must be in (0, 1], got " + std::to_string(c.alpha));
-  if (!(c.gamma >= 0 && c.gamma <= 1))
-    throw InputError("gamma must be in [0, 1], got " + std::to_string(c.gamma));
-  if (!(c.lambda >= 0 && c.lambda <= 1))
-    throw InputError("lambda must be in [0, 1], got " + std::to_string(c.lambda));
-  if (!(c.epsilon >= 0 && c.epsilon <= 1))
-    throw InputError("epsilon must be in [0, 1], got " + std::to_string(c.epsilon));
-  if (!(c.epsilon_final >= 0 && c.epsilon_final <= 1))
-    throw InputError("epsilon_final must be in [0, 1], got " + std::to_string(c.epsilon_final));
-  if (c.traces != "replacing" && c.traces != "accumulating")
-    throw InputError("traces must be 'replacing' or 'accumulating', got '" + c.traces + "'");
-  if (c.agents == 0) throw InputError("agents must be at least 1");
-  if (c.agents > (uint64_t{1} << 24))
-    throw InputError("num_envs (agents) must be at most 16777216, got " + std::to_string(c.agents));
-  if (c.episodes == 0) throw InputError("episodes must be at least 1");
-  if (c.episodes > (uint64_t{1} << 40))
-    throw InputError("episodes must be at most 2^40, got " + std::to_string(c.episodes));
-  if (c.shard_size == 0 || c.shard_size > (uint64_t{1} << 24))
-    throw InputError("shard_size must be in [1, 16777216], got " + std::to_string(c.shard_size));
+  TabularConfig declared = c;
+  config::RangeCheck range_check;
+  visit_fields(range_check, declared);
   const envs::EnvInfo& info = envs::find_env(c.env_id);
   // Tables (Q and traces, float64) and each agent's environment and stream.
   const auto states = static_cast<long double>(info.spec.observation_space.n),

@@ -7,6 +7,7 @@
 #include <utility>
 #include <vector>
 
+#include "engine/config_fields.h"
 #include "engine/thread_pool.h"
 #include "engine/vector_env.h"
 
@@ -44,7 +45,36 @@ struct TabularConfig {
   // 100 agents run as one shard (measured 3.5x faster than 7 shards of 16 on
   // 2 threads), 4096 as four.
   size_t shard_size = 1024;
+  // Every agent's greedy path is followed at this many points of the second
+  // half of training, to report its usual route (a report: no effect on the tables).
+  uint64_t path_checks = 0;
 };
+
+template <class V>
+void visit_fields(V& v, TabularConfig& c) {
+  using namespace config;
+  v("env_id", c.env_id, "a Discrete-observation environment (book/CliffWalking, ...)");
+  v("num_envs", c.agents, "independent agents, one table and instance each", between(1, 1 << 24));
+  v("seed", c.seed, "every random stream's seed");
+  v("shard_size", c.shard_size, "agents per shard (never from --threads)", between(1, 1 << 24));
+  v("tabular.method", c.method, "prediction: td0, td_lambda; control: the others",
+    OneOf{"td0", "td_lambda", "sarsa", "expected_sarsa", "q_learning", "sarsa_lambda"});
+  v("tabular.episodes", c.episodes, "per agent",
+    between(1, static_cast<double>(uint64_t{1} << 40)));
+  v("tabular.alpha", c.alpha, "step size", step_size);
+  v("tabular.gamma", c.gamma, "discount", unit_interval);
+  v("tabular.lambda", c.lambda, "trace decay of the lambda methods", unit_interval);
+  v("tabular.traces", c.traces, "eligibility traces", OneOf{"replacing", "accumulating"});
+  v("tabular.epsilon", c.epsilon, "exploration at the first episode", unit_interval);
+  v("tabular.epsilon_final", c.epsilon_final, "... annealed linearly to this", unit_interval);
+  v("tabular.epsilon_decay_episodes", c.epsilon_decay_episodes,
+    "over this many episodes (0: constant)");
+  v("tabular.book_rules", c.book_rules,
+    "the book's rules: north from the start, south next to the goal");
+  v("tabular.obstacles", c.obstacles, "book/GridWorld: [x, y] cells of a custom layout");
+  v("tabular.path_checks", c.path_checks,
+    "greedy-path checks in the second half of training (a report)", between(0, 100000));
+}
 
 // Rejects a config whose values are out of range, naming the key.
 void validate(const TabularConfig& config);

@@ -14,7 +14,6 @@
 #include <iterator>
 #include <memory>
 #include <new>
-#include <regex>
 #include <sstream>
 
 #include "algos/a2c.h"
@@ -205,14 +204,24 @@ constexpr const char* kDatasetKind = "lockstep dataset";
 // ("mujoco/halfcheetah/expert-v0"); each part a plain file name (not "." or
 // "..", no control character), so the dataset stays inside its root.
 void check_dataset_id(const std::string& id, bool derived) {
-  static const std::regex valid("([A-Za-z0-9_.-]+/)+[A-Za-z0-9_.-]+-v[0-9]+");
-  bool plain = std::regex_match(id, valid);
-  for (size_t start = 0; plain && start < id.size();) {
-    const size_t slash = std::min(id.find('/', start), id.size());
-    const std::string part = id.substr(start, slash - start);
-    plain = part != "." && part != "..";
+  // namespace/.../name-vN: parts of [A-Za-z0-9_.-]+, at least two, none "." or "..".
+  std::vector<std::string> parts;
+  for (size_t start = 0;;) {
+    const size_t slash = id.find('/', start);
+    parts.push_back(id.substr(start, slash == std::string::npos ? slash : slash - start));
+    if (slash == std::string::npos) break;
     start = slash + 1;
   }
+  bool plain = parts.size() >= 2;
+  for (const std::string& part : parts)
+    plain = plain && !part.empty() && part != "." && part != ".." &&
+            part.find_first_not_of(
+                "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz"
+                "0123456789_.-") == std::string::npos;
+  const std::string& name = parts.back();
+  const size_t v = name.rfind("-v");
+  plain = plain && v != std::string::npos && v > 0 && v + 2 < name.size() &&
+          name.find_first_not_of("0123456789", v + 2) == std::string::npos;
   if (plain) return;
   std::string shown;
   for (unsigned char ch : id.substr(0, 80)) shown += ch < 0x20 || ch == 0x7f ? '?' : char(ch);

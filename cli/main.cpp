@@ -289,7 +289,11 @@ int run(int argc, char** argv) {
 
   TrainOptions train_options;
   auto* train = app.add_subcommand("train", "train from a TOML config; writes a run folder");
-  train->add_option("CONFIG", train_options.config_path, "TOML config")->required();
+  train->add_option("CONFIG", train_options.config_path, "TOML config");
+  std::string help_config;
+  train->add_option("--help-config", help_config,
+                    "print every key of an algorithm's config (ppo, a2c, tabular): its default, "
+                    "its check and what it does");
   train->add_option("--set", train_options.overrides,
                     "override a key: dotted.key=value (repeatable)");
   train->add_option("--threads", train_options.threads, "threads (0: all cores)")
@@ -421,6 +425,9 @@ int run(int argc, char** argv) {
   if (*envs_cmd) return cmd_envs();
   if (*envcheck)
     return cmd_envcheck(check_env, check_file, check_physics, check_numpy, check_threads);
+  if (*train && !help_config.empty()) return help_config_command(help_config);
+  if (*train && train_options.config_path.empty())
+    throw InputError("train: a CONFIG file is required (or --help-config ALGO)");
   if (*train) return train_command(train_options);
   if (*eval) return eval_command(eval_options);
   if (*resume) return resume_command(resume_options);

@@ -18,7 +18,9 @@
 #include "envs/grid_worlds.h"
 #include "envs/registry.h"
 #include "io/config.h"
+#include "io/config_fields.h"
 #include "io/csv.h"
+#include "io/hdf5.h"
 #include "io/paths.h"
 #include "io/png.h"
 
@@ -26,42 +28,33 @@ namespace lockstep::cli {
 namespace fs = std::filesystem;
 namespace {
 
-// `path_checks` receives `tabular.path_checks`: how often every agent's greedy
-// path is taken during the second half of training (a report, not part of the
-// algorithm's config).
-algos::TabularConfig read_tabular(io::Config& config, uint64_t& path_checks) {
-  algos::TabularConfig c;
+// The tabular config, read through its declared keys (algos/tabular.h).
+algos::TabularConfig read_tabular(io::Config& config) {
   std::string algo;
   config.get("algo", algo);
   if (algo != "tabular")
     throw InputError(config.source() + ": key 'algo' must be \"tabular\" here, got \"" + algo +
                      "\"");
   config.require("env_id");
-  config.get("env_id", c.env_id);
-  config.get("num_envs", c.agents);
-  config.get("seed", c.seed);
-  config.get("shard_size", c.shard_size);
-  config.get("tabular.method", c.method);
-  config.get("tabular.episodes", c.episodes);
-  config.get("tabular.alpha", c.alpha);
-  config.get("tabular.gamma", c.gamma);
-  config.get("tabular.lambda", c.lambda);
-  config.get("tabular.traces", c.traces);
-  config.get("tabular.epsilon", c.epsilon);
-  config.get("tabular.epsilon_final", c.epsilon_final);
-  config.get("tabular.epsilon_decay_episodes", c.epsilon_decay_episodes);
-  config.get("tabular.book_rules", c.book_rules);
-  config.get("tabular.obstacles", c.obstacles);
-  config.get("tabular.path_checks", path_checks);
+  algos::TabularConfig c;
+  io::ConfigReader reader(config);
+  visit_fields(reader, c);
   config.finish();
-  if (path_checks > 100000)
-    throw InputError(config.source() + ": key 'tabular.path_checks' must be at most 100000");
   try {
     algos::validate(c);
   } catch (const InputError& e) {
     throw InputError(config.source() + ": " + e.what());
   }
   return c;
+}
+
+// Every key with the value it trained with (the run's stored config).
+std::string resolved_text(algos::TabularConfig c) {
+  io::ConfigWriter writer;
+  writer.add("algo", io::toml_value(std::string("tabular")));
+  visit_fields(writer, c);
+  return "# resolved by lockstep: every key, with its default where the config gave none\n" +
+         writer.text();
 }
 
 // `extra`: more ", key: value" members for the same object.
@@ -178,9 +171,8 @@ void write_file(const fs::path& path, const std::string& text) {
 
 int train_tabular_command(const TrainOptions& options) {
   io::Config config = io::Config::load(options.config_path, options.overrides);
-  uint64_t path_checks = 0;
-  algos::TabularConfig c = read_tabular(config, path_checks);
-  if (options.seed >= 0) c.seed = static_cast<uint64_t>(options.seed);
+  algos::TabularConfig c = read_tabular(config);
+  const uint64_t path_checks = c.path_checks;
   const fs::path run = options.out ? fs::path(*options.out)
                                    : fs::path("runs") / fs::path(options.config_path).stem();
   ThreadPool pool(options.threads);
@@ -224,10 +216,7 @@ int train_tabular_command(const TrainOptions& options) {
   // is provably lockstep's from the start.
   OutputFolder folder(run, options.force, true, require_lockstep_run);
   const fs::path tmp = folder.path();
-  std::string resolved = config.resolved();
-  if (options.seed >= 0)
-    resolved += "# --seed " + std::to_string(options.seed) + " overrode the seed above\n";
-  resolved = "seed_used = " + std::to_string(c.seed) + "\n" + resolved;
+  const std::string resolved = resolved_text(c);
   write_run_file(tmp / "run.h5", RunInfo{"tabular", resolved, c.seed, pool.threads()}, RunLog{},
                  "");
   write_file(tmp / "config.toml", resolved);
@@ -303,12 +292,11 @@ int train_tabular_command(const TrainOptions& options) {
 int show_command(const std::string& run_dir, size_t agent, bool json) {
   const fs::path run(run_dir);
   if (!fs::is_directory(run)) throw InputError(run_dir + ": no such run folder");
-  io::Config config = io::Config::load((run / "config.toml").string(), {});
-  uint64_t seed_used = 0;
-  config.get("seed_used", seed_used);
-  uint64_t path_checks = 0;
-  algos::TabularConfig c = read_tabular(config, path_checks);
-  c.seed = seed_used;
+  // The run's own config (run.h5), never the editable config.toml.
+  const io::H5Reader file((run / "run.h5").string());
+  if (file_kind(file) != "lockstep run") throw InputError(file.path() + ": not a run file");
+  io::Config config = io::Config::parse(file.attribute("config"), file.path() + " (stored config)");
+  const algos::TabularConfig c = read_tabular(config);
   const ColumnTable table = io::read_csv((run / "values.csv").string());
   const std::vector<double> values = table.numbers("value"), actions = table.numbers("action");
   const std::vector<double> agents = table.numbers("agent"), states = table.numbers("state");

@@ -18,6 +18,7 @@
 
 #include "algos/a2c.h"
 #include "algos/ppo.h"
+#include "algos/tabular.h"
 #include "cli/bench_kernels.h"
 #include "cli/run_files.h"
 #include "cli/run_folder.h"
@@ -26,6 +27,7 @@
 #include "engine/error.h"
 #include "envs/registry.h"
 #include "io/config.h"
+#include "io/config_fields.h"
 #include "io/hdf5.h"
 #include "io/paths.h"
 
@@ -37,55 +39,6 @@ using Clock = std::chrono::steady_clock;
 
 // --- Reading configs -------------------------------------------------------------------------
 
-void read_env(io::Config& config, algos::EnvConfig& c) {
-  config.require("env_id");  // no environment is a sensible default
-  config.get("env_id", c.env_id);
-  config.get("num_envs", c.num_envs);
-  config.get("shard_size", c.shard_size);
-  config.get("env.physics", c.physics);
-  config.get("env.max_episode_steps", c.max_episode_steps);
-  config.get("env.normalize_obs", c.normalize_obs);
-  config.get("env.normalize_reward", c.normalize_reward);
-  config.get("env.obs_clip", c.obs_clip);
-  config.get("env.reward_clip", c.reward_clip);
-  config.get("env.bootstrap_truncated", c.bootstrap_truncated);
-  config.get("wrappers.action_every", c.action_every);
-  config.get("wrappers.action_noise", c.action_noise);
-  config.get("wrappers.clip_actions", c.clip_actions);
-  config.get("wrappers.reward_scale", c.reward_scale);
-  config.get("wrappers.reward_shaping", c.reward_shaping);
-}
-
-void read_net(io::Config& config, algos::NetConfig& c) {
-  config.get("net.trunk", c.trunk);
-  config.get("net.actor_hidden", c.actor_hidden);
-  config.get("net.critic_hidden", c.critic_hidden);
-  config.get("net.activation", c.activation);
-  config.get("net.init", c.init);
-  config.get("net.bias", c.bias);
-  config.get("net.actor_out_gain", c.actor_out_gain);
-  config.get("net.critic_out_gain", c.critic_out_gain);
-  config.get("net.critic_out_uniform", c.critic_out_uniform);
-  config.get("net.actor_out_uniform", c.actor_out_uniform);
-  config.get("net.head", c.head);
-  config.get("net.init_log_std", c.init_log_std);
-  config.get("net.sigma_offset", c.sigma_offset);
-}
-
-void read_optimizer(io::Config& config, const std::string& t, algos::OptimizerConfig& c) {
-  config.get(t + ".optimizer", c.kind);
-  config.get(t + ".lr", c.lr);
-  config.get(t + ".final_lr", c.final_lr);
-  config.get(t + ".anneal_lr", c.anneal_lr);
-  config.get(t + ".adam_eps", c.adam_eps);
-  config.get(t + ".beta1", c.beta1);
-  config.get(t + ".beta2", c.beta2);
-  config.get(t + ".rmsprop_alpha", c.rmsprop_alpha);
-  config.get(t + ".rmsprop_eps", c.rmsprop_eps);
-  config.get(t + ".weight_decay", c.weight_decay);
-  config.get(t + ".max_grad_norm", c.max_grad_norm);
-}
-
 // Validation errors name the config file.
 template <class Fn>
 void in_file(const io::Config& config, Fn&& fn) {
@@ -96,42 +49,37 @@ void in_file(const io::Config& config, Fn&& fn) {
   }
 }
 
-// The keys PPO and A2C share; `t` is the algorithm's table.
-void read_on_policy(io::Config& config, const std::string& t, algos::OnPolicyConfig& c) {
-  read_env(config, c.env);
-  read_net(config, c.net);
-  config.get("total_steps", c.total_steps);
-  config.get("total_episodes", c.total_episodes);
-  config.get("seed", c.seed);
-  read_optimizer(config, t, c.optim);
-  config.get(t + ".rollout_steps", c.rollout_steps);
-  config.get(t + ".gamma", c.gamma);
-  config.get(t + ".gae_lambda", c.gae_lambda);
-  config.get(t + ".vf_coef", c.vf_coef);
-  config.get(t + ".ent_coef", c.ent_coef);
-  config.get(t + ".norm_adv", c.norm_adv);
+// A config struct read through its declared keys (visit_fields), then the
+// checks the declarations cannot make.
+template <class AlgoConfig>
+AlgoConfig read_declared(io::Config& config) {
+  AlgoConfig c;
+  config.require("env_id");  // no environment is a sensible default
+  io::ConfigReader reader(config);
+  visit_fields(reader, c);
+  config.finish();
+  in_file(config, [&] { algos::validate(c); });
+  return c;
+}
+
+// The resolved config, saved with the run: every declared key with the value
+// it trains with, defaults spelled out, so a later build verifies or resumes
+// it with the same values even if a default changes.
+template <class AlgoConfig>
+std::string resolved_text(const std::string& algo, AlgoConfig c) {
+  io::ConfigWriter writer;
+  writer.add("algo", io::toml_value(algo));
+  visit_fields(writer, c);
+  return "# resolved by lockstep " + std::string(build_info::kVersion) +
+         ": every key, with its default where the config gave none\n" + writer.text();
 }
 
 algos::PpoConfig read_ppo(io::Config& config) {
-  algos::PpoConfig c;
-  read_on_policy(config, "ppo", c);
-  config.get("ppo.epochs", c.epochs);
-  config.get("ppo.minibatches", c.minibatches);
-  config.get("ppo.clip", c.clip);
-  config.get("ppo.clip_value_loss", c.clip_value_loss);
-  config.get("ppo.target_kl", c.target_kl);
-  config.finish();
-  in_file(config, [&] { algos::validate(c); });
-  return c;
+  return read_declared<algos::PpoConfig>(config);
 }
 
 algos::A2cConfig read_a2c(io::Config& config) {
-  algos::A2cConfig c;
-  read_on_policy(config, "a2c", c);
-  config.get("a2c.sum_losses", c.sum_losses);
-  config.finish();
-  in_file(config, [&] { algos::validate(c); });
-  return c;
+  return read_declared<algos::A2cConfig>(config);
 }
 
 std::string read_algo(io::Config& config) {
@@ -464,11 +412,11 @@ std::vector<std::string> with_cli_overrides(const TrainOptions& options) {
 int start_session(io::Config& config, const std::string& algo, const SessionOptions& o) {
   if (algo == "ppo") {
     const auto c = read_ppo(config);
-    return run_session<algos::Ppo>("ppo", c, config.resolved(), config, o);
+    return run_session<algos::Ppo>("ppo", c, resolved_text("ppo", c), config, o);
   }
   if (algo == "a2c") {
     const auto c = read_a2c(config);
-    return run_session<algos::A2c>("a2c", c, config.resolved(), config, o);
+    return run_session<algos::A2c>("a2c", c, resolved_text("a2c", c), config, o);
   }
   throw InputError(config.source() + ": a " + algo + " run has no checkpoints to resume");
 }
@@ -502,6 +450,24 @@ bool has_checkpoint(const fs::path& run) {
 }
 
 }  // namespace
+
+int help_config_command(const std::string& algo) {
+  io::ConfigHelp help;
+  if (algo == "ppo") {
+    algos::PpoConfig c;
+    visit_fields(help, c);
+  } else if (algo == "a2c") {
+    algos::A2cConfig c;
+    visit_fields(help, c);
+  } else if (algo == "tabular") {
+    algos::TabularConfig c;
+    visit_fields(help, c);
+  } else {
+    throw InputError("--help-config: unknown algorithm '" + algo + "' (known: ppo, a2c, tabular)");
+  }
+  std::printf("algo = \"%s\"\n    the algorithm\n%s", algo.c_str(), help.text().c_str());
+  return 0;
+}
 
 int train_command(const TrainOptions& options) {
   // Where it writes is checked before anything is read.

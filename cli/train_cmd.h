@@ -25,6 +25,8 @@ struct TrainOptions {
 
 // Dispatches on the config's `algo` key: tabular, ppo, a2c.
 int train_command(const TrainOptions& options);
+// `train --help-config ALGO`: every key of ALGO's config with its default, check and doc.
+int help_config_command(const std::string& algo);
 
 struct ResumeOptions {
   std::string run_dir;

@@ -39,12 +39,13 @@ class Config {
   // The resolved config, as TOML text (for the run folder).
   std::string resolved() const;
   const std::string& source() const { return source_; }
+  // Where a key's value came from, for errors: "--set k" or "file: key 'k'".
+  std::string where(const std::string& key) const;
 
  private:
   struct Impl;
   Config(std::string source, std::unique_ptr<Impl> impl);
-  const void* lookup(const std::string& key);       // the toml node (or null); marks it read
-  std::string where(const std::string& key) const;  // "--set k" or "file: key 'k'"
+  const void* lookup(const std::string& key);  // the toml node (or null); marks it read
   std::string source_;
   std::unique_ptr<Impl> impl_;
   std::set<std::string> read_, overridden_;

@@ -1,6 +1,6 @@
 include(GoogleTest)
 
-add_executable(lockstep_tests test_golden.cpp test_kernels.cpp test_math.cpp test_on_policy.cpp test_paths.cpp
+add_executable(lockstep_tests test_config.cpp test_golden.cpp test_kernels.cpp test_math.cpp test_on_policy.cpp test_paths.cpp
   test_pinned.cpp test_rng.cpp test_tabular.cpp test_vector_env.cpp)
 target_link_libraries(lockstep_tests PRIVATE lockstep_cli lockstep_kernels lockstep_algos GTest::gtest_main)
 target_compile_definitions(lockstep_tests PRIVATE LOCKSTEP_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
@@ -124,15 +124,15 @@ bad_train_test(unknown_key "cartpole.toml: unknown key 'ppo.learning_rate'"
                ${CONFIGS}/ppo/cartpole.toml --set ppo.learning_rate=1e-3)
 bad_train_test(wrong_type "--set ppo.lr must be a number, got string"
                ${CONFIGS}/ppo/cartpole.toml --set ppo.lr=fast)
-bad_train_test(negative_lr "cartpole.toml: key 'ppo.lr' must be > 0"
+bad_train_test(negative_lr "--set ppo.lr must be > 0, got -0.001"
                ${CONFIGS}/ppo/cartpole.toml --set ppo.lr=-0.001)
-bad_train_test(zero_envs "cartpole.toml: key 'num_envs' must be at least 1"
+bad_train_test(zero_envs "--set num_envs must be in \\[1, 16777216\\], got 0"
                ${CONFIGS}/ppo/cartpole.toml --set num_envs=0)
 bad_train_test(unknown_env "cartpole.toml: .*unknown env id 'CartPole-v9'"
                ${CONFIGS}/ppo/cartpole.toml --set env_id=CartPole-v9)
 bad_train_test(continuous_on_discrete "cartpole.toml: key .net.head.: a Gaussian policy needs continuous actions. CartPole-v1"
                ${CONFIGS}/ppo/cartpole.toml --set net.head=gaussian)
-bad_train_test(a2c_negative_gamma "cartpole.toml: key 'a2c.gamma' must be in \\[0, 1\\]"
+bad_train_test(a2c_negative_gamma "--set a2c.gamma must be in \\[0, 1\\], got -0.5"
                ${CONFIGS}/a2c/cartpole.toml --set a2c.gamma=-0.5)
 bad_train_test(missing_config "no_such.toml: cannot open file" ${CONFIGS}/ppo/no_such.toml)
 
@@ -192,7 +192,7 @@ bad_train_test(lr_beyond_float32 "--set ppo.lr must be a finite number within fl
                ${PPO_CONFIG} --set ppo.lr=1e39)
 bad_train_test(inf_vf_coef "--set ppo.vf_coef must be a finite number" ${PPO_CONFIG} --set ppo.vf_coef=inf)
 bad_train_test(nan_grad_norm "--set ppo.max_grad_norm must be a finite number" ${PPO_CONFIG} --set ppo.max_grad_norm=nan)
-bad_train_test(num_envs_wraps "key 'num_envs' must be at most 16777216" ${PPO_CONFIG} --set num_envs=144115188075855872)
+bad_train_test(num_envs_wraps "--set num_envs must be in \\[1, 16777216\\], got 144115188075855872" ${PPO_CONFIG} --set num_envs=144115188075855872)
 bad_train_test(rollout_needs_more_memory "this config needs about [0-9.]+ GiB .*this machine has"
                ${PPO_CONFIG} --set num_envs=10000000)
 bad_train_test(huge_hidden_layers "this config needs about [0-9.]+ GiB .the networks"
@@ -204,3 +204,9 @@ bad_train_test(empty_table_name "empty_table_name.toml: an empty key name" ${DAT
 bad_train_test(no_env_id "no_env_id.toml: key 'env_id' is required" ${DATA}/bad/no_env_id.toml)
 # (`--out ""` itself is refused as "--out: the path is empty": tests/test_safety.py; CMake drops empty arguments.)
 cli_test(bad.empty_out 2 "--out: 1 required TEXT missing" train ${PPO_CONFIG} --out=)
+
+# Configs declared once: --help-config lists every key with its default and check.
+cli_test(train.help_config 0 "^ppo.lr = 0.00025$" train --help-config ppo)
+cli_test(train.help_config_checks 0 "^    discount .must be in \\[0, 1\\].$" train --help-config a2c)
+cli_test(train.help_config_tabular 0 "^tabular.alpha = 0.1$" train --help-config tabular)
+cli_test(bad.help_config 2 "--help-config: unknown algorithm 'dqn'" train --help-config dqn)

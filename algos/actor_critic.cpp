@@ -330,7 +330,7 @@ std::vector<std::span<float>> ActorCritic::grad_blocks() {
 std::vector<BufferView> ActorCritic::state_buffers() {
   std::vector<BufferView> views;
   auto add = [&](const char* name, std::span<float> values) {
-    views.push_back({name, Dtype::Float32, values.data(), values.size()});
+    views.push_back({name, Dtype::Float32, values.data(), values.size(), StatePart::Parameters});
   };
   if (trunk_) add("trunk_params", trunk_->params());
   add("actor_params", actor_->params());
@@ -527,31 +527,26 @@ std::vector<BufferView> OnPolicyRun::state_buffers() {
   std::vector<BufferView> views = agent.state_buffers();
   for (const BufferView& v : optimizer.state_buffers()) views.push_back(v);
   for (const BufferView& v : env.state_buffers()) views.push_back(v);
-  views.push_back(view_of("counters", counters));
+  views.push_back(view_of("counters", counters, StatePart::Rng));
   return views;
 }
 
 StateDigest OnPolicyRun::state_digest() {
   if (digest_views_.empty()) {  // once: the buffers never move after construction
-    auto part = [](const std::string& name, int otherwise) {
-      const bool rng =
-          name.find("counter") != std::string::npos || name.find("seed") != std::string::npos;
-      return rng ? 4 : otherwise;
-    };
-    for (const BufferView& b : agent.state_buffers()) digest_views_.push_back({b, part(b.name, 1)});
-    for (const BufferView& b : optimizer.state_buffers())
-      digest_views_.push_back({b, part(b.name, 2)});
-    for (const BufferView& b : env.state_buffers()) digest_views_.push_back({b, part(b.name, 3)});
-    digest_views_.push_back({view_of("counters", counters), 4});
+    digest_views_ = state_buffers();
   }
-  Hasher parts[5];  // total, parameters, optimiser, environment, rng
-  for (const auto& [b, part] : digest_views_) {
+  return digest_of(digest_views_);
+}
+
+StateDigest digest_of(const std::vector<BufferView>& state) {
+  Hasher total, parts[4];  // parameters, optimiser, environment, rng
+  for (const BufferView& b : state) {
     const size_t bytes = b.count * dtype_size(b.dtype);
-    parts[0].update(b.data, bytes);
-    parts[part].update(b.data, bytes);
+    total.update(b.data, bytes);
+    if (b.part != StatePart::Replay) parts[static_cast<int>(b.part) - 1].update(b.data, bytes);
   }
-  return {parts[0].finish(), parts[1].finish(), parts[2].finish(), parts[3].finish(),
-          parts[4].finish()};
+  return {total.finish(), parts[0].finish(), parts[1].finish(), parts[2].finish(),
+          parts[3].finish()};
 }
 
 // --- Rollout and GAE -----------------------------------------------------------------------
@@ -781,8 +776,8 @@ std::vector<BufferView> OnPolicyEnv::state_buffers() {
   std::vector<BufferView> views = env_->state_buffers();
   if (config_.normalize_obs) obs_stats_.append_state("obs_stats", views);
   if (config_.normalize_reward) return_stats_.append_state("return_stats", views);
-  views.push_back(view_of("discounted_return", discounted_return_));
-  views.push_back(view_of("current_obs", obs_));
+  views.push_back(view_of("discounted_return", discounted_return_, StatePart::Environment));
+  views.push_back(view_of("current_obs", obs_, StatePart::Environment));
   return views;
 }
 

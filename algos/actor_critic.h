@@ -433,8 +433,7 @@ struct OnPolicyRun {
   // Everything needed to continue exactly: parameters, optimiser, environments,
   // normalisers, counters.
   std::vector<BufferView> state_buffers();
-  // Its digest, whole and by part (random-stream positions: every buffer
-  // named *counter* or *seed*).
+  // Its digest, whole and by part (each buffer's StatePart tag).
   StateDigest state_digest();
 
   const OnPolicyConfig config;
@@ -450,7 +449,7 @@ struct OnPolicyRun {
   std::vector<uint64_t> counters{0, 0, 0};  // {update, steps, episodes}: a buffer, for checkpoints
 
  private:
-  std::vector<std::pair<BufferView, int>> digest_views_;  // buffer, part (1-4)
+  std::vector<BufferView> digest_views_;
 };
 
 // Builds the wrapper options of a config (reward shaping only when training).

@@ -7,6 +7,7 @@
 #include <span>
 #include <vector>
 #include "engine/digest.h"
+#include "engine/state.h"
 
 namespace lockstep::algos {
 
@@ -24,6 +25,9 @@ struct StateDigest {
   Digest128 total, parameters, optimizer, environment, rng;
   bool operator==(const StateDigest&) const = default;
 };
+// The digest of state buffers in their order, by their StatePart tags (a
+// replay buffer counts in the total only, until the replay issue gives it a part).
+StateDigest digest_of(const std::vector<BufferView>& state);
 
 struct UpdateStats {
   uint64_t update = 0;  // 1-based

@@ -97,6 +97,22 @@ void for_each_update(const RunLog& log, Fn&& fn) {
   }
 }
 
+std::string part_name(StatePart part) {
+  switch (part) {
+    case StatePart::Parameters:
+      return "parameters";
+    case StatePart::Optimizer:
+      return "optimizer";
+    case StatePart::Environment:
+      return "environment";
+    case StatePart::Rng:
+      return "rng";
+    case StatePart::Replay:
+      return "replay";
+  }
+  return "unknown";
+}
+
 }  // namespace
 
 std::optional<uint64_t> checkpoint_steps(const std::string& file) {
@@ -157,6 +173,7 @@ void write_checkpoint(const fs::path& path, const RunInfo& info,
   out.attribute("", "update", static_cast<int64_t>(update));
   out.attribute("", "steps", static_cast<int64_t>(steps));
   out.write("state", state);
+  for (const BufferView& b : state) out.attribute("state/" + b.name, "part", part_name(b.part));
   write_logs(out, log);
   out.commit();
 }

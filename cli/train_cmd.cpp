@@ -314,7 +314,7 @@ int run_session(const std::string& algo_name, const AlgoConfig& c, const std::st
     for (const BufferView& b : run.state_buffers()) {
       const auto* p = static_cast<const uint8_t*>(b.data);
       snap->bytes.emplace_back(p, p + b.count * dtype_size(b.dtype));
-      snap->views.push_back({b.name, b.dtype, snap->bytes.back().data(), b.count});
+      snap->views.push_back({b.name, b.dtype, snap->bytes.back().data(), b.count, b.part});
     }
     snap->log = log;
     snap->update = run.update();

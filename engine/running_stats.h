@@ -60,9 +60,9 @@ class RunningMeanStd {
   }
 
   void append_state(const std::string& prefix, std::vector<BufferView>& out) {
-    out.push_back(view_of(prefix + "_mean", mean_));
-    out.push_back(view_of(prefix + "_var", var_));
-    out.push_back(view_of(prefix + "_count", count_));
+    out.push_back(view_of(prefix + "_mean", mean_, StatePart::Environment));
+    out.push_back(view_of(prefix + "_var", var_, StatePart::Environment));
+    out.push_back(view_of(prefix + "_count", count_, StatePart::Environment));
   }
 
  private:

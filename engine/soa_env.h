@@ -71,18 +71,19 @@ class SoaVectorEnv final : public VectorEnv {
 
   std::vector<BufferView> physics_state() override {
     std::vector<BufferView> views;
-    kernel_.visit_state(
-        [&](const char* name, auto& values) { views.push_back(view_of(name, values)); });
+    kernel_.visit_state([&](const char* name, auto& values) {
+      views.push_back(view_of(name, values, StatePart::Environment));
+    });
     return views;
   }
 
   std::vector<BufferView> state_buffers() override {
     std::vector<BufferView> views = physics_state();
-    views.push_back(view_of("episode_length", episode_length_));
-    views.push_back(view_of("episode_return", episode_return_));
-    views.push_back(view_of("reset_seed", seed_));
-    views.push_back(view_of("reset_counter", reset_counter_));
-    views.push_back(view_of("observations", observations_));
+    views.push_back(view_of("episode_length", episode_length_, StatePart::Environment));
+    views.push_back(view_of("episode_return", episode_return_, StatePart::Environment));
+    views.push_back(view_of("reset_seed", seed_, StatePart::Rng));
+    views.push_back(view_of("reset_counter", reset_counter_, StatePart::Rng));
+    views.push_back(view_of("observations", observations_, StatePart::Environment));
     return views;
   }
 

@@ -10,11 +10,23 @@
 
 namespace lockstep {
 
+// Which part of the training state a buffer is: the digest chain hashes each
+// part apart (verify names the part that differs), and a checkpoint may treat
+// them differently (replay buffers are large and append-only).
+enum class StatePart : uint8_t {
+  Parameters = 1,   // network weights and biases, log-stds
+  Optimizer = 2,    // moments, step counts
+  Environment = 3,  // every instance's state, episode statistics, normalisers, wrappers
+  Rng = 4,          // random-stream positions and seeds, the run's counters
+  Replay = 5,       // stored transitions (off-policy learners)
+};
+
 struct BufferView {
   std::string name;
   Dtype dtype;
   void* data;
   size_t count;  // elements
+  StatePart part;
 };
 
 template <class T>
@@ -49,8 +61,8 @@ constexpr Dtype dtype_of<uint64_t>() {
 }
 
 template <class T, class Allocator>
-BufferView view_of(std::string name, std::vector<T, Allocator>& values) {
-  return {std::move(name), dtype_of<T>(), values.data(), values.size()};
+BufferView view_of(std::string name, std::vector<T, Allocator>& values, StatePart part) {
+  return {std::move(name), dtype_of<T>(), values.data(), values.size(), part};
 }
 
 }  // namespace lockstep

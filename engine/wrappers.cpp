@@ -115,10 +115,12 @@ void WrappedVectorEnv::step(std::span<const float> actions) {
 
 std::vector<BufferView> WrappedVectorEnv::state_buffers() {
   std::vector<BufferView> views = inner_->state_buffers();
-  if (!int_actions_.empty()) views.push_back(view_of("held_action", int_actions_));
-  if (!float_actions_.empty()) views.push_back(view_of("held_action", float_actions_));
-  views.push_back(view_of("wrapper_episode_step", episode_step_));
-  views.push_back(view_of("action_noise_counter", noise_counter_));
+  if (!int_actions_.empty())
+    views.push_back(view_of("held_action", int_actions_, StatePart::Environment));
+  if (!float_actions_.empty())
+    views.push_back(view_of("held_action", float_actions_, StatePart::Environment));
+  views.push_back(view_of("wrapper_episode_step", episode_step_, StatePart::Environment));
+  views.push_back(view_of("action_noise_counter", noise_counter_, StatePart::Rng));
   return views;
 }
 

@@ -66,7 +66,9 @@ class Adam {
   }
   uint64_t steps() const { return t_[0]; }
   std::vector<BufferView> state_buffers() {
-    return {view_of("adam_m", m_), view_of("adam_v", v_), view_of("adam_t", t_)};
+    return {view_of("adam_m", m_, StatePart::Optimizer),
+            view_of("adam_v", v_, StatePart::Optimizer),
+            view_of("adam_t", t_, StatePart::Optimizer)};
   }
 
  private:
@@ -121,8 +123,9 @@ class RmsProp {
     }
   }
   std::vector<BufferView> state_buffers() {
-    return {view_of("rmsprop_square", square_), view_of("rmsprop_mean", mean_),
-            view_of("rmsprop_momentum", mom_)};
+    return {view_of("rmsprop_square", square_, StatePart::Optimizer),
+            view_of("rmsprop_mean", mean_, StatePart::Optimizer),
+            view_of("rmsprop_momentum", mom_, StatePart::Optimizer)};
   }
 
  private:
@@ -153,7 +156,8 @@ class Sgd {
     }
   }
   std::vector<BufferView> state_buffers() {
-    return {view_of("sgd_momentum", buf_), view_of("sgd_started", started_)};
+    return {view_of("sgd_momentum", buf_, StatePart::Optimizer),
+            view_of("sgd_started", started_, StatePart::Optimizer)};
   }
 
  private:

@@ -1,3 +1,3 @@
-add_library(lockstep_algos a2c.cpp actor_critic.cpp ppo.cpp tabular.cpp)
+add_library(lockstep_algos a2c.cpp actor_critic.cpp ppo.cpp registry.cpp tabular.cpp)
 target_link_libraries(lockstep_algos PUBLIC lockstep_envs lockstep_kernels)
 target_compile_options(lockstep_algos PRIVATE ${LOCKSTEP_NUMERIC_FLAGS})

@@ -31,9 +31,14 @@ A2c::A2c(const A2cConfig& config, ThreadPool& pool)
 
 void A2c::train(TrainObserver* observer, uint64_t until_steps) {
   while (run_.more(until_steps) && !(observer && observer->stop_requested())) {
-    run_.collect();                     // n steps on N instances, then returns / GAE
-    run_.report(optimise(), observer);  // one gradient step on the whole batch
+    const UpdateStats stats = iterate();
+    if (observer) observer->on_update(stats, run_.episodes, run_.times);
   }
+}
+
+UpdateStats A2c::iterate() {
+  run_.collect();                 // n steps on N instances, then returns / GAE
+  return run_.count(optimise());  // one gradient step on the whole batch
 }
 
 UpdateStats A2c::optimise() {

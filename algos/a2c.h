@@ -36,6 +36,8 @@ class A2c {
  public:
   A2c(const A2cConfig& config, ThreadPool& pool);
   void train(TrainObserver* observer, uint64_t until_steps = 0);
+  // One update (a rollout, then the optimisation), counted; its stats.
+  UpdateStats iterate();
 
   // The run's state: environments, agent, optimiser, counters, timings.
   OnPolicyRun& run() { return run_; }

@@ -516,11 +516,11 @@ void OnPolicyRun::collect() {
   compute_gae(rollout, config.gamma, config.gae_lambda, pool, config.env.shard_size);
 }
 
-void OnPolicyRun::report(UpdateStats stats, TrainObserver* observer) {
+UpdateStats OnPolicyRun::count(UpdateStats stats) {
   stats.update = ++counters[0];
   stats.steps = steps();
   stats.digest = state_digest();
-  if (observer) observer->on_update(stats, episodes, times);
+  return stats;
 }
 
 std::vector<BufferView> OnPolicyRun::state_buffers() {

@@ -425,8 +425,8 @@ struct OnPolicyRun {
   bool more(uint64_t until_steps) const;
   // T steps on N instances, then GAE; `episodes` holds the episodes that ended.
   void collect();
-  // Counts the update and hands it to the observer (may be null).
-  void report(UpdateStats stats, TrainObserver* observer);
+  // Counts the update; its stats with the update number, steps and state digest.
+  UpdateStats count(UpdateStats stats);
   uint64_t update() const { return counters[0]; }  // updates done
   uint64_t steps() const { return counters[1]; }   // environment steps done
   uint64_t episodes_done() const { return counters[2]; }

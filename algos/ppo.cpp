@@ -40,9 +40,14 @@ Ppo::Ppo(const PpoConfig& config, ThreadPool& pool)
 
 void Ppo::train(TrainObserver* observer, uint64_t until_steps) {
   while (run_.more(until_steps) && !(observer && observer->stop_requested())) {
-    run_.collect();                     // 1. rollout of T steps on N instances, then GAE
-    run_.report(optimise(), observer);  // 2. epochs of minibatch updates
+    const UpdateStats stats = iterate();
+    if (observer) observer->on_update(stats, run_.episodes, run_.times);
   }
+}
+
+UpdateStats Ppo::iterate() {
+  run_.collect();                 // 1. rollout of T steps on N instances, then GAE
+  return run_.count(optimise());  // 2. epochs of minibatch updates
 }
 
 UpdateStats Ppo::optimise() {

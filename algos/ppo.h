@@ -39,6 +39,8 @@ class Ppo {
   // Runs updates until total_steps (or until `until_steps`, if non-zero),
   // reporting each to the observer (may be null).
   void train(TrainObserver* observer, uint64_t until_steps = 0);
+  // One update (a rollout, then the optimisation), counted; its stats.
+  UpdateStats iterate();
 
   // The run's state: environments, agent, optimiser, counters, timings.
   OnPolicyRun& run() { return run_; }

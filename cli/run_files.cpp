@@ -39,7 +39,6 @@ void put(io::H5Writer& out, const std::string& path, const std::vector<T>& value
 
 void write_logs(io::H5Writer& out, const RunLog& log) {
   using algos::EpisodeRecord;
-  using algos::UpdateStats;
   const auto& e = log.episodes;
   put(out, "episodes/step", column(e, &EpisodeRecord::step));
   put(out, "episodes/instance", column(e, &EpisodeRecord::instance));
@@ -49,18 +48,21 @@ void write_logs(io::H5Writer& out, const RunLog& log) {
   for (const auto& r : e) terminated.push_back(r.terminated ? 1 : 0);
   put(out, "episodes/terminated", terminated);
   const auto& u = log.updates;
-  put(out, "updates/update", column(u, &UpdateStats::update));
-  put(out, "updates/step", column(u, &UpdateStats::steps));
-  put(out, "updates/lr", column(u, &UpdateStats::lr));
-  put(out, "updates/policy_loss", column(u, &UpdateStats::policy_loss));
-  put(out, "updates/value_loss", column(u, &UpdateStats::value_loss));
-  put(out, "updates/entropy", column(u, &UpdateStats::entropy));
-  put(out, "updates/approx_kl", column(u, &UpdateStats::approx_kl));
-  put(out, "updates/clip_fraction", column(u, &UpdateStats::clip_fraction));
-  put(out, "updates/grad_norm", column(u, &UpdateStats::grad_norm));
+  put(out, "updates/update", column(u, &LogRow::update));
+  put(out, "updates/step", column(u, &LogRow::steps));
+  // The algorithm's named metrics, one column each; their order (which the log
+  // digest follows) is the group's attribute "metrics".
+  std::string names;
+  for (size_t m = 0; m < log.metric_names.size(); ++m) {
+    std::vector<double> values(u.size());
+    for (size_t k = 0; k < u.size(); ++k) values[k] = log.metrics_of(k)[m];
+    put(out, "updates/" + log.metric_names[m], values);
+    names += (m ? "," : "") + log.metric_names[m];
+  }
+  out.attribute("updates", "metrics", names);
   // Logging only (no digest covers it): seconds since the run started, over
   // all its sessions, so totals survive a resume.
-  put(out, "updates/wall_seconds", column(u, &UpdateStats::wall_seconds));
+  put(out, "updates/wall_seconds", column(u, &LogRow::wall_seconds));
   // The digest chain: one XXH3-128 (high, low) per update, whole and by part.
   const std::pair<const char*, Digest128 algos::StateDigest::*> parts[] = {
       {"total", &algos::StateDigest::total},
@@ -89,10 +91,12 @@ void write_logs(io::H5Writer& out, const RunLog& log) {
 template <class Fn>
 void for_each_update(const RunLog& log, Fn&& fn) {
   size_t first = 0;
-  for (const auto& u : log.updates) {
+  for (size_t k = 0; k < log.updates.size(); ++k) {
+    const LogRow& u = log.updates[k];
     size_t last = first;
     while (last < log.episodes.size() && log.episodes[last].step <= u.steps) ++last;
-    fn(u, std::span<const algos::EpisodeRecord>(log.episodes.data() + first, last - first));
+    fn(u, log.metrics_of(k),
+       std::span<const algos::EpisodeRecord>(log.episodes.data() + first, last - first));
     first = last;
   }
 }
@@ -132,17 +136,17 @@ std::string run_id(const RunInfo& info) {
   return h.finish().hex();
 }
 
-Digest128 log_digest(const Digest128& previous, const algos::UpdateStats& u,
+Digest128 log_digest(const Digest128& previous, uint64_t update, uint64_t steps,
+                     std::span<const double> metrics,
                      std::span<const algos::EpisodeRecord> episodes) {
   Hasher h;
   auto add = [&](const auto& value) { h.update(&value, sizeof value); };
   add(previous.high);
   add(previous.low);
   // The logged fields one by one (no padding bytes); wall time is not a result.
-  for (const uint64_t v : {u.update, u.steps}) add(v);
-  for (const double v :
-       {u.lr, u.policy_loss, u.value_loss, u.entropy, u.approx_kl, u.clip_fraction, u.grad_norm})
-    add(v);
+  add(update);
+  add(steps);
+  for (const double v : metrics) add(v);
   for (const auto& e : episodes) {
     add(e.step);
     add(e.instance);
@@ -158,8 +162,9 @@ std::vector<Digest128> log_chain(const RunLog& log) {
   std::vector<Digest128> chain;
   chain.reserve(log.updates.size());
   Digest128 previous;
-  for_each_update(log, [&](const algos::UpdateStats& u, std::span<const algos::EpisodeRecord> e) {
-    previous = log_digest(previous, u, e);
+  for_each_update(log, [&](const LogRow& u, std::span<const double> metrics,
+                           std::span<const algos::EpisodeRecord> e) {
+    previous = log_digest(previous, u.update, u.steps, metrics, e);
     chain.push_back(previous);
   });
   return chain;
@@ -211,43 +216,46 @@ RunLog read_log(const io::H5Reader& f) {
     log.episodes.push_back({step[k], instance[k], length[k], ret[k], terminated[k] != 0});
   const auto update = f.read_all<uint64_t>("updates/update");
   const auto steps = f.read_all<uint64_t>("updates/step");
-  const auto lr = f.read_all<double>("updates/lr");
-  const auto pl = f.read_all<double>("updates/policy_loss");
-  const auto vl = f.read_all<double>("updates/value_loss");
-  const auto ent = f.read_all<double>("updates/entropy");
-  const auto kl = f.read_all<double>("updates/approx_kl");
-  const auto cf = f.read_all<double>("updates/clip_fraction");
-  const auto gn = f.read_all<double>("updates/grad_norm");
-  const auto wall = f.has("updates/wall_seconds") ? f.read_all<double>("updates/wall_seconds")
-                                                  : std::vector<double>(update.size(), 0.0);
-  std::vector<uint64_t> digests[5];
-  const char* names[5] = {"total", "parameters", "optimizer", "environment", "rng"};
-  for (int p = 0; p < 5; ++p) digests[p] = f.read_all<uint64_t>(std::string("digests/") + names[p]);
   const size_t n = update.size();
-  if (steps.size() != n || lr.size() != n || pl.size() != n || vl.size() != n || ent.size() != n ||
-      kl.size() != n || cf.size() != n || gn.size() != n || wall.size() != n)
+  const auto wall = f.has("updates/wall_seconds") ? f.read_all<double>("updates/wall_seconds")
+                                                  : std::vector<double>(n, 0.0);
+  // The metric names in their order (files before named metrics: PPO's seven).
+  std::string names = "lr,policy_loss,value_loss,entropy,approx_kl,clip_fraction,grad_norm";
+  if (f.has_attribute("updates", "metrics")) names = f.attribute("updates", "metrics");
+  for (size_t start = 0; !names.empty() && start <= names.size();) {
+    const size_t comma = std::min(names.find(',', start), names.size());
+    log.metric_names.push_back(names.substr(start, comma - start));
+    start = comma + 1;
+  }
+  std::vector<std::vector<double>> columns;
+  for (const std::string& name : log.metric_names) {
+    columns.push_back(f.read_all<double>("updates/" + name));
+    if (columns.back().size() != n)
+      throw InputError(f.path() + ": the update log's columns differ in length (updates/" + name +
+                       ")");
+  }
+  std::vector<uint64_t> digests[5];
+  const char* parts_names[5] = {"total", "parameters", "optimizer", "environment", "rng"};
+  for (int p = 0; p < 5; ++p)
+    digests[p] = f.read_all<uint64_t>(std::string("digests/") + parts_names[p]);
+  if (steps.size() != n || wall.size() != n)
     throw InputError(f.path() + ": the update log's columns differ in length");
   for (int p = 0; p < 5; ++p)
     if (digests[p].size() != 2 * n)
       throw InputError(f.path() + ": the digest chain has " +
                        std::to_string(digests[p].size() / 2) + " entries for " + std::to_string(n) +
                        " updates");
+  log.metrics.reserve(n * columns.size());
   for (size_t k = 0; k < n; ++k) {
-    algos::UpdateStats u;
+    LogRow u;
     u.update = update[k];
     u.steps = steps[k];
-    u.lr = lr[k];
-    u.policy_loss = pl[k];
-    u.value_loss = vl[k];
-    u.entropy = ent[k];
-    u.approx_kl = kl[k];
-    u.clip_fraction = cf[k];
-    u.grad_norm = gn[k];
     u.wall_seconds = wall[k];
     Digest128* parts[5] = {&u.digest.total, &u.digest.parameters, &u.digest.optimizer,
                            &u.digest.environment, &u.digest.rng};
     for (int p = 0; p < 5; ++p) *parts[p] = {digests[p][2 * k], digests[p][2 * k + 1]};
     log.updates.push_back(u);
+    for (const auto& column : columns) log.metrics.push_back(column[k]);
   }
   const auto stored = f.read_all<uint64_t>("digests/log");
   if (stored.size() != 2 * n)

@@ -16,9 +16,24 @@
 
 namespace lockstep::cli {
 
+// One update's row of the log (its named metrics are in RunLog::metrics).
+struct LogRow {
+  uint64_t update = 0;  // 1-based
+  uint64_t steps = 0;   // environment steps so far, all instances
+  algos::StateDigest digest;
+  double wall_seconds = 0;  // since the run started, over all its sessions (logging only)
+};
+
+// A run's log: the episodes, one row per update with the algorithm's named
+// metrics (updates/<name> in the files), and the digest chain.
 struct RunLog {
+  std::vector<std::string> metric_names;  // the algorithm's, in its order
   std::vector<algos::EpisodeRecord> episodes;
-  std::vector<algos::UpdateStats> updates;  // with the digest chain
+  std::vector<LogRow> updates;
+  std::vector<double> metrics;  // [update][metric], flat
+  std::span<const double> metrics_of(size_t row) const {
+    return {metrics.data() + row * metric_names.size(), metric_names.size()};
+  }
 };
 
 struct RunInfo {
@@ -33,7 +48,8 @@ std::string run_id(const RunInfo& info);
 
 // The log's digest chain: entry k hashes entry k-1, update k's log row and the
 // episodes that ended in it ("digests/log"; what verify compares besides the state).
-Digest128 log_digest(const Digest128& previous, const algos::UpdateStats& update,
+Digest128 log_digest(const Digest128& previous, uint64_t update, uint64_t steps,
+                     std::span<const double> metrics,
                      std::span<const algos::EpisodeRecord> episodes);
 std::vector<Digest128> log_chain(const RunLog& log);
 

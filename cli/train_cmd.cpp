@@ -18,6 +18,7 @@
 
 #include "algos/a2c.h"
 #include "algos/ppo.h"
+#include "algos/registry.h"
 #include "algos/tabular.h"
 #include "cli/bench_kernels.h"
 #include "cli/run_files.h"
@@ -82,12 +83,16 @@ algos::A2cConfig read_a2c(io::Config& config) {
   return read_declared<algos::A2cConfig>(config);
 }
 
+// The config's `algo`: a registered algorithm (algos/registry.cpp) or tabular.
 std::string read_algo(io::Config& config) {
   std::string algo;
   config.get("algo", algo);
-  if (algo != "tabular" && algo != "ppo" && algo != "a2c")
-    throw InputError(config.source() + ": key 'algo' must be one of tabular, ppo, a2c; got \"" +
-                     algo + "\"");
+  if (algo == "tabular") return algo;
+  try {
+    algos::find_algorithm(algo);
+  } catch (const InputError& e) {
+    throw InputError(config.source() + ": key 'algo': " + e.what());
+  }
   return algo;
 }
 
@@ -110,18 +115,15 @@ extern "C" void on_stop_signal(int signal) {
   interrupted = signal;
 }
 
-// Logs every update into the run's log, shows progress, tracks the reward
-// threshold, and calls `after_update` (checkpoints) after each update.
-class Progress final : public algos::TrainObserver {
+// Logs every update into the run's log, shows progress and tracks the reward
+// threshold.
+class Progress {
  public:
-  Progress(uint64_t total_steps, std::optional<double> threshold, RunLog& log,
-           std::function<void(const algos::UpdateStats&)> after_update, bool quiet)
+  Progress(uint64_t total_steps, std::optional<double> threshold, RunLog& log)
       : total_(total_steps),
         threshold_(threshold),
         log_(log),
-        after_update_(std::move(after_update)),
         tty_(isatty(STDOUT_FILENO) != 0),
-        quiet_(quiet),
         start_(Clock::now()),
         last_print_(start_) {
     // A resumed run continues the log it was checkpointed with.
@@ -137,47 +139,48 @@ class Progress final : public algos::TrainObserver {
     }
   }
 
-  void on_update(const algos::UpdateStats& update, std::span<const algos::EpisodeRecord> episodes,
-                 const algos::PhaseTimes&) override {
+  // The trainer's last iteration, appended to the log.
+  void on_update(algos::Trainer& trainer) {
     const double now = wall_offset_ + seconds();
-    for (const auto& e : episodes) {
+    for (const auto& e : trainer.episodes()) {
       log_.episodes.push_back(e);
       add_episode(e, now);
     }
-    algos::UpdateStats u = update;
-    u.wall_seconds = now;
-    log_.updates.push_back(u);
-    if (after_update_) after_update_(u);
-    if (quiet_) return;
-    const bool last = u.steps >= total_;
+    log_.updates.push_back({trainer.iteration(), trainer.steps(), trainer.digest(), now});
+    const auto metrics = trainer.metrics();
+    log_.metrics.insert(log_.metrics.end(), metrics.begin(), metrics.end());
+    const uint64_t steps = trainer.steps();
+    const bool last = steps >= total_;
     const double since = std::chrono::duration<double>(Clock::now() - last_print_).count();
     if (!last && since < (tty_ ? 0.1 : 5.0)) return;
     last_print_ = Clock::now();
-    const double sps = static_cast<double>(u.steps - first_steps_) / std::max(seconds(), 1e-9);
-    const double eta = sps > 0 ? static_cast<double>(total_ - std::min(total_, u.steps)) / sps : 0;
+    const double sps = static_cast<double>(steps - first_steps_) / std::max(seconds(), 1e-9);
+    const double eta = sps > 0 ? static_cast<double>(total_ - std::min(total_, steps)) / sps : 0;
     char ret[32] = "-";
     if (window_.count()) std::snprintf(ret, sizeof ret, "%.1f", window_.mean());
     std::printf("%s%llu/%llu steps (%3.0f%%)  %.3g SPS  return(100) %s  %s elapsed, ETA %s%s",
-                tty_ ? "\r\033[K" : "", static_cast<unsigned long long>(u.steps),
+                tty_ ? "\r\033[K" : "", static_cast<unsigned long long>(steps),
                 static_cast<unsigned long long>(total_),
-                100.0 * static_cast<double>(u.steps) / static_cast<double>(total_), sps, ret,
+                100.0 * static_cast<double>(steps) / static_cast<double>(total_), sps, ret,
                 duration(now).c_str(), duration(eta).c_str(), tty_ && !last ? "" : "\n");
     std::fflush(stdout);
   }
-  bool stop_requested() override { return interrupted != 0; }
 
   double seconds() const { return std::chrono::duration<double>(Clock::now() - start_).count(); }
   double wall() const { return wall_offset_ + seconds(); }
   uint64_t steps() const { return log_.updates.empty() ? 0 : log_.updates.back().steps; }
   uint64_t episodes() const { return log_.episodes.size(); }
   const algos::ReturnWindow& window() const { return window_; }
-  std::optional<uint64_t> steps_to_threshold() const { return steps_to_threshold_; }
+  std::optional<uint64_t> steps_to_threshold() const {
+    return reached_ ? std::optional<uint64_t>(steps_to_threshold_) : std::nullopt;
+  }
   double seconds_to_threshold() const { return seconds_to_threshold_; }
 
  private:
   void add_episode(const algos::EpisodeRecord& e, double wall) {
     window_.add(e.episode_return);
-    if (threshold_ && !steps_to_threshold_ && window_.full() && window_.mean() >= *threshold_) {
+    if (threshold_ && !reached_ && window_.full() && window_.mean() >= *threshold_) {
+      reached_ = true;
       steps_to_threshold_ = e.step;
       seconds_to_threshold_ = wall;
     }
@@ -186,13 +189,13 @@ class Progress final : public algos::TrainObserver {
   uint64_t total_;
   std::optional<double> threshold_;
   RunLog& log_;
-  std::function<void(const algos::UpdateStats&)> after_update_;
-  bool tty_, quiet_;
+  bool tty_;
   Clock::time_point start_, last_print_;
   double wall_offset_ = 0;
   uint64_t first_steps_ = 0;
   algos::ReturnWindow window_{100};
-  std::optional<uint64_t> steps_to_threshold_;
+  bool reached_ = false;  // (a plain flag: GCC 12 warns falsely on an optional here)
+  uint64_t steps_to_threshold_ = 0;
   double seconds_to_threshold_ = 0;
 };
 
@@ -234,18 +237,19 @@ struct SessionOptions {
   bool force = false;       // a new run may replace an existing run folder
 };
 
-// Trains (or resumes) an on-policy algorithm in its run folder: checkpoints
-// every `checkpoint_every` updates and at the end, run.h5 rewritten with each.
-template <class Algo, class AlgoConfig>
-int run_session(const std::string& algo_name, const AlgoConfig& c, const std::string& config_text,
-                const io::Config& config, const SessionOptions& o) {
+// Trains (or resumes) any registered algorithm in its run folder: checkpoints
+// every `checkpoint_every` iterations and at the end, run.h5 rewritten with each.
+int run_session(const std::string& algo_name, const algos::AlgorithmConfig& c,
+                const std::string& config_text, const io::Config& config, const SessionOptions& o) {
   ThreadPool pool(o.threads);
-  std::unique_ptr<Algo> built;
-  in_file(config, [&] { built = std::make_unique<Algo>(c, pool); });
-  algos::OnPolicyRun& run = built->run();
-  const EnvSpec& spec = run.env.spec();
+  std::unique_ptr<algos::Trainer> trainer;
+  in_file(config, [&] { trainer = c.trainer(pool); });
+  algos::Trainer& run = *trainer;
+  const std::vector<BufferView> state = run.state();  // the buffers never move
+  const EnvSpec& spec = run.env_spec();
   RunLog log;
-  const RunInfo info{algo_name, config_text, c.seed, pool.threads()};
+  log.metric_names = run.metric_names();
+  const RunInfo info{algo_name, config_text, c.seed(), pool.threads()};
   // A new run claims its folder only now, with the config valid and the
   // algorithm built; with --force it is written beside the old one, which it
   // replaces at the end.
@@ -256,17 +260,17 @@ int run_session(const std::string& algo_name, const AlgoConfig& c, const std::st
     lock = io::FolderLock(o.run);
     remove_stale_temporaries(o.run);
     if (!o.resume_from.empty()) {
-      load_checkpoint(o.run, o.resume_from, run.state_buffers(), &log);
-      if (log.updates.size() != run.update() ||
-          (!log.updates.empty() && !(log.updates.back().digest == run.state_digest())))
+      load_checkpoint(o.run, o.resume_from, state, &log);
+      if (log.updates.size() != run.iteration() || log.metric_names != run.metric_names() ||
+          (!log.updates.empty() && !(log.updates.back().digest == run.digest())))
         throw InputError(o.resume_from + ": its state does not match its log (update " +
-                         std::to_string(run.update()) + ")" +
+                         std::to_string(run.iteration()) + ")" +
                          previous_checkpoint_hint(o.run, o.resume_from));
     }
     std::printf("resuming %s on %s from %s (update %llu, step %llu), %d threads\n",
                 algo_name.c_str(), spec.id.c_str(),
                 o.resume_from.empty() ? "the start (no checkpoint yet)" : o.resume_from.c_str(),
-                static_cast<unsigned long long>(run.update()),
+                static_cast<unsigned long long>(run.iteration()),
                 static_cast<unsigned long long>(run.steps()), pool.threads());
   } else {
     folder.emplace(o.run, o.force, true, require_lockstep_run);
@@ -274,26 +278,25 @@ int run_session(const std::string& algo_name, const AlgoConfig& c, const std::st
     fs::create_directories(dir / "checkpoints");
     write_text(dir / "config.toml", config_text);
     write_run_file(dir / "run.h5", info, log, "");  // the folder is a lockstep run from here on
-    std::printf("training %s on %s: %zu instances x %zu steps per update, %llu steps, %d threads\n",
-                algo_name.c_str(), spec.id.c_str(), c.env.num_envs, c.rollout_steps,
-                static_cast<unsigned long long>(run.total_updates * c.steps_per_update()),
-                pool.threads());
-    if (c.total_steps % c.steps_per_update() != 0)
-      std::printf("  total_steps %llu is rounded down to whole updates of %llu steps\n",
-                  static_cast<unsigned long long>(c.total_steps),
-                  static_cast<unsigned long long>(c.steps_per_update()));
+    std::printf(
+        "training %s on %s: %llu steps per update, %llu steps, %d threads\n", algo_name.c_str(),
+        spec.id.c_str(), static_cast<unsigned long long>(run.steps_per_iteration()),
+        static_cast<unsigned long long>(run.planned_iterations() * run.steps_per_iteration()),
+        pool.threads());
     if (folder->replacing())
       std::printf("  writing in %s; it replaces %s when the run ends\n", dir.c_str(),
                   o.run.c_str());
   }
   std::fflush(stdout);
-  log.updates.reserve(run.total_updates);  // the log grows only by episodes during training
-  const uint64_t every =
-      o.checkpoint_every ? o.checkpoint_every : std::max<uint64_t>(1, run.total_updates / 10);
+  // The log grows only by episodes during training.
+  log.updates.reserve(run.planned_iterations());
+  log.metrics.reserve(run.planned_iterations() * log.metric_names.size());
+  const uint64_t every = o.checkpoint_every ? o.checkpoint_every
+                                            : std::max<uint64_t>(1, run.planned_iterations() / 10);
   // Checkpoints are written by a background thread from a snapshot of the
   // state and the logs, so training waits only for the copy (and for the
   // previous write, if it is still going). One HDF5 user at a time.
-  uint64_t checkpointed = run.update(), checkpoints = 0;
+  uint64_t checkpointed = run.iteration(), checkpoints = 0;
   double checkpoint_seconds = 0;  // training-thread time spent on checkpoints (logging only)
   std::thread writer;
   std::exception_ptr writer_error;
@@ -311,13 +314,13 @@ int run_session(const std::string& algo_name, const AlgoConfig& c, const std::st
       uint64_t update, steps;
     };
     auto snap = std::make_shared<Snapshot>();
-    for (const BufferView& b : run.state_buffers()) {
+    for (const BufferView& b : state) {
       const auto* p = static_cast<const uint8_t*>(b.data);
       snap->bytes.emplace_back(p, p + b.count * dtype_size(b.dtype));
       snap->views.push_back({b.name, b.dtype, snap->bytes.back().data(), b.count, b.part});
     }
     snap->log = log;
-    snap->update = run.update();
+    snap->update = run.iteration();
     snap->steps = run.steps();
     writer = std::thread([snap, &info, &dir, &writer_error] {
       try {
@@ -328,13 +331,13 @@ int run_session(const std::string& algo_name, const AlgoConfig& c, const std::st
         writer_error = std::current_exception();
       }
     });
-    checkpointed = run.update();
+    checkpointed = run.iteration();
     ++checkpoints;
     checkpoint_seconds += std::chrono::duration<double>(Clock::now() - start).count();
   };
-  const uint64_t total_steps = run.total_updates * c.steps_per_update();
+  const uint64_t per_update = run.steps_per_iteration();
+  const uint64_t total_steps = run.planned_iterations() * per_update;
   // Training stops at the end of an update: --until-step is rounded up to one.
-  const uint64_t per_update = c.steps_per_update();
   const uint64_t until =
       o.until_step ? std::min(total_steps, o.until_step / per_update * per_update +
                                                (o.until_step % per_update ? per_update : 0))
@@ -343,28 +346,27 @@ int run_session(const std::string& algo_name, const AlgoConfig& c, const std::st
     std::printf("  --until-step %llu is rounded up to the end of an update: step %llu\n",
                 static_cast<unsigned long long>(o.until_step),
                 static_cast<unsigned long long>(until));
-  Progress progress(
-      until, spec.reward_threshold, log,
-      [&](const algos::UpdateStats& u) {
-        if (u.update % every == 0) checkpoint();
-      },
-      false);
+  Progress progress(until, spec.reward_threshold, log);
   const uint64_t start_steps = run.steps();
   interrupted = 0;
   std::signal(SIGINT, on_stop_signal);
   std::signal(SIGTERM, on_stop_signal);
   try {
-    built->train(&progress, o.until_step);
+    while (run.more(o.until_step) && !interrupted) {
+      run.iterate();
+      progress.on_update(run);
+      if (run.iteration() % every == 0) checkpoint();
+    }
   } catch (...) {
     if (writer.joinable()) writer.join();
     throw;
   }
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
-  if (checkpointed != run.update()) checkpoint();
+  if (checkpointed != run.iteration()) checkpoint();
   wait_for_writer();
   if (folder) folder->commit();  // a replacement takes the old run's place (interrupted too)
-  const std::string digest = run.agent.param_digest().hex();
+  const std::string digest = run.param_digest().hex();
   if (interrupted) {
     std::printf(
         "\ninterrupted (%s) at step %llu: checkpoint written; continue with `lockstep resume %s`\n",
@@ -373,7 +375,7 @@ int run_session(const std::string& algo_name, const AlgoConfig& c, const std::st
     return 128 + interrupted;
   }
   const std::string summary =
-      summary_json(algo_name, spec.id, c.seed, pool.threads(), progress, digest);
+      summary_json(algo_name, spec.id, c.seed(), pool.threads(), progress, digest);
   write_text(o.run / "summary.json", summary + "\n");
   const double wall = progress.seconds();
   const uint64_t session_steps = run.steps() - start_steps;
@@ -408,17 +410,33 @@ std::vector<std::string> with_cli_overrides(const TrainOptions& options) {
   return overrides;
 }
 
-// Dispatches a parsed config to its algorithm's session.
+// A registered algorithm's config, read through its declared keys and
+// validated (the file named in errors), with its resolved text.
+std::unique_ptr<algos::AlgorithmConfig> read_registered(io::Config& config, const std::string& algo,
+                                                        std::string* resolved = nullptr) {
+  std::unique_ptr<algos::AlgorithmConfig> c = algos::find_algorithm(algo).new_config();
+  config.require("env_id");  // no environment is a sensible default
+  io::ConfigReader reader(config);
+  c->visit(reader);
+  config.finish();
+  in_file(config, [&] { c->validate(); });
+  if (resolved) {
+    io::ConfigWriter writer;
+    writer.add("algo", io::toml_value(algo));
+    c->visit(writer);
+    *resolved = "# resolved by lockstep " + std::string(build_info::kVersion) +
+                ": every key, with its default where the config gave none\n" + writer.text();
+  }
+  return c;
+}
+
+// Starts (or resumes) a parsed config's run.
 int start_session(io::Config& config, const std::string& algo, const SessionOptions& o) {
-  if (algo == "ppo") {
-    const auto c = read_ppo(config);
-    return run_session<algos::Ppo>("ppo", c, resolved_text("ppo", c), config, o);
-  }
-  if (algo == "a2c") {
-    const auto c = read_a2c(config);
-    return run_session<algos::A2c>("a2c", c, resolved_text("a2c", c), config, o);
-  }
-  throw InputError(config.source() + ": a " + algo + " run has no checkpoints to resume");
+  if (algo == "tabular")
+    throw InputError(config.source() + ": a tabular run has no checkpoints to resume");
+  std::string resolved;
+  const auto c = read_registered(config, algo, &resolved);
+  return run_session(algo, *c, resolved, config, o);
 }
 
 // The output checks, before anything is read: no protected path; an existing
@@ -453,19 +471,17 @@ bool has_checkpoint(const fs::path& run) {
 
 int help_config_command(const std::string& algo) {
   io::ConfigHelp help;
-  if (algo == "ppo") {
-    algos::PpoConfig c;
-    visit_fields(help, c);
-  } else if (algo == "a2c") {
-    algos::A2cConfig c;
-    visit_fields(help, c);
-  } else if (algo == "tabular") {
+  std::string summary;
+  if (algo == "tabular") {
     algos::TabularConfig c;
     visit_fields(help, c);
+    summary = "the book's tabular TD methods, batched over independent agents";
   } else {
-    throw InputError("--help-config: unknown algorithm '" + algo + "' (known: ppo, a2c, tabular)");
+    const algos::Algorithm& a = algos::find_algorithm(algo);
+    a.new_config()->visit(help);
+    summary = a.summary;
   }
-  std::printf("algo = \"%s\"\n    the algorithm\n%s", algo.c_str(), help.text().c_str());
+  std::printf("algo = \"%s\"\n    %s\n%s", algo.c_str(), summary.c_str(), help.text().c_str());
   return 0;
 }
 
@@ -523,26 +539,60 @@ int resume_command(const ResumeOptions& r) {
 
 namespace {
 
-template <class Algo, class AlgoConfig>
-int bench_on_policy(const std::string& name, AlgoConfig c, const BenchTrainOptions& o) {
-  const uint64_t per_update = c.rollout_steps * c.env.num_envs;
+// Reads, and with `set` replaces, the whole-number key `key` of any config.
+class WholeNumberKey final : public config::FieldVisitor {
+ public:
+  WholeNumberKey(std::string key, std::optional<uint64_t> set) : key_(std::move(key)), set_(set) {}
+  using FieldVisitor::operator();
+  void field(const std::string& k, uint64_t& v, const char*, const config::Range&) override {
+    if (k != key_) return;
+    if (set_) v = *set_;
+    value = v;
+  }
+  void field(const std::string&, double&, const char*, const config::Range&) override {}
+  void field(const std::string&, int&, const char*, const config::Range&) override {}
+  void field(const std::string&, bool&, const char*) override {}
+  void field(const std::string&, std::string&, const char*, const config::OneOf&) override {}
+  void field(const std::string&, std::vector<uint64_t>&, const char*) override {}
+  void field(const std::string&, std::vector<std::pair<int, int>>&, const char*) override {}
+  std::optional<uint64_t> value;
+
+ private:
+  std::string key_;
+  std::optional<uint64_t> set_;
+};
+
+int bench_session(const std::string& name, io::Config& config, const BenchTrainOptions& o) {
   // Room for a warm-up of up to 1000 updates when --warmup-seconds asks for
   // more than --warmup (the timings only; no result of the run is kept).
   constexpr size_t kMaxTimedWarmup = 1000;
-  c.total_steps = per_update * (std::max(o.warmup_updates, kMaxTimedWarmup) + o.updates);
+  const auto c = read_registered(config, name);
   ThreadPool pool(o.threads);
-  Algo algo(c, pool);
+  // The budget: the warm-up and the timed updates (total_steps set to them).
+  const uint64_t per_update = c->trainer(pool)->steps_per_iteration();
+  WholeNumberKey total("total_steps",
+                       per_update * (std::max(o.warmup_updates, kMaxTimedWarmup) + o.updates));
+  c->visit(total);
+  if (!total.value) throw InputError(config.source() + ": bench train needs a total_steps key");
+  in_file(config, [&] { c->validate(); });
+  const std::unique_ptr<algos::Trainer> trainer = c->trainer(pool);
+  WholeNumberKey num_envs("num_envs", std::nullopt);
+  c->visit(num_envs);
+  const std::string env_id = trainer->env_spec().id;
+  const size_t envs = num_envs.value.value_or(0);
   const auto warmup_start = Clock::now();
   size_t warmup = 0;
   while (warmup < o.warmup_updates ||
          (warmup < kMaxTimedWarmup &&
-          std::chrono::duration<double>(Clock::now() - warmup_start).count() < o.warmup_seconds))
-    algo.train(nullptr, per_update * ++warmup);
-  const algos::PhaseTimes before = algo.run().times;
+          std::chrono::duration<double>(Clock::now() - warmup_start).count() < o.warmup_seconds)) {
+    trainer->iterate();
+    ++warmup;
+  }
+  const algos::PhaseTimes before = trainer->times();
   const auto start = Clock::now();
-  algo.train(nullptr, per_update * (warmup + o.updates));
+  for (size_t k = 0; k < o.updates; ++k) trainer->iterate();
   const double wall = std::chrono::duration<double>(Clock::now() - start).count();
-  const algos::PhaseTimes& after = algo.run().times;
+  const algos::PhaseTimes& after = trainer->times();
   const std::pair<const char*, double> phases[] = {
       {"env", after.env - before.env},
       {"forward", after.forward - before.forward},
@@ -561,16 +611,14 @@ int bench_on_policy(const std::string& name, AlgoConfig c, const BenchTrainOptio
         "{\"algo\": \"%s\", \"env_id\": \"%s\", \"num_envs\": %zu, \"threads\": %d, "
         "\"warmup_updates\": %zu, \"updates\": %zu, \"steps\": %.0f, \"wall_seconds\": %.4f, "
         "\"steps_per_s\": %.1f, \"share\": {",
-        name.c_str(), c.env.env_id.c_str(), c.env.num_envs, pool.threads(), warmup, o.updates,
-        steps, wall, sps);
+        name.c_str(), env_id.c_str(), envs, pool.threads(), warmup, o.updates, steps, wall, sps);
     for (const auto& [phase, seconds] : phases)
       std::printf("\"%s\": %.4f, ", phase, seconds / wall);
     std::printf("\"untimed\": %.4f}, \"load_avg\": \"%s\"}\n", (wall - timed) / wall,
                 load_average().c_str());
   } else {
     std::printf("%s on %s: %zu instances, %d threads, %zu updates after %zu warm-up\n",
-                name.c_str(), c.env.env_id.c_str(), c.env.num_envs, pool.threads(), o.updates,
-                warmup);
+                name.c_str(), env_id.c_str(), envs, pool.threads(), o.updates, warmup);
     std::printf("  %.4g steps/s (%.0f steps in %.3f s), load average %s\n  time:", sps, steps, wall,
                 load_average().c_str());
     for (const auto& [phase, seconds] : phases)
@@ -586,9 +634,9 @@ int bench_train_command(const BenchTrainOptions& o) {
   if (o.updates < 1) throw InputError("--updates must be at least 1");
   io::Config config = io::Config::load(o.config_path, o.overrides);
   const std::string algo = read_algo(config);
-  if (algo == "ppo") return bench_on_policy<algos::Ppo>("ppo", read_ppo(config), o);
-  if (algo == "a2c") return bench_on_policy<algos::A2c>("a2c", read_a2c(config), o);
-  throw InputError(o.config_path + ": bench train runs ppo and a2c configs; this one is " + algo);
+  if (algo == "tabular")
+    throw InputError(o.config_path + ": bench train runs ppo and a2c configs; this one is tabular");
+  return bench_session(algo, config, o);
 }
 
 algos::PpoConfig read_ppo_config(const std::string& text, const std::string& source) {
@@ -616,37 +664,37 @@ algos::OnPolicyConfig read_on_policy_config(const std::string& text, const std::
 
 namespace {
 
-// Compares each update's state digest and log (its row and the episodes that
-// ended in it, through the log digest chain) with the stored run; stops at
-// the first difference or at the end of the chain.
-class ChainCheck final : public algos::TrainObserver {
+// Compares each iteration's state digest and log (its row and the episodes
+// that ended in it, through the log digest chain) with the stored run.
+class ChainCheck {
  public:
-  ChainCheck(const std::vector<algos::UpdateStats>& chain, const RunLog& stored, uint64_t start)
+  ChainCheck(const std::vector<LogRow>& chain, const RunLog& stored, uint64_t start)
       : chain_(chain), log_chain_(log_chain(stored)) {
     if (start > 0) previous_log_ = log_chain_[start - 1];
   }
-  void on_update(const algos::UpdateStats& u, std::span<const algos::EpisodeRecord> episodes,
-                 const algos::PhaseTimes&) override {
-    const size_t k = static_cast<size_t>(u.update - 1);
+  void on_update(algos::Trainer& trainer) {
+    const size_t k = static_cast<size_t>(trainer.iteration() - 1);
     if (k >= chain_.size()) return;
-    previous_log_ = log_digest(previous_log_, u, episodes);
-    if (!(u.digest == chain_[k].digest)) {
-      first_bad_ = u.update;
-      bad_digest_ = u.digest;
+    previous_log_ = log_digest(previous_log_, trainer.iteration(), trainer.steps(),
+                               trainer.metrics(), trainer.episodes());
+    const algos::StateDigest digest = trainer.digest();
+    if (!(digest == chain_[k].digest)) {
+      first_bad_ = trainer.iteration();
+      bad_digest_ = digest;
     } else if (!(previous_log_ == log_chain_[k])) {
-      first_bad_ = u.update;
+      first_bad_ = trainer.iteration();
       log_differs_ = true;
     }
-    last_ = u.update;
+    last_ = trainer.iteration();
   }
-  bool stop_requested() override { return first_bad_ != 0 || last_ >= chain_.size(); }
+  bool done() const { return first_bad_ != 0 || last_ >= chain_.size(); }
   uint64_t first_bad() const { return first_bad_; }
   bool log_differs() const { return log_differs_; }
   uint64_t last() const { return last_; }
   const algos::StateDigest& bad_digest() const { return bad_digest_; }
 
  private:
-  const std::vector<algos::UpdateStats>& chain_;
+  const std::vector<LogRow>& chain_;
   const std::vector<Digest128> log_chain_;
   Digest128 previous_log_;
   uint64_t first_bad_ = 0, last_ = 0;
@@ -654,8 +702,6 @@ class ChainCheck final : public algos::TrainObserver {
   algos::StateDigest bad_digest_;
 };
 
-// The parts whose digests differ, each with both digests: "parameters
-// (re-run 1a2b..., stored 3c4d...)"; the whole-state digest when no part does.
 std::string differing_parts(const algos::StateDigest& rerun, const algos::StateDigest& stored) {
   std::string parts;
   auto add = [&](const char* name, const Digest128& x, const Digest128& y) {
@@ -671,25 +717,24 @@ std::string differing_parts(const algos::StateDigest& rerun, const algos::StateD
   return parts;
 }
 
-template <class Algo, class AlgoConfig>
-int verify_session(const AlgoConfig& c, const io::Config& config, const RunLog& stored,
+int verify_session(const algos::AlgorithmConfig& c, const io::Config& config, const RunLog& stored,
                    const VerifyOptions& o, const fs::path& run_dir) {
   ThreadPool pool(o.threads);
-  std::unique_ptr<Algo> built;
-  in_file(config, [&] { built = std::make_unique<Algo>(c, pool); });
-  algos::OnPolicyRun& run = built->run();
-  std::vector<algos::UpdateStats> chain = stored.updates;
+  std::unique_ptr<algos::Trainer> trainer;
+  in_file(config, [&] { trainer = c.trainer(pool); });
+  algos::Trainer& run = *trainer;
+  std::vector<LogRow> chain = stored.updates;
   if (o.until_step)
     while (!chain.empty() && chain.back().steps > o.until_step) chain.pop_back();
   uint64_t start = 0;
   if (!o.from_checkpoint.empty()) {
     const fs::path path = find_checkpoint(run_dir, o.from_checkpoint);
-    load_checkpoint(run_dir, path, run.state_buffers());
-    start = run.update();
+    load_checkpoint(run_dir, path, run.state());
+    start = run.iteration();
     if (start == 0 || start > stored.updates.size())
       throw InputError(path.string() + ": its update " + std::to_string(start) +
                        " is not in the run's digest chain");
-    const algos::StateDigest loaded = run.state_digest();
+    const algos::StateDigest loaded = run.digest();
     if (!(loaded == stored.updates[start - 1].digest)) {
       std::printf("checkpoint %s does not match the run: update %llu differs (%s)\n",
                   path.filename().c_str(), static_cast<unsigned long long>(start),
@@ -703,7 +748,10 @@ int verify_session(const AlgoConfig& c, const io::Config& config, const RunLog& 
     return 0;
   }
   ChainCheck check(chain, stored, start);
-  built->train(&check);
+  while (run.more(0) && !check.done()) {
+    run.iterate();
+    check.on_update(run);
+  }
   if (check.log_differs()) {
     std::printf(
         "update %llu differs from the run (log: its row in updates/ or the episodes that "
@@ -740,9 +788,8 @@ int verify_command(const VerifyOptions& o) {
   const RunLog stored = read_log(file);
   io::Config config = io::Config::parse(file.attribute("config"), file.path() + " (stored config)");
   const std::string algo = read_algo(config);
-  if (algo == "ppo") return verify_session<algos::Ppo>(read_ppo(config), config, stored, o, run);
-  if (algo == "a2c") return verify_session<algos::A2c>(read_a2c(config), config, stored, o, run);
-  throw InputError(file.path() + ": verify runs ppo and a2c runs");
+  if (algo == "tabular") throw InputError(file.path() + ": verify runs ppo and a2c runs");
+  return verify_session(*read_registered(config, algo), config, stored, o, run);
 }
 
 // --- inspect ---------------------------------------------------------------------------------

@@ -106,6 +106,38 @@ inline std::string check(const std::string& value, const OneOf& choices) {
   return choices.contains(value) ? std::string() : choices.describe() + ", got \"" + value + "\"";
 }
 
+// A visitor of every field type a config has, for code that meets configs
+// through the algorithm registry (type-erased: the reader, the writer and the
+// help printer of io/ implement it). visit_fields() calls it as v(key, field,
+// doc[, check]).
+class FieldVisitor {
+ public:
+  virtual ~FieldVisitor() = default;
+  virtual void field(const std::string& key, double& value, const char* doc, const Range& r) = 0;
+  virtual void field(const std::string& key, uint64_t& value, const char* doc, const Range& r) = 0;
+  virtual void field(const std::string& key, int& value, const char* doc, const Range& r) = 0;
+  virtual void field(const std::string& key, bool& value, const char* doc) = 0;
+  virtual void field(const std::string& key, std::string& value, const char* doc,
+                     const OneOf& choices) = 0;
+  virtual void field(const std::string& key, std::vector<uint64_t>& value, const char* doc) = 0;
+  virtual void field(const std::string& key, std::vector<std::pair<int, int>>& value,
+                     const char* doc) = 0;
+
+  template <class T, class Check>
+  void operator()(const std::string& key, T& value, const char* doc, const Check& check) {
+    field(key, value, doc, check);
+  }
+  template <class T>
+  void operator()(const std::string& key, T& value, const char* doc) {
+    if constexpr (std::is_same_v<T, std::string>)
+      field(key, value, doc, OneOf{});
+    else if constexpr (std::is_arithmetic_v<T> && !std::is_same_v<T, bool>)
+      field(key, value, doc, kAny);
+    else
+      field(key, value, doc);
+  }
+};
+
 // Applies every declared check to a config built in code (the reader applies
 // them as it reads, naming the file or --set).
 struct RangeCheck {

@@ -209,4 +209,4 @@ cli_test(bad.empty_out 2 "--out: 1 required TEXT missing" train ${PPO_CONFIG} --
 cli_test(train.help_config 0 "^ppo.lr = 0.00025$" train --help-config ppo)
 cli_test(train.help_config_checks 0 "^    discount .must be in \\[0, 1\\].$" train --help-config a2c)
 cli_test(train.help_config_tabular 0 "^tabular.alpha = 0.1$" train --help-config tabular)
-cli_test(bad.help_config 2 "--help-config: unknown algorithm 'dqn'" train --help-config dqn)
+cli_test(bad.help_config 2 "unknown algorithm 'dqn' .known: ppo, a2c, tabular." train --help-config dqn)

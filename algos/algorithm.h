@@ -1,0 +1,70 @@
+#pragma once
+// What every algorithm implements, and all that the runner (runner/) and the
+// command line see of it:
+//   - its config: the keys declared once (visit_fields, engine/config_fields.h),
+//     the checks a declaration cannot make, and a trainer built from it;
+//   - a Trainer, which advances one iteration at a time and exposes its whole
+//     state as tagged buffers (checkpoints, resume, the digest chain, verify),
+//     the episodes that ended and the iteration's named metrics (the log).
+// An algorithm is one line in algos/registry.cpp.
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "algos/train_log.h"
+#include "engine/config_fields.h"
+#include "engine/spaces.h"
+#include "engine/state.h"
+#include "engine/thread_pool.h"
+
+namespace lockstep::algos {
+
+class Trainer {
+ public:
+  virtual ~Trainer() = default;
+  virtual const EnvSpec& env_spec() const = 0;
+  // Another iteration before the run's budget (and before `until_steps`
+  // environment steps, if non-zero)?
+  virtual bool more(uint64_t until_steps) const = 0;
+  // One iteration (PPO: a rollout, then its epochs). Afterwards iteration(),
+  // steps(), episodes(), metrics() and digest() describe it.
+  virtual void iterate() = 0;
+  virtual uint64_t iteration() const = 0;  // iterations done
+  virtual uint64_t steps() const = 0;      // environment steps done, all instances
+  virtual uint64_t planned_iterations() const = 0;
+  virtual uint64_t steps_per_iteration() const = 0;
+  // The episodes that ended in the last iteration.
+  virtual std::span<const EpisodeRecord> episodes() const = 0;
+  // The last iteration's log row: its values, in the order of metric_names().
+  virtual const std::vector<std::string>& metric_names() const = 0;
+  virtual std::span<const double> metrics() const = 0;
+  // The state's digest after the last iteration (or as loaded).
+  virtual StateDigest digest() = 0;
+  // Everything needed to continue exactly, each buffer tagged with its part.
+  // The buffers never move: the views stay valid for the trainer's life.
+  virtual std::vector<BufferView> state() = 0;
+  virtual Digest128 param_digest() const = 0;  // the parameters alone (the summary's digest)
+  virtual const PhaseTimes& times() const = 0;
+};
+
+// An algorithm's config, type-erased: the registry makes a default one, the
+// runner reads it through visit() and validates it.
+class AlgorithmConfig {
+ public:
+  virtual ~AlgorithmConfig() = default;
+  virtual void visit(config::FieldVisitor& visitor) = 0;
+  // InputError naming the key for what the declared checks cannot say.
+  virtual void validate() const = 0;
+  virtual uint64_t seed() const = 0;
+  virtual std::unique_ptr<Trainer> trainer(ThreadPool& pool) const = 0;
+};
+
+struct Algorithm {
+  const char* name;     // the config's `algo`
+  const char* summary;  // one line, for `lockstep train --help-config`
+  std::unique_ptr<AlgorithmConfig> (*new_config)();
+};
+
+}  // namespace lockstep::algos

@@ -1,0 +1,55 @@
+#include "algos/registry.h"
+
+#include "algos/a2c.h"
+#include "algos/on_policy_trainer.h"
+#include "algos/ppo.h"
+#include "engine/error.h"
+
+namespace lockstep::algos {
+namespace {
+
+// The log rows (named metrics) of each algorithm's updates.
+void ppo_metrics(const UpdateStats& u, std::vector<double>& out) {
+  out = {u.lr, u.policy_loss, u.value_loss, u.entropy, u.approx_kl, u.clip_fraction, u.grad_norm};
+}
+void a2c_metrics(const UpdateStats& u, std::vector<double>& out) {
+  out = {u.lr, u.policy_loss, u.value_loss, u.entropy, u.grad_norm};
+}
+
+template <class Algo, class Config>
+std::unique_ptr<AlgorithmConfig> on_policy(std::vector<std::string> names,
+                                           void (*metrics)(const UpdateStats&,
+                                                           std::vector<double>&)) {
+  return std::make_unique<OnPolicyAlgorithmConfig<Algo, Config>>(std::move(names), metrics);
+}
+
+const Algorithm kAlgorithms[] = {
+    {"ppo", "Proximal Policy Optimization (CleanRL's ppo.py semantics)",
+     [] {
+       return on_policy<Ppo, PpoConfig>({"lr", "policy_loss", "value_loss", "entropy", "approx_kl",
+                                         "clip_fraction", "grad_norm"},
+                                        &ppo_metrics);
+     }},
+    {"a2c", "synchronous advantage actor-critic (SB3's defaults)",
+     [] {
+       return on_policy<A2c, A2cConfig>({"lr", "policy_loss", "value_loss", "entropy", "grad_norm"},
+                                        &a2c_metrics);
+     }},
+};
+
+}  // namespace
+
+std::span<const Algorithm> algorithms() {
+  return kAlgorithms;
+}
+
+const Algorithm& find_algorithm(std::string_view name) {
+  std::string known;
+  for (const Algorithm& a : kAlgorithms) {
+    if (a.name == name) return a;
+    known += (known.empty() ? "" : ", ") + std::string(a.name);
+  }
+  throw InputError("unknown algorithm '" + std::string(name) + "' (known: " + known + ", tabular)");
+}
+
+}  // namespace lockstep::algos

@@ -179,7 +179,12 @@ void write_checkpoint(const fs::path& path, const RunInfo& info,
   out.attribute("", "steps", static_cast<int64_t>(steps));
   out.write("state", state);
   for (const BufferView& b : state) out.attribute("state/" + b.name, "part", part_name(b.part));
-  write_logs(out, log);
+  // The logs live in run.h5 (written first, so it always reaches the newest
+  // checkpoint); the checkpoint records how far they go and their digest.
+  out.attribute("", "log_episodes", static_cast<int64_t>(log.episodes.size()));
+  out.attribute("", "log_updates", static_cast<int64_t>(log.updates.size()));
+  const std::vector<Digest128> chain = log_chain(log);
+  out.attribute("log_digest", chain.empty() ? Digest128{}.hex() : chain.back().hex());
   out.commit();
 }
 
@@ -285,7 +290,23 @@ void load_checkpoint(const fs::path& run, const fs::path& path,
                        "seed: run id " + checkpoint.attribute("run_id") + ", " + run_file.path() +
                        " has " + run_file.attribute("run_id") + ")");
     checkpoint.read("state", state);
-    if (log) *log = read_log(checkpoint);
+    if (log) {
+      // The log up to the checkpoint: run.h5's, cut at the checkpoint's lengths,
+      // whose digest chain must end in the checkpoint's log digest.
+      *log = read_log(run_file);
+      const auto episodes = std::stoull(checkpoint.attribute("log_episodes"));
+      const auto updates = std::stoull(checkpoint.attribute("log_updates"));
+      if (episodes > log->episodes.size() || updates > log->updates.size())
+        throw InputError(run_file.path() + ": its log ends before " + checkpoint.path());
+      log->episodes.resize(episodes);
+      log->updates.resize(updates);
+      log->metrics.resize(updates * log->metric_names.size());
+      const std::vector<Digest128> chain = log_chain(*log);
+      const std::string digest = chain.empty() ? Digest128{}.hex() : chain.back().hex();
+      if (digest != checkpoint.attribute("log_digest"))
+        throw InputError(run_file.path() + ": its log up to " + checkpoint.path() +
+                         " does not match the checkpoint's log digest");
+    }
   } catch (const InputError& e) {
     throw InputError(e.what() + previous_checkpoint_hint(run, path));
   }

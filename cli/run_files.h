@@ -1,8 +1,9 @@
 #pragma once
 // The run folder's HDF5 files: runs/<name>/run.h5 (build info, config, logs,
 // digest chain) and runs/<name>/checkpoints/step_<N>.h5 (the whole training
-// state, plus the logs so far, so a resumed run continues them exactly).
-// Both are written to a temporary file and renamed (io::H5Writer).
+// state, and how far the logs went at it with their digest: a resumed run
+// continues run.h5's logs from there exactly). Both are written to a
+// temporary file and renamed (io::H5Writer); run.h5 before each checkpoint.
 #include <cstdint>
 #include <filesystem>
 #include <optional>

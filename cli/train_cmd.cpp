@@ -325,8 +325,9 @@ int run_session(const std::string& algo_name, const algos::AlgorithmConfig& c,
     writer = std::thread([snap, &info, &dir, &writer_error] {
       try {
         const fs::path path = checkpoint_path(dir, snap->steps);
-        write_checkpoint(path, info, snap->views, snap->log, snap->update, snap->steps);
+        // run.h5 first: it then always holds the logs of the newest checkpoint.
         write_run_file(dir / "run.h5", info, snap->log, path.filename().string());
+        write_checkpoint(path, info, snap->views, snap->log, snap->update, snap->steps);
       } catch (...) {
         writer_error = std::current_exception();
       }

@@ -248,8 +248,7 @@ class Safety(unittest.TestCase):
     # --- 3. Resume, eval, export and verify check what they read ----------------------------
 
     def test_a_flipped_bit_in_a_checkpoint_is_named_not_used(self):
-        for dataset in ("state/actor_params", "state/adam_m_block0", "state/x",
-                        "episodes/return", "updates/lr"):
+        for dataset in ("state/actor_params", "state/adam_m_block0", "state/x", "state/counters"):
             r = self.fresh_run("flipped")
             newest = checkpoints(r)[-1]
             with h5py.File(newest, "r") as f:
@@ -267,12 +266,28 @@ class Safety(unittest.TestCase):
             out = run("resume", r, "--from", "step_6144")
             self.assertEqual(digest_of(out), self.digest)
 
-    def test_a_flipped_bit_in_the_run_file_fails_verify(self):
+    def test_a_flipped_bit_in_the_run_file_fails_verify_and_resume(self):
+        # The logs live in run.h5 alone (a checkpoint records their length and
+        # digest): a flipped bit there is named by verify and by resume.
         for dataset in ("episodes/return", "episodes/length", "updates/lr", "digests/log"):
             r = self.fresh_run("flipped_run")
             flip(f"{r}/run.h5", dataset)
-            msg = run("verify", r, expect=2)
-            self.assertIn(dataset if dataset != "digests/log" else "digest", msg)
+            for command in ("verify", "resume"):
+                msg = run(command, r, expect=2)
+                self.assertIn(dataset if dataset != "digests/log" else "digest", msg)
+
+    def test_a_run_file_whose_log_is_not_the_checkpoints_is_refused(self):
+        # A consistent log (every digest rewritten) of another history: the
+        # checkpoint's own log digest tells it apart.
+        import xxhash
+        r = self.fresh_run("other_log")
+        with h5py.File(f"{r}/run.h5", "r+") as f:
+            returns = f["episodes/return"][:]
+            returns[0] += 1.0
+            f["episodes/return"][...] = returns
+            f["episodes/return"].attrs["xxh3_128"] = xxhash.xxh3_128_hexdigest(returns.tobytes())
+        msg = run("resume", r, expect=2)
+        self.assertTrue("does not match" in msg, msg)
 
     def test_a_foreign_checkpoint_is_refused(self):
         other = f"{WORK}/seed2"

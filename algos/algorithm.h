@@ -18,6 +18,7 @@
 #include "engine/spaces.h"
 #include "engine/state.h"
 #include "engine/thread_pool.h"
+#include "engine/wrappers.h"
 
 namespace lockstep::algos {
 
@@ -49,6 +50,28 @@ class Trainer {
   virtual const PhaseTimes& times() const = 0;
 };
 
+// A trained policy acting on fresh environments (eval, export): the
+// environment pipeline as training had it (wrappers; normalisers frozen) and
+// the policy, whose parameters a checkpoint fills.
+class Actor {
+ public:
+  virtual ~Actor() = default;
+  virtual const EnvSpec& env_spec() const = 0;
+  // What a checkpoint fills: the policy's parameters and what acting needs
+  // of the training state (observation statistics).
+  virtual std::vector<BufferView> checkpoint_buffers() = 0;
+  virtual void reset() = 0;
+  // The policy's actions for the current observations: one per instance in
+  // `int_actions` (Discrete) or action-dim floats each in `float_actions`;
+  // deterministic: the mode. Sampling streams are addressed by `vector_step`.
+  virtual void draw_actions(uint64_t vector_step, bool deterministic,
+                            std::span<int32_t> int_actions, std::span<float> float_actions) = 0;
+  virtual void step(std::span<const int32_t> actions) = 0;
+  virtual void step(std::span<const float> actions) = 0;
+  // Observations, rewards, flags, finished episodes, executed actions, physics state.
+  virtual WrappedVectorEnv& env() = 0;
+};
+
 // An algorithm's config, type-erased: the registry makes a default one, the
 // runner reads it through visit() and validates it.
 class AlgorithmConfig {
@@ -59,6 +82,9 @@ class AlgorithmConfig {
   virtual void validate() const = 0;
   virtual uint64_t seed() const = 0;
   virtual std::unique_ptr<Trainer> trainer(ThreadPool& pool) const = 0;
+  // The policy on `instances` fresh environments whose resets are seeded by
+  // `seed` (a seed training never used).
+  virtual std::unique_ptr<Actor> actor(ThreadPool& pool, size_t instances, uint64_t seed) const = 0;
 };
 
 struct Algorithm {

@@ -51,6 +51,40 @@ class OnPolicyTrainer final : public Trainer {
   UpdateStats last_;
 };
 
+// The actor-critic's policy on an OnPolicyEnv that does not learn.
+class OnPolicyActor final : public Actor {
+ public:
+  OnPolicyActor(const OnPolicyConfig& c, ThreadPool& pool, size_t instances, uint64_t seed)
+      : pool_(pool),
+        normalize_obs_(c.env.normalize_obs),
+        env_(with_instances(c.env, instances), pool, seed, false),
+        agent_(c.net, env_.spec(), instances, c.env.shard_size, c.seed) {}
+  const EnvSpec& env_spec() const override { return env_.spec(); }
+  std::vector<BufferView> checkpoint_buffers() override {
+    std::vector<BufferView> buffers = agent_.state_buffers();
+    if (normalize_obs_) env_.obs_stats().append_state("obs_stats", buffers);
+    return buffers;
+  }
+  void reset() override { env_.reset(); }
+  void draw_actions(uint64_t vector_step, bool deterministic, std::span<int32_t> int_actions,
+                    std::span<float> float_actions) override {
+    env_.draw_actions(pool_, agent_, vector_step, deterministic, int_actions, float_actions);
+  }
+  void step(std::span<const int32_t> actions) override { env_.step(actions); }
+  void step(std::span<const float> actions) override { env_.step(actions); }
+  WrappedVectorEnv& env() override { return env_.env(); }
+
+ private:
+  static EnvConfig with_instances(EnvConfig c, size_t instances) {
+    c.num_envs = instances;
+    return c;
+  }
+  ThreadPool& pool_;
+  bool normalize_obs_;
+  OnPolicyEnv env_;
+  ActorCritic agent_;
+};
+
 // The algorithm's validate(Config), found where Config is declared (ADL).
 template <class Config>
 void validate_config(const Config& config) {
@@ -68,6 +102,9 @@ class OnPolicyAlgorithmConfig final : public AlgorithmConfig {
   uint64_t seed() const override { return config_.seed; }
   std::unique_ptr<Trainer> trainer(ThreadPool& pool) const override {
     return std::make_unique<OnPolicyTrainer<Algo, Config>>(config_, pool, names_, metrics_);
+  }
+  std::unique_ptr<Actor> actor(ThreadPool& pool, size_t instances, uint64_t seed) const override {
+    return std::make_unique<OnPolicyActor>(config_, pool, instances, seed);
   }
   const Config& config() const { return config_; }
 

@@ -16,8 +16,7 @@
 #include <new>
 #include <sstream>
 
-#include "algos/a2c.h"
-#include "algos/ppo.h"
+#include "algos/algorithm.h"
 #include "cli/run_files.h"
 #include "cli/run_folder.h"
 #include "cli/train_cmd.h"
@@ -234,35 +233,31 @@ void check_dataset_id(const std::string& id, bool derived) {
 
 // --- Collection ------------------------------------------------------------------------------
 
+constexpr size_t kPushShard = 256;  // instances per shard of the trace pushes
+
 struct Collected {
+  EnvSpec spec;
   Trace trace;
   std::vector<Episode> episodes;  // in the order they ended (step, then instance)
   uint64_t transitions = 0;
   double seconds = 0;
 };
 
-Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
+Collected collect(const ExportOptions& o, const algos::AlgorithmConfig& config,
                   const fs::path& checkpoint, uint64_t seed) {
-  algos::EnvConfig env_config = config.env;
-  env_config.num_envs = o.instances;
   ThreadPool pool(o.threads);
-  algos::OnPolicyEnv env(env_config, pool, seed, false);
-  const EnvSpec& spec = env.spec();
+  const std::unique_ptr<algos::Actor> actor = config.actor(pool, o.instances, seed);
+  const EnvSpec& spec = actor->env_spec();
   const size_t n = o.instances, d = spec.observation_space.flat_size(),
                ad = spec.action_space.flat_size();
   const bool discrete = spec.action_space.is_discrete();
-  std::unique_ptr<algos::ActorCritic> agent;
-  if (!checkpoint.empty()) {
-    agent = std::make_unique<algos::ActorCritic>(config.net, spec, n, env_config.shard_size,
-                                                 config.seed);
-    std::vector<BufferView> policy = agent->state_buffers();
-    if (env_config.normalize_obs) env.obs_stats().append_state("obs_stats", policy);
-    load_checkpoint(fs::path(o.run_dir), checkpoint, policy);
-  }
-  env.reset();
-  WrappedVectorEnv& raw = env.env();
+  const bool policy = !checkpoint.empty();
+  if (policy) load_checkpoint(fs::path(o.run_dir), checkpoint, actor->checkpoint_buffers());
+  actor->reset();
+  WrappedVectorEnv& raw = actor->env();
   const std::vector<BufferView> physics = raw.physics_state();
   Collected out;
+  out.spec = spec;
   Trace& tr = out.trace;
   tr.n = n;
   tr.d = d;
@@ -323,8 +318,8 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
     if (step > 100'000'000)
       throw InputError("export: the policy did not end enough episodes in 100000000 steps");
     tr.check_growth(complete_steps);
-    if (agent) {
-      env.draw_actions(pool, *agent, step, o.deterministic, int_actions, float_actions);
+    if (policy) {
+      actor->draw_actions(step, o.deterministic, int_actions, float_actions);
     } else if (discrete) {
       for (size_t i = 0; i < n; ++i)
         int_actions[i] = static_cast<int32_t>(
@@ -336,9 +331,9 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
               random_actions.uniform(spec.action_space.low[k], spec.action_space.high[k]));
     }
     if (discrete)
-      env.step(std::span<const int32_t>(int_actions));
+      actor->step(std::span<const int32_t>(int_actions));
     else
-      env.step(std::span<const float>(float_actions));
+      actor->step(std::span<const float>(float_actions));
     const auto rewards = raw.rewards();
     const auto terminated = raw.terminated(), truncated = raw.truncated();
     tr.float_actions.make_room();
@@ -347,7 +342,8 @@ Collected collect(const ExportOptions& o, const algos::OnPolicyConfig& config,
     tr.terminations.make_room();
     tr.truncations.make_room();
     make_state_room();
-    pool.for_each_shard(n, env_config.shard_size, [&](size_t, size_t first, size_t last) {
+    // Each lane's pushes touch only that lane: any fixed cut of the instances will do.
+    pool.for_each_shard(n, kPushShard, [&](size_t, size_t first, size_t last) {
       for (size_t i = first; i < last; ++i) {
         if (discrete)
           tr.int_actions.push(i, raw.executed_int_actions()[i]);
@@ -550,9 +546,15 @@ int export_command(const ExportOptions& o) {
     checkpoint = find_checkpoint(run, name);
     policy_step = checkpoint_steps(checkpoint.filename().string()).value_or(0);
   }
+  if (run_file.attribute("algo") == "tabular")
+    throw InputError(o.run_dir +
+                     ": export runs ppo and a2c runs (a tabular run has no policy "
+                     "network)");
+  io::Config stored =
+      io::Config::parse(run_file.attribute("config"), run_file.path() + " (stored config)");
   std::string algo;
-  const algos::OnPolicyConfig config = read_on_policy_config(
-      run_file.attribute("config"), run_file.path() + " (stored config)", algo);
+  stored.get("algo", algo);
+  const std::unique_ptr<algos::AlgorithmConfig> config = read_registered_config(stored, algo);
   // Where it writes, checked before the (long) collection.
   std::string dataset_id;
   fs::path d4rl_path;
@@ -570,14 +572,14 @@ int export_command(const ExportOptions& o) {
                        "' is inside a run's checkpoints folder, where resume looks for its "
                        "checkpoints; write it elsewhere");
   }
-  const uint64_t seed =
-      o.seed >= 0 ? static_cast<uint64_t>(o.seed) : config.seed + 1'000'003;  // not a training seed
-  Collected c = collect(o, config, checkpoint, seed);
+  const uint64_t seed = o.seed >= 0 ? static_cast<uint64_t>(o.seed)
+                                    : config->seed() + 1'000'003;  // not a training seed
+  Collected c = collect(o, *config, checkpoint, seed);
   if (o.format == "d4rl")  // the file's order: instance by instance, each in time order
     std::stable_sort(c.episodes.begin(), c.episodes.end(), [](const Episode& a, const Episode& b) {
       return a.instance != b.instance ? a.instance < b.instance : a.first < b.first;
     });
-  const EnvSpec& spec = envs::find_env(config.env.env_id).spec;
+  const EnvSpec& spec = c.spec;
   const std::string algorithm =
       o.policy == "random" ? "random"
                            : algo + " (" + o.policy + ", step " + std::to_string(policy_step) + ")";

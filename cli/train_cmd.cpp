@@ -470,6 +470,11 @@ bool has_checkpoint(const fs::path& run) {
 
 }  // namespace
 
+std::unique_ptr<algos::AlgorithmConfig> read_registered_config(io::Config& config,
+                                                               const std::string& algo) {
+  return read_registered(config, algo);
+}
+
 int help_config_command(const std::string& algo) {
   io::ConfigHelp help;
   std::string summary;
@@ -650,15 +655,6 @@ algos::A2cConfig read_a2c_config(const std::string& text, const std::string& sou
   io::Config config = io::Config::parse(text, source);
   if (read_algo(config) != "a2c") throw InputError(source + ": not an a2c config");
   return read_a2c(config);
-}
-
-algos::OnPolicyConfig read_on_policy_config(const std::string& text, const std::string& source,
-                                            std::string& algo) {
-  io::Config config = io::Config::parse(text, source);
-  algo = read_algo(config);
-  if (algo == "ppo") return read_ppo(config);
-  if (algo == "a2c") return read_a2c(config);
-  throw InputError(source + ": a tabular run has no policy network");
 }
 
 // --- verify ----------------------------------------------------------------------------------
@@ -849,40 +845,38 @@ int eval_command(const EvalOptions& o) {
   // The run's own config (run.h5), never the editable config.toml.
   const io::H5Reader file((run / "run.h5").string());
   if (file_kind(file) != "lockstep run") throw InputError(file.path() + ": not a run file");
-  std::string algo;
   if (file.attribute("algo") == "tabular")
     throw InputError(o.run_dir + ": eval runs ppo and a2c runs; use `lockstep show` for tabular");
-  const algos::OnPolicyConfig c =
-      read_on_policy_config(file.attribute("config"), file.path() + " (stored config)", algo);
-  algos::EnvConfig env_config = c.env;
-  const algos::NetConfig& net = c.net;
-  const uint64_t seed = c.seed;
+  io::Config config = io::Config::parse(file.attribute("config"), file.path() + " (stored config)");
+  const auto c = read_registered(config, read_algo(config));
   // Fresh seeds: a reset and sampling seed the training never used.
   const uint64_t eval_seed =
-      o.seed >= 0 ? static_cast<uint64_t>(o.seed) : seed ^ 0x9E3779B97F4A7C15ull;
-  env_config.num_envs = o.episodes;  // one episode per instance: no bias to short episodes
+      o.seed >= 0 ? static_cast<uint64_t>(o.seed) : c->seed() ^ 0x9E3779B97F4A7C15ull;
   ThreadPool pool(o.threads);
-  algos::OnPolicyEnv env(env_config, pool, eval_seed, false);
-  algos::ActorCritic agent(net, env.spec(), o.episodes, env_config.shard_size, seed);
-  std::vector<BufferView> policy = agent.state_buffers();
-  if (env_config.normalize_obs) env.obs_stats().append_state("obs_stats", policy);
-  load_checkpoint(run, find_checkpoint(run), policy);
-  env.reset();
-  std::vector<algos::EpisodeRecord> finished;
-  finished.reserve(o.episodes);
+  // One episode per instance: no bias to short episodes.
+  const std::unique_ptr<algos::Actor> actor = c->actor(pool, o.episodes, eval_seed);
+  load_checkpoint(run, find_checkpoint(run), actor->checkpoint_buffers());
+  actor->reset();
+  WrappedVectorEnv& env = actor->env();
+  const bool discrete = actor->env_spec().action_space.is_discrete();
+  std::vector<int32_t> int_actions(discrete ? o.episodes : 0);
+  std::vector<float> float_actions(discrete ? 0 : o.episodes * env.action_dim());
   std::vector<uint8_t> done(o.episodes, 0);
   std::vector<algos::EpisodeRecord> first(o.episodes);
   size_t remaining = o.episodes;
-  const uint64_t max_steps = env.env().max_episode_steps() > 0
-                                 ? static_cast<uint64_t>(env.env().max_episode_steps())
-                                 : 100000;
+  const uint64_t max_steps =
+      env.max_episode_steps() > 0 ? static_cast<uint64_t>(env.max_episode_steps()) : 100000;
   for (uint64_t step = 0; remaining > 0 && step < max_steps; ++step) {
-    finished.clear();
-    env.act(pool, agent, step, o.deterministic, finished);
-    for (const auto& e : finished)
+    actor->draw_actions(step, o.deterministic, int_actions, float_actions);
+    if (discrete)
+      actor->step(std::span<const int32_t>(int_actions));
+    else
+      actor->step(std::span<const float>(float_actions));
+    for (const EpisodeEnd& e : env.finished_episodes())
       if (!done[e.instance]) {
         done[e.instance] = 1;
-        first[e.instance] = e;
+        first[e.instance] = {(step + 1) * o.episodes, e.instance, e.length, e.episode_return,
+                             e.terminated};
         --remaining;
       }
   }
@@ -906,14 +900,14 @@ int eval_command(const EvalOptions& o) {
         "{\"env_id\": \"%s\", \"episodes\": %zu, \"deterministic\": %s, \"seed\": %llu, "
         "\"mean_return\": %.6g, \"std_return\": %.6g, \"min_return\": %.6g, \"max_return\": %.6g, "
         "\"mean_length\": %.6g, \"terminated_share\": %.4f}\n",
-        env_config.env_id.c_str(), o.episodes, o.deterministic ? "true" : "false",
+        actor->env_spec().id.c_str(), o.episodes, o.deterministic ? "true" : "false",
         static_cast<unsigned long long>(eval_seed), mean, std, lo, hi, length / n,
         static_cast<double>(terminated) / n);
   } else {
     std::printf(
         "%s, %zu episodes (%s policy, seed %llu): return %.2f +- %.2f (min %.2f, max "
         "%.2f), mean length %.1f, %zu terminated before the time limit\n",
-        env_config.env_id.c_str(), o.episodes, o.deterministic ? "deterministic" : "stochastic",
+        actor->env_spec().id.c_str(), o.episodes, o.deterministic ? "deterministic" : "stochastic",
         static_cast<unsigned long long>(eval_seed), mean, std, lo, hi, length / n, terminated);
   }
   return 0;

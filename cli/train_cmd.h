@@ -7,7 +7,9 @@
 
 #include "algos/a2c.h"
 #include "algos/actor_critic.h"
+#include "algos/algorithm.h"
 #include "algos/ppo.h"
+#include "io/config.h"
 
 namespace lockstep::cli {
 
@@ -48,10 +50,10 @@ int verify_command(const VerifyOptions& options);
 
 int inspect_command(const std::string& path);
 
-// A stored ppo / a2c config (TOML text), validated, as its shared part; the
-// algorithm's name goes to `algo`. For eval and export.
-algos::OnPolicyConfig read_on_policy_config(const std::string& text, const std::string& source,
-                                            std::string& algo);
+// A registered algorithm's config (algos/registry.cpp), read through its
+// declared keys and validated, naming the file or --set in errors.
+std::unique_ptr<algos::AlgorithmConfig> read_registered_config(io::Config& config,
+                                                               const std::string& algo);
 // The whole config of a ppo / a2c run, read and validated as `lockstep train` does.
 algos::PpoConfig read_ppo_config(const std::string& text, const std::string& source);
 algos::A2cConfig read_a2c_config(const std::string& text, const std::string& source);

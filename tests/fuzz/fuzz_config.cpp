@@ -1,4 +1,4 @@
-// libFuzzer target: the TOML config reader and the on-policy validation behind
+// libFuzzer target: the TOML config reader and a registered algorithm's validation behind
 // `lockstep train`. Input: a config, and after a NUL byte one --set override.
 // Anything but InputError escaping (or a crash, a leak, UB) is a finding.
 #include <cstddef>
@@ -14,8 +14,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const size_t nul = input.find('\0');
   const std::string text = input.substr(0, nul);
   try {
+    lockstep::io::Config config = lockstep::io::Config::parse(text, "fuzz.toml");
     std::string algo;
-    lockstep::cli::read_on_policy_config(text, "fuzz.toml", algo);
+    config.get("algo", algo);
+    lockstep::cli::read_registered_config(config, algo);
   } catch (const lockstep::InputError&) {
   }
   if (nul != std::string::npos) {

@@ -66,6 +66,7 @@ add_subdirectory(kernels)
 add_subdirectory(envs)
 add_subdirectory(algos)
 add_subdirectory(io)
+add_subdirectory(runner)
 add_subdirectory(cli)
 
 enable_testing()

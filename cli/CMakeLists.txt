@@ -1,6 +1,6 @@
 # The commands as a library (tests call them directly) and the executable.
-add_library(lockstep_cli bench_env.cpp bench_kernels.cpp export_cmd.cpp run_files.cpp run_folder.cpp tabular_cmd.cpp train_cmd.cpp)
-target_link_libraries(lockstep_cli PUBLIC lockstep_envs lockstep_io lockstep_kernels lockstep_algos Threads::Threads)
+add_library(lockstep_cli bench_env.cpp bench_kernels.cpp export_cmd.cpp tabular_cmd.cpp train_cmd.cpp)
+target_link_libraries(lockstep_cli PUBLIC lockstep_envs lockstep_io lockstep_kernels lockstep_algos lockstep_runner Threads::Threads)
 
 add_executable(lockstep main.cpp)
 target_link_libraries(lockstep PRIVATE lockstep_cli CLI11::CLI11)

@@ -17,8 +17,6 @@
 #include <sstream>
 
 #include "algos/algorithm.h"
-#include "cli/run_files.h"
-#include "cli/run_folder.h"
 #include "cli/train_cmd.h"
 #include "engine/error.h"
 #include "engine/lane_column.h"
@@ -28,9 +26,12 @@
 #include "io/config.h"
 #include "io/hdf5.h"
 #include "io/paths.h"
+#include "runner/run_files.h"
+#include "runner/run_folder.h"
 
 namespace lockstep::cli {
 namespace fs = std::filesystem;
+using namespace lockstep::runner;  // run files, run folders
 namespace {
 
 // Everything each instance did, step by step (steps are counted from 0 for

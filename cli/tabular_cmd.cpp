@@ -12,8 +12,6 @@
 #include <vector>
 
 #include "algos/tabular.h"
-#include "cli/run_files.h"
-#include "cli/run_folder.h"
 #include "engine/error.h"
 #include "envs/grid_worlds.h"
 #include "envs/registry.h"
@@ -23,9 +21,12 @@
 #include "io/hdf5.h"
 #include "io/paths.h"
 #include "io/png.h"
+#include "runner/run_files.h"
+#include "runner/run_folder.h"
 
 namespace lockstep::cli {
 namespace fs = std::filesystem;
+using namespace lockstep::runner;  // run files, run folders
 namespace {
 
 // The tabular config, read through its declared keys (algos/tabular.h).

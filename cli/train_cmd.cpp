@@ -21,8 +21,6 @@
 #include "algos/registry.h"
 #include "algos/tabular.h"
 #include "cli/bench_kernels.h"
-#include "cli/run_files.h"
-#include "cli/run_folder.h"
 #include "cli/tabular_cmd.h"
 #include "engine/build_info.h"
 #include "engine/error.h"
@@ -31,9 +29,12 @@
 #include "io/config_fields.h"
 #include "io/hdf5.h"
 #include "io/paths.h"
+#include "runner/run_files.h"
+#include "runner/run_folder.h"
 
 namespace lockstep::cli {
 namespace fs = std::filesystem;
+using namespace lockstep::runner;  // run files, run folders
 namespace {
 
 using Clock = std::chrono::steady_clock;

@@ -11,10 +11,10 @@
 #include <string>
 
 #include "algos/ppo.h"
-#include "cli/run_files.h"
 #include "cli/train_cmd.h"
 #include "engine/error.h"
 #include "io/hdf5.h"
+#include "runner/run_files.h"
 
 namespace {
 
@@ -52,9 +52,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       if (member.kind == "dataset") file.dims(member.path);
     for (const char* name : {"kind", "config", "run_id", "updates", "steps", "algo"})
       if (file.has_attribute("", name)) file.attribute(name);
-    if (lockstep::cli::file_kind(file) == "lockstep checkpoint")
+    if (lockstep::runner::file_kind(file) == "lockstep checkpoint")
       file.read("state", target.ppo->run().state_buffers());
-    lockstep::cli::read_log(file);
+    lockstep::runner::read_log(file);
   } catch (const lockstep::InputError&) {
   }
   return 0;

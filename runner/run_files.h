@@ -15,7 +15,7 @@
 #include "engine/state.h"
 #include "io/hdf5.h"
 
-namespace lockstep::cli {
+namespace lockstep::runner {
 
 // One update's row of the log (its named metrics are in RunLog::metrics).
 struct LogRow {
@@ -84,4 +84,4 @@ std::optional<uint64_t> checkpoint_steps(const std::string& file_name);
 std::filesystem::path find_checkpoint(const std::filesystem::path& run,
                                       const std::string& name = "");
 
-}  // namespace lockstep::cli
+}  // namespace lockstep::runner

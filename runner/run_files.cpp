@@ -1,4 +1,4 @@
-#include "cli/run_files.h"
+#include "runner/run_files.h"
 
 #include <algorithm>
 #include <charconv>
@@ -6,7 +6,7 @@
 #include "engine/build_info.h"
 #include "engine/error.h"
 
-namespace lockstep::cli {
+namespace lockstep::runner {
 namespace fs = std::filesystem;
 namespace {
 
@@ -352,4 +352,4 @@ fs::path find_checkpoint(const fs::path& run, const std::string& name) {
   return *newest;
 }
 
-}  // namespace lockstep::cli
+}  // namespace lockstep::runner

@@ -1,4 +1,4 @@
-#include "cli/run_folder.h"
+#include "runner/run_folder.h"
 
 #include <signal.h>
 
@@ -10,7 +10,7 @@
 #include "engine/error.h"
 #include "io/hdf5.h"
 
-namespace lockstep::cli {
+namespace lockstep::runner {
 namespace fs = std::filesystem;
 namespace {
 
@@ -214,4 +214,4 @@ void OutputFolder::commit() {
   fs::remove_all(old, error);  // proven lockstep's by require_owned_ above, and locked by us
 }
 
-}  // namespace lockstep::cli
+}  // namespace lockstep::runner

@@ -10,7 +10,7 @@
 
 #include "io/paths.h"
 
-namespace lockstep::cli {
+namespace lockstep::runner {
 
 // InputError naming the first entry of `dir` that lockstep did not write (or
 // the missing run.h5); returns when the whole folder is a lockstep run's.
@@ -51,4 +51,4 @@ class OutputFolder {
   bool committed_ = false;
 };
 
-}  // namespace lockstep::cli
+}  // namespace lockstep::runner

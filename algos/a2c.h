@@ -5,7 +5,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "algos/actor_critic.h"
+#include "algos/on_policy.h"
 
 namespace lockstep::algos {
 

@@ -1,8 +1,8 @@
 #pragma once
-// What the on-policy algorithms (PPO, A2C) share: the actor-critic networks
-// and their policy head, the environment pipeline with its normalisers, the
-// rollout storage, rollout collection and GAE. Each algorithm file then holds
-// only its config and its update.
+// The actor-critic networks of the on-policy learners and their policy heads:
+// categorical, diagonal Gaussian with a state-independent log-std, and the
+// book's tanh-mean / softplus-sigma head; acting, log-probs, entropy and the
+// policy loss's gradient row by row.
 #include <cstdint>
 #include <memory>
 #include <span>
@@ -10,16 +10,14 @@
 #include <type_traits>
 #include <vector>
 
-#include "algos/train_log.h"
 #include "engine/config_fields.h"
 #include "engine/digest.h"
 #include "engine/rng.h"
-#include "engine/running_stats.h"
+#include "engine/spaces.h"
+#include "engine/state.h"
 #include "engine/thread_pool.h"
-#include "engine/wrappers.h"
 #include "kernels/distributions.h"
 #include "kernels/network.h"
-#include "kernels/optim.h"
 
 namespace lockstep::algos {
 
@@ -47,59 +45,6 @@ struct NetConfig {
   double init_log_std = 0.0;  // gaussian
   double sigma_offset = 0.1;  // gaussian_sigma
 };
-
-// The environment and its pipeline: [env], [wrappers] and the normalisers.
-struct EnvConfig {
-  std::string env_id = "CartPole-v1";
-  size_t num_envs = 8;
-  size_t shard_size = 256;        // env instances and samples per shard (never from --threads)
-  std::string physics = "exact";  // or "fast"
-  int max_episode_steps = -1;     // -1: the env's own limit
-  int action_every = 1;           // wrappers.action_every
-  double action_noise = 0.0;      // wrappers.action_noise
-  bool clip_actions = false;      // wrappers.clip_actions (CleanRL's ClipAction)
-  double reward_scale = 1.0;      // wrappers.reward_scale
-  std::string reward_shaping = "none";
-  // CleanRL's continuous-control normalisers (Gymnasium's NormalizeObservation
-  // and NormalizeReward, then clipping); their statistics are training state.
-  bool normalize_obs = false;
-  bool normalize_reward = false;
-  double obs_clip = 10.0;
-  double reward_clip = 10.0;
-  // Truncated episodes: add gamma * V(final observation) to the last reward
-  // (true), or treat the time limit as termination (false: CleanRL).
-  bool bootstrap_truncated = true;
-};
-// Every key of the environment pipeline, declared once (engine/config_fields.h).
-template <class V>
-void visit_fields(V& v, EnvConfig& c) {
-  using namespace config;
-  constexpr double kMaxCount = 1 << 24;
-  v("env_id", c.env_id, "the environment (`lockstep envs` lists the ids)");
-  v("num_envs", c.num_envs, "instances stepped in lockstep", between(1, kMaxCount));
-  v("shard_size", c.shard_size,
-    "instances and samples per shard: fixed by the config, never by --threads",
-    between(1, kMaxCount));
-  v("env.physics", c.physics, "exact: Gymnasium's bits; fast: vector sin/cos within a tolerance",
-    OneOf{"exact", "fast"});
-  v("env.max_episode_steps", c.max_episode_steps, "time limit; -1: the environment's own",
-    at_least(-1));
-  v("env.normalize_obs", c.normalize_obs, "Gymnasium's NormalizeObservation (training state)");
-  v("env.normalize_reward", c.normalize_reward, "Gymnasium's NormalizeReward (training state)");
-  v("env.obs_clip", c.obs_clip, "normalised observations are clipped to +-this", positive);
-  v("env.reward_clip", c.reward_clip, "normalised rewards are clipped to +-this", positive);
-  v("env.bootstrap_truncated", c.bootstrap_truncated,
-    "add gamma V(final observation) at a time limit (false: CleanRL's termination)");
-  v("wrappers.action_every", c.action_every, "hold each action for this many steps", at_least(1));
-  v("wrappers.action_noise", c.action_noise, "the book's random-walk noise added to actions",
-    non_negative);
-  v("wrappers.clip_actions", c.clip_actions, "clip actions to the space (CleanRL's ClipAction)");
-  v("wrappers.reward_scale", c.reward_scale, "training rewards are multiplied by this");
-  v("wrappers.reward_shaping", c.reward_shaping, "none, or book_mountain_car (training only)");
-}
-// What the declared checks cannot say: fast physics, noise and clipping need
-// the environment's kind; the shaping must exist. `env_id` must be registered.
-void validate(const EnvConfig& config);
 
 template <class V>
 void visit_fields(V& v, NetConfig& c) {
@@ -204,120 +149,6 @@ class ActorCritic {
   size_t batch_ = 0;
 };
 
-// One optimiser over several parameter blocks (elementwise, so one instance
-// per block is exactly the joint optimiser), with global-norm clipping across
-// all blocks as torch.nn.utils.clip_grad_norm_ over model.parameters().
-struct OptimizerConfig {
-  std::string kind = "adam";  // adam, or rmsprop (torch style)
-  double lr = 2.5e-4;
-  double final_lr = 0.0;  // with anneal_lr
-  bool anneal_lr = true;  // linear from lr to final_lr over the run (CleanRL)
-  double adam_eps = 1e-5;
-  double beta1 = 0.9, beta2 = 0.999;
-  double rmsprop_alpha = 0.99, rmsprop_eps = 1e-5;
-  double weight_decay = 0.0;   // L2 on the gradient (the book's 5e-4)
-  double max_grad_norm = 0.5;  // <= 0: no clipping
-};
-template <class V>
-void visit_fields(V& v, OptimizerConfig& c, const std::string& t) {
-  using namespace config;
-  v(t + ".optimizer", c.kind, "adam, or rmsprop (torch's)", OneOf{"adam", "rmsprop"});
-  v(t + ".lr", c.lr, "step size", positive);
-  v(t + ".final_lr", c.final_lr, "the step size at the end, with anneal_lr", non_negative);
-  v(t + ".anneal_lr", c.anneal_lr, "linear from lr to final_lr over the run (CleanRL)");
-  v(t + ".adam_eps", c.adam_eps, "Adam's epsilon", positive);
-  v(t + ".beta1", c.beta1, "Adam's first-moment decay", fraction);
-  v(t + ".beta2", c.beta2, "Adam's second-moment decay", fraction);
-  v(t + ".rmsprop_alpha", c.rmsprop_alpha, "RMSprop's decay", fraction);
-  v(t + ".rmsprop_eps", c.rmsprop_eps, "RMSprop's epsilon", positive);
-  v(t + ".weight_decay", c.weight_decay, "L2 added to the gradient (the book's 5e-4)",
-    non_negative);
-  v(t + ".max_grad_norm", c.max_grad_norm, "global-norm clipping; <= 0: none");
-}
-
-class BlockOptimizer {
- public:
-  BlockOptimizer(const OptimizerConfig& config, const std::vector<std::span<float>>& blocks,
-                 uint64_t total_updates);
-  // Clips (if configured) and steps; returns the gradient norm before clipping.
-  double step(const std::vector<std::span<float>>& params,
-              const std::vector<std::span<float>>& grads, uint64_t update);
-  double lr_at(uint64_t update) const { return schedule_.at(update); }
-  std::vector<BufferView> state_buffers();
-
- private:
-  OptimizerConfig config_;
-  kernels::LrSchedule schedule_;
-  std::vector<kernels::Adam> adam_;
-  std::vector<kernels::RmsProp> rmsprop_;
-};
-
-// T steps x N instances, time-major: index [t * N + i].
-struct Rollout {
-  size_t steps = 0, envs = 0, obs_dim = 0, action_dim = 0;
-  std::vector<float> obs;            // as the policy saw them (normalised)
-  std::vector<int32_t> int_actions;  // discrete: [T][N]
-  std::vector<float> float_actions;  // continuous: [T][N][action_dim]
-  std::vector<float> log_probs;      // of the executed actions, at collection
-  std::vector<float> values;         // V(obs) at collection
-  std::vector<float> rewards;        // training rewards (+ gamma V(final) where bootstrapped)
-  std::vector<uint8_t> dones;        // the episode ended at this step
-  std::vector<float> last_values;    // [N]: V of the observation after the last step
-  std::vector<float> advantages, returns;
-  Rollout(size_t steps, size_t envs, size_t obs_dim, size_t action_dim, bool discrete);
-};
-
-// GAE(gamma, lambda) per instance, backwards in time; returns = A + V.
-// lambda = 1 gives n-step discounted returns bootstrapped from last_values.
-void compute_gae(Rollout& rollout, double gamma, double lambda, ThreadPool& pool,
-                 size_t shard_size);
-
-// The environment, its wrappers and normalisers, and the current observation.
-class OnPolicyEnv {
- public:
-  OnPolicyEnv(const EnvConfig& config, ThreadPool& pool, uint64_t seed, bool training);
-  const EnvSpec& spec() const { return env_->spec(); }
-  size_t num_envs() const { return env_->num_envs(); }
-  void reset();
-  // Collects rollout.steps steps with the policy; `first_step` numbers the
-  // environment steps taken so far (the sampling streams' position). Finished
-  // episodes are appended to `episodes`.
-  void collect(ThreadPool& pool, ActorCritic& agent, Rollout& rollout, uint64_t first_step,
-               double gamma, std::vector<EpisodeRecord>& episodes, PhaseTimes& times);
-  // One step of the policy without learning (evaluation): forward, sample (or
-  // the mode), step; finished episodes are appended. Sampling streams:
-  // (seed, Evaluation, instance) at vector_step.
-  void act(ThreadPool& pool, ActorCritic& agent, uint64_t vector_step, bool deterministic,
-           std::vector<EpisodeRecord>& episodes);
-  // Draws the agent's actions for the current observations into `int_actions`
-  // or `float_actions` (sized for this env), without stepping.
-  void draw_actions(ThreadPool& pool, ActorCritic& agent, uint64_t vector_step, bool deterministic,
-                    std::span<int32_t> int_actions, std::span<float> float_actions);
-  // Steps with given actions and observes the result (no learning).
-  void step(std::span<const int32_t> actions);
-  void step(std::span<const float> actions);
-  std::vector<BufferView> state_buffers();
-  // Observation statistics, for evaluation with a frozen copy.
-  RunningMeanStd& obs_stats() { return obs_stats_; }
-  WrappedVectorEnv& env() { return *env_; }
-  std::span<const float> observations() const { return obs_; }  // normalised current obs
-
- private:
-  void observe(std::span<const float> raw, bool update_stats);
-
-  EnvConfig config_;
-  uint64_t seed_;
-  bool training_;
-  std::unique_ptr<WrappedVectorEnv> env_;
-  RunningMeanStd obs_stats_, return_stats_;
-  std::vector<double> discounted_return_;  // NormalizeReward's running return per instance
-  std::vector<float> obs_;                 // N x obs_dim, normalised
-  std::vector<float> final_obs_;           // scratch: bootstrapped final observations
-  std::vector<uint32_t> final_rows_;
-  std::vector<int32_t> int_actions_;
-  std::vector<float> float_actions_;
-};
-
 template <class Action, class Coefficients>
 void ActorCritic::policy_loss_row(size_t row, const Action* action, Coefficients&& coefficients) {
   float* d = &d_policy_[row * out_width_];
@@ -367,92 +198,5 @@ void ActorCritic::policy_loss_row(size_t row, const Action* action, Coefficients
     }
   }
 }
-
-// What the PPO and A2C configs share: the top level, [env], [wrappers], [net]
-// and the common keys of the algorithm's table.
-struct OnPolicyConfig {
-  EnvConfig env;
-  NetConfig net;
-  OptimizerConfig optim;           // in the algorithm's table: lr, anneal_lr, ...
-  uint64_t total_steps = 500'000;  // environment steps over all instances
-  // > 0: also stop after the update in which this many training episodes
-  // have ended (the book's budgets are counted in episodes).
-  uint64_t total_episodes = 0;
-  uint64_t seed = 1;
-  size_t rollout_steps = 128;  // T: steps per instance per update
-  double gamma = 0.99;
-  double gae_lambda = 0.95;  // 1: n-step discounted returns
-  double vf_coef = 0.5;      // weight of 0.5 (V - R)^2
-  double ent_coef = 0.01;    // entropy bonus
-  bool norm_adv = true;      // normalise advantages (PPO: per minibatch)
-  uint64_t steps_per_update() const { return rollout_steps * env.num_envs; }
-};
-
-// The keys PPO and A2C share; `t` is the algorithm's table ("ppo", "a2c").
-template <class V>
-void visit_fields(V& v, OnPolicyConfig& c, const std::string& t) {
-  using namespace config;
-  visit_fields(v, c.env);
-  v("total_steps", c.total_steps, "environment steps over all instances",
-    between(1, static_cast<double>(uint64_t{1} << 50)));
-  v("total_episodes", c.total_episodes,
-    "> 0: also stop after the update in which this many episodes ended");
-  v("seed", c.seed, "every random stream's seed");
-  visit_fields(v, c.net);
-  visit_fields(v, c.optim, t);
-  v(t + ".rollout_steps", c.rollout_steps, "steps per instance per update", between(1, 1 << 24));
-  v(t + ".gamma", c.gamma, "discount", unit_interval);
-  v(t + ".gae_lambda", c.gae_lambda, "GAE's lambda; 1: n-step returns", unit_interval);
-  v(t + ".vf_coef", c.vf_coef, "weight of the value loss 0.5 (V - R)^2", non_negative);
-  v(t + ".ent_coef", c.ent_coef, "entropy bonus", non_negative);
-  v(t + ".norm_adv", c.norm_adv, "normalise advantages (PPO: per minibatch)");
-}
-// What the declared checks (visit_fields) cannot say, naming the key
-// (`table`: "ppo" or "a2c"): layer shapes, total_steps against one rollout,
-// the environment's kind, and buffers that would not fit this machine's
-// memory (`max_batch`: the samples of one gradient step; 0: the whole rollout).
-void validate(const OnPolicyConfig& config, const std::string& table, uint64_t max_batch = 0);
-
-// (x - mean) / (std + 1e-8) with torch's unbiased std, as CleanRL, in double.
-void normalize_advantages(float* values, size_t n);
-
-// The state of an on-policy run and the half of each update that PPO and A2C
-// share: collect a rollout with the current policy, then its advantages.
-struct OnPolicyRun {
-  OnPolicyRun(const OnPolicyConfig& config, ThreadPool& pool, size_t max_batch);
-  // Another update to run before total_steps (or until_steps, if non-zero)
-  // and total_episodes (if non-zero)?
-  bool more(uint64_t until_steps) const;
-  // T steps on N instances, then GAE; `episodes` holds the episodes that ended.
-  void collect();
-  // Counts the update; its stats with the update number, steps and state digest.
-  UpdateStats count(UpdateStats stats);
-  uint64_t update() const { return counters[0]; }  // updates done
-  uint64_t steps() const { return counters[1]; }   // environment steps done
-  uint64_t episodes_done() const { return counters[2]; }
-  // Everything needed to continue exactly: parameters, optimiser, environments,
-  // normalisers, counters.
-  std::vector<BufferView> state_buffers();
-  // Its digest, whole and by part (each buffer's StatePart tag).
-  StateDigest state_digest();
-
-  const OnPolicyConfig config;
-  ThreadPool& pool;
-  const uint64_t total_updates;
-  OnPolicyEnv env;
-  ActorCritic agent;
-  BlockOptimizer optimizer;
-  Rollout rollout;
-  std::vector<std::span<float>> params, grads;  // the agent's blocks
-  std::vector<EpisodeRecord> episodes;          // of the current update
-  PhaseTimes times;
-  std::vector<uint64_t> counters{0, 0, 0};  // {update, steps, episodes}: a buffer, for checkpoints
-
- private:
-  std::vector<BufferView> digest_views_;
-};
-
-// Builds the wrapper options of a config (reward shaping only when training).
-WrapperOptions wrapper_options(const EnvConfig& config, uint64_t seed, bool training);
 
 }  // namespace lockstep::algos

@@ -6,8 +6,8 @@
 #include <string>
 #include <vector>
 
-#include "algos/actor_critic.h"
 #include "algos/algorithm.h"
+#include "algos/on_policy.h"
 
 namespace lockstep::algos {
 

@@ -6,8 +6,8 @@
 #include <vector>
 
 #include "algos/a2c.h"
-#include "algos/actor_critic.h"
 #include "algos/algorithm.h"
+#include "algos/on_policy.h"
 #include "algos/ppo.h"
 #include "io/config.h"
 

@@ -1,0 +1,124 @@
+#pragma once
+// The environment pipeline a learner sees: the registered environment, its
+// wrappers ([wrappers]), Gymnasium's observation and reward normalisers
+// ([env]; their statistics are training state) and the current observation,
+// with rollout collection and acting for the actor-critic.
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "algos/actor_critic.h"
+#include "algos/rollout.h"
+#include "algos/train_log.h"
+#include "engine/config_fields.h"
+#include "engine/running_stats.h"
+#include "engine/thread_pool.h"
+#include "engine/wrappers.h"
+
+namespace lockstep::algos {
+
+// The environment and its pipeline: [env], [wrappers] and the normalisers.
+struct EnvConfig {
+  std::string env_id = "CartPole-v1";
+  size_t num_envs = 8;
+  size_t shard_size = 256;        // env instances and samples per shard (never from --threads)
+  std::string physics = "exact";  // or "fast"
+  int max_episode_steps = -1;     // -1: the env's own limit
+  int action_every = 1;           // wrappers.action_every
+  double action_noise = 0.0;      // wrappers.action_noise
+  bool clip_actions = false;      // wrappers.clip_actions (CleanRL's ClipAction)
+  double reward_scale = 1.0;      // wrappers.reward_scale
+  std::string reward_shaping = "none";
+  // CleanRL's continuous-control normalisers (Gymnasium's NormalizeObservation
+  // and NormalizeReward, then clipping); their statistics are training state.
+  bool normalize_obs = false;
+  bool normalize_reward = false;
+  double obs_clip = 10.0;
+  double reward_clip = 10.0;
+  // Truncated episodes: add gamma * V(final observation) to the last reward
+  // (true), or treat the time limit as termination (false: CleanRL).
+  bool bootstrap_truncated = true;
+};
+// Every key of the environment pipeline, declared once (engine/config_fields.h).
+template <class V>
+void visit_fields(V& v, EnvConfig& c) {
+  using namespace config;
+  constexpr double kMaxCount = 1 << 24;
+  v("env_id", c.env_id, "the environment (`lockstep envs` lists the ids)");
+  v("num_envs", c.num_envs, "instances stepped in lockstep", between(1, kMaxCount));
+  v("shard_size", c.shard_size,
+    "instances and samples per shard: fixed by the config, never by --threads",
+    between(1, kMaxCount));
+  v("env.physics", c.physics, "exact: Gymnasium's bits; fast: vector sin/cos within a tolerance",
+    OneOf{"exact", "fast"});
+  v("env.max_episode_steps", c.max_episode_steps, "time limit; -1: the environment's own",
+    at_least(-1));
+  v("env.normalize_obs", c.normalize_obs, "Gymnasium's NormalizeObservation (training state)");
+  v("env.normalize_reward", c.normalize_reward, "Gymnasium's NormalizeReward (training state)");
+  v("env.obs_clip", c.obs_clip, "normalised observations are clipped to +-this", positive);
+  v("env.reward_clip", c.reward_clip, "normalised rewards are clipped to +-this", positive);
+  v("env.bootstrap_truncated", c.bootstrap_truncated,
+    "add gamma V(final observation) at a time limit (false: CleanRL's termination)");
+  v("wrappers.action_every", c.action_every, "hold each action for this many steps", at_least(1));
+  v("wrappers.action_noise", c.action_noise, "the book's random-walk noise added to actions",
+    non_negative);
+  v("wrappers.clip_actions", c.clip_actions, "clip actions to the space (CleanRL's ClipAction)");
+  v("wrappers.reward_scale", c.reward_scale, "training rewards are multiplied by this");
+  v("wrappers.reward_shaping", c.reward_shaping, "none, or book_mountain_car (training only)");
+}
+// What the declared checks cannot say: fast physics, noise and clipping need
+// the environment's kind; the shaping must exist. `env_id` must be registered.
+void validate(const EnvConfig& config);
+
+// Builds the wrapper options of a config (reward shaping only when training).
+WrapperOptions wrapper_options(const EnvConfig& config, uint64_t seed, bool training);
+
+// The environment, its wrappers and normalisers, and the current observation.
+class OnPolicyEnv {
+ public:
+  OnPolicyEnv(const EnvConfig& config, ThreadPool& pool, uint64_t seed, bool training);
+  const EnvSpec& spec() const { return env_->spec(); }
+  size_t num_envs() const { return env_->num_envs(); }
+  void reset();
+  // Collects rollout.steps steps with the policy; `first_step` numbers the
+  // environment steps taken so far (the sampling streams' position). Finished
+  // episodes are appended to `episodes`.
+  void collect(ThreadPool& pool, ActorCritic& agent, Rollout& rollout, uint64_t first_step,
+               double gamma, std::vector<EpisodeRecord>& episodes, PhaseTimes& times);
+  // One step of the policy without learning (evaluation): forward, sample (or
+  // the mode), step; finished episodes are appended. Sampling streams:
+  // (seed, Evaluation, instance) at vector_step.
+  void act(ThreadPool& pool, ActorCritic& agent, uint64_t vector_step, bool deterministic,
+           std::vector<EpisodeRecord>& episodes);
+  // Draws the agent's actions for the current observations into `int_actions`
+  // or `float_actions` (sized for this env), without stepping.
+  void draw_actions(ThreadPool& pool, ActorCritic& agent, uint64_t vector_step, bool deterministic,
+                    std::span<int32_t> int_actions, std::span<float> float_actions);
+  // Steps with given actions and observes the result (no learning).
+  void step(std::span<const int32_t> actions);
+  void step(std::span<const float> actions);
+  std::vector<BufferView> state_buffers();
+  // Observation statistics, for evaluation with a frozen copy.
+  RunningMeanStd& obs_stats() { return obs_stats_; }
+  WrappedVectorEnv& env() { return *env_; }
+  std::span<const float> observations() const { return obs_; }  // normalised current obs
+
+ private:
+  void observe(std::span<const float> raw, bool update_stats);
+
+  EnvConfig config_;
+  uint64_t seed_;
+  bool training_;
+  std::unique_ptr<WrappedVectorEnv> env_;
+  RunningMeanStd obs_stats_, return_stats_;
+  std::vector<double> discounted_return_;  // NormalizeReward's running return per instance
+  std::vector<float> obs_;                 // N x obs_dim, normalised
+  std::vector<float> final_obs_;           // scratch: bootstrapped final observations
+  std::vector<uint32_t> final_rows_;
+  std::vector<int32_t> int_actions_;
+  std::vector<float> float_actions_;
+};
+
+}  // namespace lockstep::algos

@@ -1,0 +1,206 @@
+#include "algos/on_policy.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <stdexcept>
+
+#include "engine/error.h"
+#include "engine/memory.h"
+#include "envs/registry.h"
+#include "kernels/params.h"
+
+namespace lockstep::algos {
+
+// --- BlockOptimizer ------------------------------------------------------------------------
+
+BlockOptimizer::BlockOptimizer(const OptimizerConfig& c,
+                               const std::vector<std::span<float>>& blocks, uint64_t total_updates)
+    : config_(c) {
+  schedule_.kind =
+      c.anneal_lr ? kernels::LrSchedule::Kind::Linear : kernels::LrSchedule::Kind::Constant;
+  schedule_.initial = c.lr;
+  schedule_.final = c.final_lr;
+  schedule_.steps = std::max<uint64_t>(total_updates, 1);
+  for (const auto& block : blocks) {
+    if (c.kind == "adam")
+      adam_.emplace_back(block.size(),
+                         kernels::AdamConfig{c.beta1, c.beta2, c.adam_eps, c.weight_decay, false});
+    else
+      rmsprop_.emplace_back(block.size(),
+                            kernels::RmsPropConfig{kernels::RmsPropConfig::Style::Torch,
+                                                   c.rmsprop_alpha, 0.0, c.rmsprop_eps});
+  }
+}
+
+double BlockOptimizer::step(const std::vector<std::span<float>>& params,
+                            const std::vector<std::span<float>>& grads, uint64_t update) {
+  const double norm = config_.max_grad_norm > 0
+                          ? kernels::clip_global_norm(grads, config_.max_grad_norm)
+                          : kernels::global_norm(grads);
+  const double lr = schedule_.at(update);
+  for (size_t b = 0; b < params.size(); ++b) {
+    if (!adam_.empty()) {
+      adam_[b].step(params[b], grads[b], lr);
+    } else {
+      if (config_.weight_decay > 0)
+        for (size_t i = 0; i < params[b].size(); ++i)
+          grads[b][i] += static_cast<float>(config_.weight_decay) * params[b][i];
+      rmsprop_[b].step(params[b], grads[b], lr);
+    }
+  }
+  return norm;
+}
+
+std::vector<BufferView> BlockOptimizer::state_buffers() {
+  std::vector<BufferView> views;
+  auto add = [&](std::vector<BufferView> block_views, size_t block) {
+    const std::string suffix = "_block" + std::to_string(block);
+    for (BufferView& v : block_views) {
+      v.name.append(suffix);
+      views.push_back(std::move(v));
+    }
+  };
+  for (size_t b = 0; b < adam_.size(); ++b) add(adam_[b].state_buffers(), b);
+  for (size_t b = 0; b < rmsprop_.size(); ++b) add(rmsprop_[b].state_buffers(), b);
+  return views;
+}
+
+// --- The shared half of an on-policy update ------------------------------------------------
+
+namespace {
+
+// Sizes beyond these are typos, not experiments; within them the memory
+// budget below decides.
+constexpr uint64_t kMaxWidth = uint64_t{1} << 16;  // units in one hidden layer
+
+void check_layers(const std::string& key, const std::vector<size_t>& widths) {
+  if (widths.size() > 64) throw InputError("key '" + key + "' has more than 64 layers");
+  for (size_t w : widths) {
+    if (w < 1) throw InputError("key '" + key + "': every layer needs at least one unit");
+    if (w > kMaxWidth)
+      throw InputError("key '" + key + "' must be at most " + std::to_string(kMaxWidth) +
+                       " units a layer, got " + std::to_string(w));
+  }
+}
+
+// Parameters of a stack of dense layers from `in` inputs to `out` outputs.
+long double dense_params(long double in, const std::vector<size_t>& hidden, long double out,
+                         long double& widths) {
+  long double params = 0;
+  for (size_t h : hidden) {
+    params += (in + 1) * static_cast<long double>(h);
+    widths += static_cast<long double>(h);
+    in = static_cast<long double>(h);
+  }
+  widths += out;
+  return params + (in + 1) * out;
+}
+
+}  // namespace
+
+void validate(const OnPolicyConfig& c, const std::string& t, uint64_t max_batch) {
+  check_layers("net.trunk", c.net.trunk);
+  check_layers("net.actor_hidden", c.net.actor_hidden);
+  check_layers("net.critic_hidden", c.net.critic_hidden);
+  validate(c.env);
+  // What the run allocates, before it does: rollout, networks with their
+  // gradients, Adam moments and per-shard partials, activations, the
+  // environments and the update log.
+  const EnvSpec& spec = envs::find_env(c.env.env_id).spec;
+  const long double obs = static_cast<long double>(spec.observation_space.flat_size());
+  const long double actions = spec.action_space.is_discrete()
+                                  ? static_cast<long double>(spec.action_space.n)
+                                  : 2.0L * static_cast<long double>(spec.action_space.flat_size());
+  long double widths = 0, params = 0;
+  long double in = obs;
+  if (!c.net.trunk.empty()) {
+    params += dense_params(obs, {c.net.trunk.begin(), c.net.trunk.end() - 1},
+                           static_cast<long double>(c.net.trunk.back()), widths);
+    in = static_cast<long double>(c.net.trunk.back());
+  }
+  params += dense_params(in, c.net.actor_hidden, actions, widths) +
+            dense_params(in, c.net.critic_hidden, 1, widths);
+  const long double batch = static_cast<long double>(max_batch ? max_batch : c.steps_per_update());
+  const long double shards =
+      std::ceil(batch / static_cast<long double>(std::max<size_t>(c.env.shard_size, 1)));
+  const long double envs = static_cast<long double>(c.env.num_envs);
+  MemoryBudget()
+      .add("the rollout", {static_cast<long double>(c.rollout_steps), envs, obs + actions + 8, 4})
+      .add("the networks", {params, 4, 5 + shards})
+      .add("their activations", {batch, widths + obs, 4, 3})
+      .add("the environments", {envs, obs * 16 + 256})
+      .add("the update log",
+           {static_cast<long double>(c.total_steps) /
+                static_cast<long double>(std::max<uint64_t>(c.steps_per_update(), 1)),
+            200, 3})
+      .check("this config");
+  if (c.total_steps < c.steps_per_update())
+    throw InputError("key 'total_steps' (" + std::to_string(c.total_steps) +
+                     ") must be at least one rollout, '" + t +
+                     ".rollout_steps' x 'num_envs' = " + std::to_string(c.steps_per_update()));
+}
+
+OnPolicyRun::OnPolicyRun(const OnPolicyConfig& c, ThreadPool& pool_, size_t max_batch)
+    : config(c),
+      pool(pool_),
+      total_updates(c.total_steps / c.steps_per_update()),
+      env(c.env, pool_, c.seed, true),
+      agent(c.net, env.spec(), max_batch, c.env.shard_size, c.seed),
+      optimizer(c.optim, agent.param_blocks(), total_updates),
+      rollout(c.rollout_steps, c.env.num_envs, env.spec().observation_space.flat_size(),
+              agent.action_dim(), agent.discrete()),
+      params(agent.param_blocks()),
+      grads(agent.grad_blocks()) {
+  episodes.reserve(c.steps_per_update());  // at most one episode per step: never reallocates
+  env.reset();
+}
+
+bool OnPolicyRun::more(uint64_t until_steps) const {
+  return update() < total_updates && (until_steps == 0 || steps() < until_steps) &&
+         (config.total_episodes == 0 || episodes_done() < config.total_episodes);
+}
+
+void OnPolicyRun::collect() {
+  episodes.clear();
+  env.collect(pool, agent, rollout, steps() / config.env.num_envs, config.gamma, episodes, times);
+  counters[1] += config.steps_per_update();
+  counters[2] += episodes.size();
+  PhaseTimer timer(times.advantages);
+  compute_gae(rollout, config.gamma, config.gae_lambda, pool, config.env.shard_size);
+}
+
+UpdateStats OnPolicyRun::count(UpdateStats stats) {
+  stats.update = ++counters[0];
+  stats.steps = steps();
+  stats.digest = state_digest();
+  return stats;
+}
+
+std::vector<BufferView> OnPolicyRun::state_buffers() {
+  std::vector<BufferView> views = agent.state_buffers();
+  for (const BufferView& v : optimizer.state_buffers()) views.push_back(v);
+  for (const BufferView& v : env.state_buffers()) views.push_back(v);
+  views.push_back(view_of("counters", counters, StatePart::Rng));
+  return views;
+}
+
+StateDigest OnPolicyRun::state_digest() {
+  if (digest_views_.empty()) {  // once: the buffers never move after construction
+    digest_views_ = state_buffers();
+  }
+  return digest_of(digest_views_);
+}
+
+StateDigest digest_of(const std::vector<BufferView>& state) {
+  Hasher total, parts[4];  // parameters, optimiser, environment, rng
+  for (const BufferView& b : state) {
+    const size_t bytes = b.count * dtype_size(b.dtype);
+    total.update(b.data, bytes);
+    if (b.part != StatePart::Replay) parts[static_cast<int>(b.part) - 1].update(b.data, bytes);
+  }
+  return {total.finish(), parts[0].finish(), parts[1].finish(), parts[2].finish(),
+          parts[3].finish()};
+}
+
+}  // namespace lockstep::algos

@@ -42,8 +42,8 @@ struct TabularConfig {
   uint64_t seed = 0;
   // Agents per shard (never derived from the thread count). An agent's step
   // is a few nanoseconds, so a shard must be large to pay for its hand-off:
-  // 100 agents run as one shard (measured 3.5x faster than 7 shards of 16 on
-  // 2 threads), 4096 as four.
+  // the book's 100 agents run as one shard, 4096 as four (bench/RESULTS.md,
+  // Tabular, compares shard sizes).
   size_t shard_size = 1024;
   // Every agent's greedy path is followed at this many points of the second
   // half of training, to report its usual route (a report: no effect on the tables).

@@ -113,8 +113,8 @@ class SoaVectorEnv final : public VectorEnv {
   }
 
   // Reject invalid actions before anything changes, naming the instance: one
-  // branch-free pass on the calling thread (vectorised; measured faster than a
-  // parallel pass, which costs a second parallel region per step), and only on
+  // branch-free pass on the calling thread (vectorised, and without the second
+  // parallel region per step that a parallel pass would cost), and only on
   // failure a search for the first bad index.
   void check_actions(std::span<const Action> actions) const {
     uint32_t bad = 0;  // an integer, not a bool: GCC 12 vectorises this reduction only then

@@ -157,8 +157,8 @@ void fused_linear_eigen(const float* x, const float* w, const float* bias, float
 }
 
 // The tiled kernel reads W from memory once per tile, so it wins while W stays
-// in L1 (measured: the PPO nets' 4x64 and 64x64 layers 10-15% faster; 256x128,
-// where W is 128 KB, 10-15% slower than Eigen's packed GEMM).
+// in L1 and loses to Eigen's packed GEMM once W outgrows it (bench/RESULTS.md,
+// Kernels, compares the two on the PPO nets' layers).
 constexpr size_t kTiledMaxWeightBytes = 32 * 1024;
 
 void fused_linear(const float* x, const float* w, const float* bias, float* y, size_t rows,

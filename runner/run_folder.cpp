@@ -195,8 +195,13 @@ void OutputFolder::commit() {
   if (committed_) return;
   committed_ = true;
   if (!replacing()) return;
-  // Checked again: the folder may have changed since it was claimed.
-  require_owned_(final_);
+  // Checked again: the folder may have changed since it was claimed. The new
+  // one is kept where it is when the old one cannot be replaced.
+  try {
+    require_owned_(final_);
+  } catch (const InputError& e) {
+    throw InputError(std::string(e.what()) + "; the new run is in " + writing_.string());
+  }
   const fs::path old = io::temporary_beside(final_);
   std::error_code error;
   fs::rename(final_, old, error);

@@ -165,6 +165,22 @@ class Safety(unittest.TestCase):
         for leftover in glob.glob(f"{WORK}/kept.tmp-*"):
             shutil.rmtree(leftover)
 
+    def test_a_force_run_keeps_the_old_folder_if_it_gains_a_foreign_file(self):
+        old = self.fresh_run("gained")
+        p = popen("train", PPO, "--out", old, "--force", "--total-steps", 2_000_000, "--threads", 2)
+        p.stdout.readline()
+        open(f"{old}/notes.txt", "w").write("written during the run")
+        time.sleep(0.3)
+        p.send_signal(signal.SIGINT)  # ends the run: it then tries to take the old one's place
+        out = p.stdout.read()
+        self.assertEqual(p.wait(), 2, out)
+        self.assertEqual(open(f"{old}/notes.txt").read(), "written during the run")
+        self.assertIn("reproduced 8 updates", run("verify", old))
+        kept = glob.glob(f"{WORK}/gained.tmp-*")
+        self.assertEqual(len(kept), 1)  # the new run, where the error line said
+        self.assertTrue(os.path.exists(f"{kept[0]}/run.h5"))
+        shutil.rmtree(kept[0])
+
     def test_export_never_overwrites_its_inputs_or_leaves_its_root(self):
         r = self.fresh_run("export_src")
         before = tree(r)

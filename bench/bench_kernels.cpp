@@ -24,33 +24,19 @@ static void forward_backward(benchmark::State& state, NetSpec spec, size_t batch
                          benchmark::Counter::kIsIterationInvariantRate);
 }
 
-BENCHMARK_CAPTURE(forward_backward, ppo_actor_b4096,
-                  mlp_spec("net", 4, {64, 64}, 2, Activation::Tanh), 4096, 256)
-    ->ArgName("threads")
-    ->Arg(1)
-    ->Arg(2)
-    ->UseRealTime();
-BENCHMARK_CAPTURE(forward_backward, ppo_critic_b4096,
-                  mlp_spec("net", 4, {64, 64}, 1, Activation::Tanh), 4096, 256)
-    ->ArgName("threads")
-    ->Arg(1)
-    ->Arg(2)
-    ->UseRealTime();
-BENCHMARK_CAPTURE(forward_backward, a3c_b4096, mlp_spec("net", 8, {256, 128}, 4, Activation::ELU),
-                  4096, 256)
-    ->ArgName("threads")
-    ->Arg(1)
-    ->Arg(2)
-    ->UseRealTime();
-BENCHMARK_CAPTURE(forward_backward, minatar_b32, minatar_spec("minatar", 4, 3), 32, 32)
-    ->ArgName("threads")
-    ->Arg(1)
-    ->Arg(2)
-    ->UseRealTime();
-BENCHMARK_CAPTURE(forward_backward, minatar_b256, minatar_spec("minatar", 4, 3), 256, 64)
-    ->ArgName("threads")
-    ->Arg(1)
-    ->Arg(2)
-    ->UseRealTime();
-
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  // The same networks as `lockstep bench kernels` (kernels::bench_networks).
+  for (const BenchNetwork& n : bench_networks())
+    benchmark::RegisterBenchmark(
+        (n.name + " b" + std::to_string(n.batch)).c_str(),
+        [n](benchmark::State& state) { forward_backward(state, n.spec, n.batch, n.shard); })
+        ->ArgName("threads")
+        ->Arg(1)
+        ->Arg(2)
+        ->UseRealTime();
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

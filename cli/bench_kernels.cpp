@@ -99,23 +99,16 @@ KernelBenchResult fused_vs_unfused(size_t in, size_t out, Activation act, size_t
 std::vector<KernelBenchResult> run_bench_kernels(int threads, double seconds) {
   ThreadPool pool(threads);
   std::vector<KernelBenchResult> results;
-  const size_t shard = 256;
-  results.push_back(network_case("ppo actor 4-64-64-2 tanh",
-                                 mlp_spec("actor", 4, {64, 64}, 2, Activation::Tanh), 4096, pool,
-                                 shard, seconds));
-  results.push_back(network_case("ppo critic 4-64-64-1 tanh",
-                                 mlp_spec("critic", 4, {64, 64}, 1, Activation::Tanh), 4096, pool,
-                                 shard, seconds));
-  results.push_back(network_case("a3c 8-256-128-4 elu",
-                                 mlp_spec("a3c", 8, {256, 128}, 4, Activation::ELU), 4096, pool,
-                                 shard, seconds));
+  const std::vector<BenchNetwork> networks = bench_networks();
+  for (size_t k = 0; k < 3; ++k)  // the dense nets, then the fused-vs-unfused layers
+    results.push_back(network_case(networks[k].name, networks[k].spec, networks[k].batch, pool,
+                                   networks[k].shard, seconds));
   results.push_back(fused_vs_unfused(4, 64, Activation::Tanh, 4096, pool, seconds));
   results.push_back(fused_vs_unfused(64, 64, Activation::Tanh, 4096, pool, seconds));
   results.push_back(fused_vs_unfused(256, 128, Activation::ELU, 4096, pool, seconds));
-  // MinAtar's DQN net: 10x10x4 input, conv 16 3x3 stride 1, fc 128, 3 actions.
-  const NetSpec minatar = minatar_spec("minatar", 4, 3);
-  results.push_back(network_case("minatar conv16-3x3 fc128", minatar, 32, pool, 32, seconds));
-  results.push_back(network_case("minatar conv16-3x3 fc128", minatar, 256, pool, 64, seconds));
+  for (size_t k = 3; k < networks.size(); ++k)
+    results.push_back(network_case(networks[k].name, networks[k].spec, networks[k].batch, pool,
+                                   networks[k].shard, seconds));
   return results;
 }
 

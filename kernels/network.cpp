@@ -391,4 +391,16 @@ void Network::jvp_shard(const float* direction, float* tangent, size_t begin, si
   }
 }
 
+std::vector<BenchNetwork> bench_networks() {
+  // MinAtar's DQN net: 10x10x4 input, conv 16 3x3 stride 1, fc 128, 3 actions.
+  return {
+      {"ppo actor 4-64-64-2 tanh", mlp_spec("actor", 4, {64, 64}, 2, Activation::Tanh), 4096, 256},
+      {"ppo critic 4-64-64-1 tanh", mlp_spec("critic", 4, {64, 64}, 1, Activation::Tanh), 4096,
+       256},
+      {"a3c 8-256-128-4 elu", mlp_spec("a3c", 8, {256, 128}, 4, Activation::ELU), 4096, 256},
+      {"minatar conv16-3x3 fc128", minatar_spec("minatar", 4, 3), 32, 32},
+      {"minatar conv16-3x3 fc128", minatar_spec("minatar", 4, 3), 256, 64},
+  };
+}
+
 }  // namespace lockstep::kernels

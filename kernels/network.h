@@ -53,6 +53,16 @@ NetSpec mlp_spec(std::string name, size_t inputs, const std::vector<size_t>& hid
 // MinAtar's DQN net: 10x10xC input, conv 16 3x3 stride 1, fc 128, |A| outputs (ReLU).
 NetSpec minatar_spec(std::string name, size_t channels, size_t actions);
 
+// The networks the benchmarks time, one list for `lockstep bench kernels` and
+// bench/bench_kernels: PPO's CartPole actor and critic, the book's A3C net and
+// MinAtar's DQN net, each at the batch and shard size it trains with.
+struct BenchNetwork {
+  std::string name;
+  NetSpec spec;
+  size_t batch, shard;
+};
+std::vector<BenchNetwork> bench_networks();
+
 class Network {
  public:
   // Preallocates everything for batches of up to max_batch samples.

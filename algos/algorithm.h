@@ -50,6 +50,8 @@ class Trainer {
   virtual const PhaseTimes& times() const = 0;
 };
 
+enum class ActorUse { Evaluation, Export };
+
 // A trained policy acting on fresh environments (eval, export): the
 // environment pipeline as training had it (wrappers; normalisers frozen) and
 // the policy, whose parameters a checkpoint fills.
@@ -82,9 +84,11 @@ class AlgorithmConfig {
   virtual void validate() const = 0;
   virtual uint64_t seed() const = 0;
   virtual std::unique_ptr<Trainer> trainer(ThreadPool& pool) const = 0;
-  // The policy on `instances` fresh environments whose resets are seeded by
-  // `seed` (a seed training never used).
-  virtual std::unique_ptr<Actor> actor(ThreadPool& pool, size_t instances, uint64_t seed) const = 0;
+  // The policy on `instances` fresh environments, for `use`: its reset and
+  // sampling streams have purposes of their own (StreamPurpose::EvalReset,
+  // ExportReset, ...), so with the run's own seed they never meet training's.
+  virtual std::unique_ptr<Actor> actor(ThreadPool& pool, size_t instances, uint64_t seed,
+                                       ActorUse use) const = 0;
 };
 
 struct Algorithm {

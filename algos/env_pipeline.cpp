@@ -41,10 +41,12 @@ WrapperOptions wrapper_options(const EnvConfig& c, uint64_t seed, bool training)
 
 // --- OnPolicyEnv ---------------------------------------------------------------------------
 
-OnPolicyEnv::OnPolicyEnv(const EnvConfig& c, ThreadPool& pool, uint64_t seed, bool training)
-    : config_(c), seed_(seed), training_(training) {
+OnPolicyEnv::OnPolicyEnv(const EnvConfig& c, ThreadPool& pool, uint64_t seed, bool training,
+                         StreamPurpose reset, StreamPurpose act)
+    : config_(c), seed_(seed), act_purpose_(act), training_(training) {
   validate(c);
   VectorEnvOptions options;
+  options.reset_purpose = reset;
   options.num_envs = c.num_envs;
   options.shard_size = c.shard_size;
   options.physics = c.physics == "fast" ? Physics::Fast : Physics::Exact;
@@ -190,8 +192,7 @@ void OnPolicyEnv::draw_actions(ThreadPool& pool, ActorCritic& agent, uint64_t ve
   pool.for_each_shard(n, config_.shard_size, [&](size_t, size_t begin, size_t end) {
     agent.policy_rows(begin, end);
     for (size_t i = begin; i < end; ++i) {
-      RngStream rng(seed_, StreamPurpose::Evaluation, static_cast<uint32_t>(i),
-                    vector_step * words);
+      RngStream rng(seed_, act_purpose_, static_cast<uint32_t>(i), vector_step * words);
       if (agent.discrete())
         agent.sample(i, rng, deterministic, &int_actions[i]);
       else

@@ -78,7 +78,12 @@ WrapperOptions wrapper_options(const EnvConfig& config, uint64_t seed, bool trai
 // The environment, its wrappers and normalisers, and the current observation.
 class OnPolicyEnv {
  public:
-  OnPolicyEnv(const EnvConfig& config, ThreadPool& pool, uint64_t seed, bool training);
+  // `reset` and `act`: the purposes of the reset streams and of draw_actions'
+  // sampling streams (training's by default; evaluation and export have their
+  // own, so that with the run's own seed they never meet training's streams).
+  OnPolicyEnv(const EnvConfig& config, ThreadPool& pool, uint64_t seed, bool training,
+              StreamPurpose reset = StreamPurpose::EnvReset,
+              StreamPurpose act = StreamPurpose::Evaluation);
   const EnvSpec& spec() const { return env_->spec(); }
   size_t num_envs() const { return env_->num_envs(); }
   void reset();
@@ -89,7 +94,7 @@ class OnPolicyEnv {
                double gamma, std::vector<EpisodeRecord>& episodes, PhaseTimes& times);
   // One step of the policy without learning (evaluation): forward, sample (or
   // the mode), step; finished episodes are appended. Sampling streams:
-  // (seed, Evaluation, instance) at vector_step.
+  // (seed, the act purpose, instance) at vector_step.
   void act(ThreadPool& pool, ActorCritic& agent, uint64_t vector_step, bool deterministic,
            std::vector<EpisodeRecord>& episodes);
   // Draws the agent's actions for the current observations into `int_actions`
@@ -110,6 +115,7 @@ class OnPolicyEnv {
 
   EnvConfig config_;
   uint64_t seed_;
+  StreamPurpose act_purpose_;
   bool training_;
   std::unique_ptr<WrappedVectorEnv> env_;
   RunningMeanStd obs_stats_, return_stats_;

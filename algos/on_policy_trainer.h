@@ -54,10 +54,13 @@ class OnPolicyTrainer final : public Trainer {
 // The actor-critic's policy on an OnPolicyEnv that does not learn.
 class OnPolicyActor final : public Actor {
  public:
-  OnPolicyActor(const OnPolicyConfig& c, ThreadPool& pool, size_t instances, uint64_t seed)
+  OnPolicyActor(const OnPolicyConfig& c, ThreadPool& pool, size_t instances, uint64_t seed,
+                ActorUse use)
       : pool_(pool),
         normalize_obs_(c.env.normalize_obs),
-        env_(with_instances(c.env, instances), pool, seed, false),
+        env_(with_instances(c.env, instances), pool, seed, false,
+             use == ActorUse::Export ? StreamPurpose::ExportReset : StreamPurpose::EvalReset,
+             use == ActorUse::Export ? StreamPurpose::ExportActions : StreamPurpose::Evaluation),
         agent_(c.net, env_.spec(), instances, c.env.shard_size, c.seed) {}
   const EnvSpec& env_spec() const override { return env_.spec(); }
   std::vector<BufferView> checkpoint_buffers() override {
@@ -103,8 +106,9 @@ class OnPolicyAlgorithmConfig final : public AlgorithmConfig {
   std::unique_ptr<Trainer> trainer(ThreadPool& pool) const override {
     return std::make_unique<OnPolicyTrainer<Algo, Config>>(config_, pool, names_, metrics_);
   }
-  std::unique_ptr<Actor> actor(ThreadPool& pool, size_t instances, uint64_t seed) const override {
-    return std::make_unique<OnPolicyActor>(config_, pool, instances, seed);
+  std::unique_ptr<Actor> actor(ThreadPool& pool, size_t instances, uint64_t seed,
+                               ActorUse use) const override {
+    return std::make_unique<OnPolicyActor>(config_, pool, instances, seed, use);
   }
   const Config& config() const { return config_; }
 

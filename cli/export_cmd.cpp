@@ -187,7 +187,8 @@ struct Collected {
 Collected collect(const ExportOptions& o, const algos::AlgorithmConfig& config,
                   const fs::path& checkpoint, uint64_t seed) {
   ThreadPool pool(o.threads);
-  const std::unique_ptr<algos::Actor> actor = config.actor(pool, o.instances, seed);
+  const std::unique_ptr<algos::Actor> actor =
+      config.actor(pool, o.instances, seed, algos::ActorUse::Export);
   const EnvSpec& spec = actor->env_spec();
   const size_t n = o.instances, d = spec.observation_space.flat_size(),
                ad = spec.action_space.flat_size();
@@ -228,7 +229,7 @@ Collected collect(const ExportOptions& o, const algos::AlgorithmConfig& config,
   std::vector<uint64_t> first_step(n, 0);
   std::vector<int32_t> int_actions(discrete ? n : 0);
   std::vector<float> float_actions(discrete ? 0 : n * ad);
-  RngStream random_actions(seed, StreamPurpose::Evaluation, 0xFFFFFFu);
+  RngStream random_actions(seed, StreamPurpose::ExportActions, 0xFFFFFFu);
   // The observation (and physics state) before each step: pushed after the
   // previous step, in the same pass as its action and reward, and once after
   // the reset (so the last step's push leaves one unused row a lane).
@@ -513,8 +514,9 @@ int export_command(const ExportOptions& o) {
                        "' is inside a run's checkpoints folder, where resume looks for its "
                        "checkpoints; write it elsewhere");
   }
-  const uint64_t seed = o.seed >= 0 ? static_cast<uint64_t>(o.seed)
-                                    : config->seed() + 1'000'003;  // not a training seed
+  // The run's seed (or --seed) with export's own stream purposes (ExportReset,
+  // ExportActions): states and draws the training never saw.
+  const uint64_t seed = o.seed >= 0 ? static_cast<uint64_t>(o.seed) : config->seed();
   Collected c = collect(o, *config, checkpoint, seed);
   if (o.format == "d4rl")  // the file's order: instance by instance, each in time order
     std::stable_sort(c.episodes.begin(), c.episodes.end(), [](const Episode& a, const Episode& b) {

@@ -17,7 +17,7 @@ struct ExportOptions {
       out;                 // Minari: the datasets root; D4RL: the file (defaults in RUN_DIR)
   std::string dataset_id;  // Minari: namespace/name-vN (default lockstep/<run>-v0)
   bool deterministic = false;
-  long long seed = -1;  // -1: derived from the run's seed
+  long long seed = -1;  // -1: the run's seed (with export's own stream purposes)
   int threads = 0;
   bool json = false;
 };

@@ -354,7 +354,9 @@ int run(int argc, char** argv) {
   export_cmd->add_option("--dataset-id", export_options.dataset_id,
                          "Minari id namespace/name-vN (default lockstep/<run>-v0)");
   export_cmd->add_flag("--deterministic", export_options.deterministic, "the policy's mode");
-  export_cmd->add_option("--seed", export_options.seed, "collection seed")
+  export_cmd
+      ->add_option("--seed", export_options.seed,
+                   "collection seed (default: the run's, with export's own stream purposes)")
       ->check(whole(0, kMaxSeed));
   export_cmd->add_option("--threads", export_options.threads, "threads (0: all cores)")
       ->check(whole(0, kMaxThreads));
@@ -390,7 +392,8 @@ int run(int argc, char** argv) {
                  "take the policy's mode instead of sampling");
   eval->add_option("--threads", eval_options.threads, "threads (0: all cores)")
       ->check(whole(0, kMaxThreads));
-  eval->add_option("--seed", eval_options.seed, "evaluation seed (default: derived from the run's)")
+  eval->add_option("--seed", eval_options.seed,
+                   "evaluation seed (default: the run's, with evaluation's own stream purposes)")
       ->check(whole(0, kMaxSeed));
   eval->add_flag("--json", eval_options.json, "print one JSON object");
 

@@ -850,12 +850,13 @@ int eval_command(const EvalOptions& o) {
     throw InputError(o.run_dir + ": eval runs ppo and a2c runs; use `lockstep show` for tabular");
   io::Config config = io::Config::parse(file.attribute("config"), file.path() + " (stored config)");
   const auto c = read_registered(config, read_algo(config));
-  // Fresh seeds: a reset and sampling seed the training never used.
-  const uint64_t eval_seed =
-      o.seed >= 0 ? static_cast<uint64_t>(o.seed) : c->seed() ^ 0x9E3779B97F4A7C15ull;
+  // The run's seed (or --seed) with evaluation's own stream purposes: states
+  // and draws the training never saw.
+  const uint64_t eval_seed = o.seed >= 0 ? static_cast<uint64_t>(o.seed) : c->seed();
   ThreadPool pool(o.threads);
   // One episode per instance: no bias to short episodes.
-  const std::unique_ptr<algos::Actor> actor = c->actor(pool, o.episodes, eval_seed);
+  const std::unique_ptr<algos::Actor> actor =
+      c->actor(pool, o.episodes, eval_seed, algos::ActorUse::Evaluation);
   load_checkpoint(run, find_checkpoint(run), actor->checkpoint_buffers());
   actor->reset();
   WrappedVectorEnv& env = actor->env();

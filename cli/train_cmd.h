@@ -76,7 +76,7 @@ struct EvalOptions {
   size_t episodes = 100;
   bool deterministic = false;
   int threads = 0;
-  long long seed = -1;  // -1: a seed derived from the run's, never used in training
+  long long seed = -1;  // -1: the run's seed (with evaluation's own stream purposes)
   bool json = false;
 };
 int eval_command(const EvalOptions& options);

@@ -19,14 +19,17 @@ namespace lockstep {
 
 // Every use of randomness has its own purpose, so streams never overlap.
 enum class StreamPurpose : uint32_t {
-  EnvReset = 1,      // initial states, index = env instance
-  BenchActions = 2,  // random actions of `lockstep bench env`, index = step
-  Init = 3,          // network initialisers, index = hash(network, layer, part)
-  Sample = 4,        // action sampling from a policy, index = sample or agent
-  Evaluation = 5,    // evaluation rollouts (greedy paths' tie-breaks), index = agent
-  ActionNoise = 6,   // exploration noise added by the action wrapper, index = env instance
-  Shuffle = 7,       // minibatch permutations, index = update
-  Test = 0xFFFF,     // unit tests
+  EnvReset = 1,        // initial states, index = env instance
+  BenchActions = 2,    // random actions of `lockstep bench env`, index = step
+  Init = 3,            // network initialisers, index = hash(network, layer, part)
+  Sample = 4,          // action sampling from a policy, index = sample or agent
+  Evaluation = 5,      // evaluation rollouts (greedy paths' tie-breaks), index = agent
+  ActionNoise = 6,     // exploration noise added by the action wrapper, index = env instance
+  Shuffle = 7,         // minibatch permutations, index = update
+  EvalReset = 8,       // initial states of `lockstep eval`'s environments, index = env instance
+  ExportReset = 9,     // ... of `lockstep export`'s, index = env instance
+  ExportActions = 10,  // the actions `lockstep export` draws (policy or random), index = instance
+  Test = 0xFFFF,       // unit tests
 };
 
 inline std::array<uint32_t, 4> philox_block(uint64_t seed, uint32_t purpose, uint32_t index,

@@ -40,6 +40,7 @@ class SoaVectorEnv final : public VectorEnv {
         pool_(pool),
         shard_size_(options.shard_size == 0 ? 256 : options.shard_size),
         seed_(1, 0),
+        reset_purpose_(options.reset_purpose),
         reset_counter_(options.num_envs, 0),
         episode_length_(options.num_envs, 0),
         episode_return_(options.num_envs, 0.0),
@@ -196,7 +197,7 @@ class SoaVectorEnv final : public VectorEnv {
   }
 
   void reset_instance(size_t i) {
-    RngStream rng(seed_[0], StreamPurpose::EnvReset, static_cast<uint32_t>(i), reset_counter_[i]);
+    RngStream rng(seed_[0], reset_purpose_, static_cast<uint32_t>(i), reset_counter_[i]);
     kernel_.reset(i, rng, observations_.data());
     reset_counter_[i] = rng.counter;
   }
@@ -204,7 +205,8 @@ class SoaVectorEnv final : public VectorEnv {
   Kernel kernel_;
   ThreadPool& pool_;
   size_t shard_size_;
-  std::vector<uint64_t> seed_;        // one element, a buffer so it checkpoints like the rest
+  std::vector<uint64_t> seed_;  // one element, a buffer so it checkpoints like the rest
+  StreamPurpose reset_purpose_;
   SoaArray<uint64_t> reset_counter_;  // words consumed from each instance's reset stream
   SoaArray<int32_t> episode_length_;
   SoaArray<double> episode_return_;

@@ -12,6 +12,7 @@
 #include <utility>
 #include <vector>
 
+#include "engine/rng.h"
 #include "engine/soa_array.h"
 #include "engine/spaces.h"
 #include "engine/state.h"
@@ -32,6 +33,9 @@ struct VectorEnvOptions {
   Physics physics = Physics::Exact;
   NumpySemantics numpy = NumpySemantics::V2;
   int max_episode_steps = -1;  // -1: the spec's limit; 0: none
+  // The purpose of the reset streams: training's, or evaluation's or export's
+  // (so that with the run's own seed they never meet training's).
+  StreamPurpose reset_purpose = StreamPurpose::EnvReset;
   // Grid worlds with obstacles: a custom layout of (x = column, y = row)
   // cells replacing the default one; empty: the default.
   std::vector<std::pair<int, int>> obstacles;
@@ -56,7 +60,8 @@ class VectorEnv {
   size_t action_dim() const { return action_dim_; }  // 1 for Discrete
   int max_episode_steps() const { return max_episode_steps_; }
 
-  // Resets every instance; instance i draws from the stream (seed, EnvReset, i).
+  // Resets every instance; instance i draws from the stream (seed, the
+  // options' reset purpose, i).
   virtual void reset(uint64_t seed) = 0;
   // Discrete envs take num_envs() ints in [0, n); Box envs num_envs() *
   // action_dim() floats (clipped as Gymnasium does; NaN is an error). The wrong

@@ -388,20 +388,26 @@ class Safety(unittest.TestCase):
     # --- 5. Interruptions -------------------------------------------------------------------
 
     def test_kill_before_the_first_checkpoint_resumes_from_step_zero(self):
+        # Updates of 262,144 steps: a kill right after the first line comes
+        # before the first update (and so before any checkpoint) ends.
+        big = ["--set", "num_envs=1024", "--set", "ppo.rollout_steps=256", "--total-steps",
+               2 * 262144, "--threads", 2]
+        reference = f"{WORK}/early_reference"
+        shutil.rmtree(reference, ignore_errors=True)
+        digest = digest_of(run("train", PPO, "--out", reference, *big))
         r = f"{WORK}/early"
         shutil.rmtree(r, ignore_errors=True)
-        p = popen("train", PPO, "--out", r, *SHORT)
+        p = popen("train", PPO, "--out", r, *big)
         p.stdout.readline()
         p.kill()
         p.wait()
-        for c in checkpoints(r):
-            os.remove(c)  # as if it had died before the first one
+        self.assertEqual(checkpoints(r), [])
         with h5py.File(f"{r}/run.h5", "r") as f:
             self.assertEqual(attr(f, "kind"), "lockstep run")
-        if int(h5py.File(f"{r}/run.h5", "r").attrs["updates"]) == 0:
-            out = run("resume", r, "--threads", 2)
-            self.assertIn("no checkpoint yet", out)
-            self.assertEqual(digest_of(out), self.digest)
+            self.assertEqual(int(f.attrs["updates"]), 0)
+        out = run("resume", r, "--threads", 1)
+        self.assertIn("no checkpoint yet", out)
+        self.assertEqual(digest_of(out), digest)
 
     def test_stale_temporaries_are_removed_by_the_next_writer(self):
         r = self.fresh_run("stale")

@@ -11,6 +11,7 @@
 #include <memory>
 #include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "algos/train_log.h"
@@ -21,6 +22,13 @@
 #include "engine/wrappers.h"
 
 namespace lockstep::algos {
+
+// What an algorithm adds to the end of a run: named numbers for summary.json
+// and lines for the terminal (tabular: its agents' greedy paths).
+struct RunReport {
+  std::vector<std::pair<std::string, double>> values;
+  std::vector<std::string> lines;
+};
 
 class Trainer {
  public:
@@ -36,7 +44,9 @@ class Trainer {
   virtual uint64_t steps() const = 0;      // environment steps done, all instances
   virtual uint64_t planned_iterations() const = 0;
   virtual uint64_t steps_per_iteration() const = 0;
-  // The episodes that ended in the last iteration.
+  virtual uint64_t episodes_done() const = 0;  // training episodes ended, all instances
+  // The episodes that ended in the last iteration (logged one by one; an
+  // algorithm whose runs end millions may log per-iteration sums instead).
   virtual std::span<const EpisodeRecord> episodes() const = 0;
   // The last iteration's log row: its values, in the order of metric_names().
   virtual const std::vector<std::string>& metric_names() const = 0;
@@ -48,6 +58,7 @@ class Trainer {
   virtual std::vector<BufferView> state() = 0;
   virtual Digest128 param_digest() const = 0;  // the parameters alone (the summary's digest)
   virtual const PhaseTimes& times() const = 0;
+  virtual RunReport report() { return {}; }
 };
 
 enum class ActorUse { Evaluation, Export };

@@ -31,6 +31,7 @@ class OnPolicyTrainer final : public Trainer {
   uint64_t steps() const override { return run().steps(); }
   uint64_t planned_iterations() const override { return run().total_updates; }
   uint64_t steps_per_iteration() const override { return run().config.steps_per_update(); }
+  uint64_t episodes_done() const override { return run().episodes_done(); }
   std::span<const EpisodeRecord> episodes() const override { return run().episodes; }
   const std::vector<std::string>& metric_names() const override { return names_; }
   std::span<const double> metrics() const override { return values_; }

@@ -3,6 +3,7 @@
 #include "algos/a2c.h"
 #include "algos/on_policy_trainer.h"
 #include "algos/ppo.h"
+#include "algos/tabular.h"
 #include "engine/error.h"
 
 namespace lockstep::algos {
@@ -35,6 +36,8 @@ const Algorithm kAlgorithms[] = {
        return on_policy<A2c, A2cConfig>({"lr", "policy_loss", "value_loss", "entropy", "grad_norm"},
                                         &a2c_metrics);
      }},
+    {"tabular", "the book's tabular TD methods, batched over independent agents",
+     &new_tabular_config},
 };
 
 }  // namespace
@@ -49,7 +52,7 @@ const Algorithm& find_algorithm(std::string_view name) {
     if (a.name == name) return a;
     known += (known.empty() ? "" : ", ") + std::string(a.name);
   }
-  throw InputError("unknown algorithm '" + std::string(name) + "' (known: " + known + ", tabular)");
+  throw InputError("unknown algorithm '" + std::string(name) + "' (known: " + known + ")");
 }
 
 }  // namespace lockstep::algos

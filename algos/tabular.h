@@ -1,13 +1,16 @@
 #pragma once
 // Tabular TD methods of the book's chapter 2, batched over independent agents.
+#include <algorithm>
 #include <cstdint>
-#include <functional>
 #include <memory>
+#include <span>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "algos/algorithm.h"
 #include "engine/config_fields.h"
+#include "engine/rng.h"
 #include "engine/thread_pool.h"
 #include "engine/vector_env.h"
 
@@ -48,6 +51,20 @@ struct TabularConfig {
   // Every agent's greedy path is followed at this many points of the second
   // half of training, to report its usual route (a report: no effect on the tables).
   uint64_t path_checks = 0;
+  // One iteration (a log row; checkpoints fall between iterations) ends when
+  // the slowest agent has finished this many more episodes; 0: a hundredth of
+  // `episodes`.
+  uint64_t episodes_per_iteration = 0;
+  // The exploration rate of an agent that has finished `episode` episodes.
+  double epsilon_at(uint64_t episode) const {
+    if (epsilon_decay_episodes == 0) return epsilon;
+    const double frac =
+        std::min(1.0, static_cast<double>(episode) / static_cast<double>(epsilon_decay_episodes));
+    return epsilon + (epsilon_final - epsilon) * frac;
+  }
+  uint64_t iteration_episodes() const {
+    return episodes_per_iteration ? episodes_per_iteration : std::max<uint64_t>(1, episodes / 100);
+  }
 };
 
 template <class V>
@@ -74,6 +91,9 @@ void visit_fields(V& v, TabularConfig& c) {
   v("tabular.obstacles", c.obstacles, "book/GridWorld: [x, y] cells of a custom layout");
   v("tabular.path_checks", c.path_checks,
     "greedy-path checks in the second half of training (a report)", between(0, 100000));
+  v("tabular.episodes_per_iteration", c.episodes_per_iteration,
+    "an iteration (log row) ends when the slowest agent has this many more episodes; 0: "
+    "episodes / 100");
 }
 
 // Rejects a config whose values are out of range, naming the key.
@@ -86,6 +106,7 @@ struct GreedyPath {
   bool fell = false;          // ended by a -100 reward
 };
 
+// Every agent's tables.
 struct TabularResult {
   size_t num_states = 0, num_actions = 0;
   std::vector<double> q;  // [agent][state][action] (control methods)
@@ -93,19 +114,9 @@ struct TabularResult {
   std::vector<double> mean_return_last_100;  // per agent
   uint64_t steps = 0;                        // environment steps, all agents
   uint64_t updates = 0;                      // value updates, all agents
-  double seconds = 0;  // wall time of training, observer calls left out (logging only)
 };
 
-// Called every `every` lockstep steps with the tables so far (q only; v and
-// the returns are filled at the end) and the fewest episodes any agent has
-// finished. It reads, never changes, the numbers.
-struct TabularObserver {
-  uint64_t every = 0;  // 0: never
-  std::function<void(uint64_t step, uint64_t episodes, const TabularResult& so_far)> fn;
-};
-
-TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool,
-                            const TabularObserver& observer = {});
+bool is_control(const TabularConfig& config);  // a method with Q and a policy to follow
 
 // Follows agent k's greedy policy (ties broken by a Philox draw) from the
 // start for at most max_moves moves, or until a cell repeats. The finder keeps
@@ -115,7 +126,11 @@ class GreedyPathFinder {
  public:
   explicit GreedyPathFinder(const TabularConfig& config);  // config must outlive it
   ~GreedyPathFinder();
-  GreedyPath operator()(const TabularResult& result, size_t agent, size_t max_moves = 200);
+  // `q`: every agent's Q table, [agent][state][action].
+  GreedyPath operator()(std::span<const double> q, size_t agent, size_t max_moves = 200);
+  GreedyPath operator()(const TabularResult& result, size_t agent, size_t max_moves = 200) {
+    return (*this)(result.q, agent, max_moves);
+  }
 
  private:
   const TabularConfig& config_;
@@ -127,5 +142,74 @@ class GreedyPathFinder {
 // One path, with a finder of its own.
 GreedyPath greedy_path(const TabularConfig& config, const TabularResult& result, size_t agent,
                        size_t max_moves = 200);
+
+// K agents learning in lockstep, one iteration at a time (algos/algorithm.h):
+// the tables, traces, environments, streams and counters are its state, so a
+// tabular run checkpoints, resumes and verifies as any other. Each iteration's
+// log row sums the episodes that ended in it (a book run ends ten million).
+class TabularTrainer final : public Trainer {
+ public:
+  TabularTrainer(const TabularConfig& config, ThreadPool& pool);
+  ~TabularTrainer() override;
+
+  const EnvSpec& env_spec() const override;
+  bool more(uint64_t until_steps) const override;
+  void iterate() override;
+  uint64_t iteration() const override { return counters_[0]; }
+  uint64_t steps() const override { return counters_[1]; }
+  uint64_t planned_iterations() const override;
+  uint64_t steps_per_iteration() const override { return 0; }  // episodes vary in length
+  uint64_t episodes_done() const override;
+  std::span<const EpisodeRecord> episodes() const override { return {}; }
+  const std::vector<std::string>& metric_names() const override;
+  std::span<const double> metrics() const override { return metrics_; }
+  StateDigest digest() override { return digest_of(state_); }
+  std::vector<BufferView> state() override { return state_; }
+  Digest128 param_digest() const override;
+  const PhaseTimes& times() const override { return times_; }
+  RunReport report() override;
+
+  // The tables so far (v: max_a Q for control) and each agent's mean return.
+  TabularResult result() const;
+
+ private:
+  int32_t choose(size_t agent, int32_t cell, RngStream& rng) const;
+  void step_agents();
+  void check_paths(uint64_t slowest_episodes);
+  uint64_t total_value_updates() const;
+  static constexpr size_t kRecent = 100;  // each agent's last 100 returns, a ring
+
+  const TabularConfig config_;
+  ThreadPool& pool_;
+  std::unique_ptr<VectorEnv> env_;
+  size_t num_states_ = 0, num_actions_ = 0;
+  int32_t start_cell_ = 0;
+  uint64_t per_iteration_ = 1;
+  // The state: q or v (parameters), traces (optimizer), the environments,
+  // each agent's cell, action, return so far and last 100 returns
+  // (environment), each agent's stream position, episodes and value updates,
+  // and the run's counters (rng).
+  std::vector<double> q_, v_, traces_;
+  std::vector<int32_t> cell_, action_;
+  std::vector<double> episode_return_, recent_;
+  std::vector<uint64_t> stream_words_, episodes_done_, value_updates_;
+  std::vector<uint64_t> counters_{0, 0, 0};  // {iteration, steps, path checks done}
+  std::vector<int32_t> route_moves_;  // [agent][check]: moves of its greedy path, -1: no goal
+  std::vector<BufferView> state_;
+  // Scratch of an iteration: the streams (from stream_words_), the episodes
+  // that ended and their returns, per agent (summed in agent order).
+  std::vector<RngStream> streams_;
+  std::vector<uint64_t> ended_;
+  std::vector<double> ended_return_;
+  std::vector<double> metrics_;
+  std::unique_ptr<GreedyPathFinder> find_path_;
+  PhaseTimes times_;
+};
+
+// Trains until every agent has finished its episodes.
+TabularResult train_tabular(const TabularConfig& config, ThreadPool& pool);
+
+// The registry's entry (algos/registry.cpp).
+std::unique_ptr<AlgorithmConfig> new_tabular_config();
 
 }  // namespace lockstep::algos

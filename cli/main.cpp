@@ -19,9 +19,7 @@
 
 #include "cli/bench_env.h"
 #include "cli/bench_kernels.h"
-#include "cli/export_cmd.h"
-#include "cli/tabular_cmd.h"
-#include "cli/train_cmd.h"
+#include "cli/commands.h"
 #include "engine/build_info.h"
 #include "engine/error.h"
 #include "engine/thread_pool.h"
@@ -399,11 +397,13 @@ int run(int argc, char** argv) {
 
   std::string show_dir;
   size_t show_agent = 0;
-  bool show_json = false;
+  bool show_json = false, show_values = false;
   auto* show = app.add_subcommand("show", "show a tabular run: greedy path on the grid");
   show->add_option("RUN_DIR", show_dir, "run folder")->required();
   show->add_option("--agent", show_agent, "which agent")->check(whole(0, kMaxInstances));
   show->add_flag("--json", show_json, "every agent's greedy path as JSON");
+  show->add_flag("--values", show_values,
+                 "every agent's value table as CSV (agent,state,action,value)");
 
   try {
     app.parse(argc, argv);
@@ -438,7 +438,7 @@ int run(int argc, char** argv) {
   if (*inspect) return inspect_command(inspect_path);
   if (*export_cmd) return export_command(export_options);
   if (*bench_train) return bench_train_command(bench_train_options);
-  if (*show) return show_command(show_dir, show_agent, show_json);
+  if (*show) return show_command(show_dir, show_agent, show_json, show_values);
   if (*bench_kernels) return cmd_bench_kernels(kernel_threads, kernel_seconds, kernel_json);
   if (*bench_env) {
     bench_config.physics = parse_physics(bench_physics);

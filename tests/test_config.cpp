@@ -8,11 +8,13 @@
 #include <set>
 #include <string>
 
+#include "algos/a2c.h"
+#include "algos/ppo.h"
 #include "algos/tabular.h"
-#include "cli/train_cmd.h"
 #include "engine/error.h"
 #include "io/config.h"
 #include "io/config_fields.h"
+#include "runner/session.h"
 
 namespace lockstep {
 namespace {
@@ -68,20 +70,23 @@ TEST(Config, ResolvedConfigsReadBackToTheSameValues) {
     config.get("algo", algo);
     std::string first, second;
     if (algo == "ppo") {
-      first = resolved("ppo", cli::read_ppo_config(text, "preset"));
-      second = resolved("ppo", cli::read_ppo_config(first, "resolved"));
+      first = resolved("ppo", runner::read_config_as<algos::PpoConfig>(text, "preset", "ppo"));
+      second = resolved("ppo", runner::read_config_as<algos::PpoConfig>(first, "resolved", "ppo"));
     } else if (algo == "a2c") {
-      first = resolved("a2c", cli::read_a2c_config(text, "preset"));
-      second = resolved("a2c", cli::read_a2c_config(first, "resolved"));
+      first = resolved("a2c", runner::read_config_as<algos::A2cConfig>(text, "preset", "a2c"));
+      second = resolved("a2c", runner::read_config_as<algos::A2cConfig>(first, "resolved", "a2c"));
     } else {
-      continue;  // tabular: through the command line (cli tests)
+      ASSERT_EQ(algo, "tabular") << entry.path();
+      first = resolved("tabular",
+                       runner::read_config_as<algos::TabularConfig>(text, "preset", "tabular"));
+      second = resolved("tabular",
+                        runner::read_config_as<algos::TabularConfig>(first, "resolved", "tabular"));
     }
     EXPECT_EQ(first, second) << entry.path();
-    EXPECT_NE(first.find("[ppo]") == std::string::npos ? first.find("[a2c]") : 0,
-              std::string::npos);
+    EXPECT_NE(first.find("[" + algo + "]"), std::string::npos);
     ++presets;
   }
-  EXPECT_GE(presets, 8u);
+  EXPECT_GE(presets, 12u);
 }
 
 TEST(Config, ChecksNameTheKeyAndWhereItsValueCameFrom) {

@@ -14,12 +14,14 @@
 #include <string>
 #include <vector>
 
+#include "algos/a2c.h"
+#include "algos/ppo.h"
 #include "algos/tabular.h"
 #include "cli/bench_env.h"
-#include "cli/train_cmd.h"
 #include "engine/build_info.h"
 #include "envs/registry.h"
 #include "io/config.h"
+#include "runner/session.h"
 
 namespace lockstep {
 namespace {
@@ -72,8 +74,9 @@ TEST(Pinned, PpoRuns) {
     for (int threads : {1, 2})
       expect_pinned(
           std::string(pin.preset) + ", " + std::to_string(threads) + " threads",
-          final_state<algos::Ppo>(
-              cli::read_ppo_config(preset(pin.preset, pin.overrides), pin.preset), threads),
+          final_state<algos::Ppo>(runner::read_config_as<algos::PpoConfig>(
+                                      preset(pin.preset, pin.overrides), pin.preset, "ppo"),
+                                  threads),
           pin.digest);
 }
 
@@ -87,8 +90,9 @@ TEST(Pinned, A2cRuns) {
     for (int threads : {1, 2})
       expect_pinned(
           std::string(pin.preset) + ", " + std::to_string(threads) + " threads",
-          final_state<algos::A2c>(
-              cli::read_a2c_config(preset(pin.preset, pin.overrides), pin.preset), threads),
+          final_state<algos::A2c>(runner::read_config_as<algos::A2cConfig>(
+                                      preset(pin.preset, pin.overrides), pin.preset, "a2c"),
+                                  threads),
           pin.digest);
 }
 

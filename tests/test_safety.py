@@ -6,6 +6,7 @@ it makes (the current folder and $HOME of each command are inside it too);
 none touches a system path. Usage: test_safety.py LOCKSTEP CONFIGS_DIR DATA_DIR"""
 import glob
 import json
+import math
 import os
 import shutil
 import signal
@@ -146,8 +147,9 @@ class Safety(unittest.TestCase):
         target = self.fresh_run("replaced")
         run("train", f"{CONFIGS}/book/qlearning_cliff.toml", "--set", "tabular.episodes=10",
             "--out", target, "--force")
-        self.assertTrue(os.path.exists(f"{target}/values.csv"))
-        self.assertFalse(os.path.exists(f"{target}/checkpoints"))
+        with h5py.File(f"{target}/run.h5") as f:
+            self.assertEqual(attr(f, "algo"), "tabular")
+        self.assertTrue(checkpoints(target))
         out = run("train", PPO, "--out", target, "--force", *SHORT)
         self.assertEqual(digest_of(out), self.digest)
         self.assertEqual(glob.glob(f"{WORK}/replaced.tmp-*"), [])
@@ -365,25 +367,36 @@ class Safety(unittest.TestCase):
             f.write("\ufeff" + "\n".join(golden) + "\n")
         self.assertIn(" 0 mismatching rows", run("envcheck", "CartPole-v1", f"{WORK}/golden_bom.csv"))
 
-    def test_show_refuses_shuffled_or_non_finite_values(self):
-        r = f"{WORK}/tabular_show"
-        shutil.rmtree(r, ignore_errors=True)
-        run("train", f"{CONFIGS}/book/qlearning_cliff.toml", "--set", "tabular.episodes=200",
-            "--set", "num_envs=2", "--out", r)
-        run("show", r)
-        lines = open(f"{r}/values.csv").read().splitlines()
-        good = "\n".join(lines) + "\n"
-        shuffled = [lines[0]] + [lines[2], lines[1]] + lines[3:]
-        for name, text, message in (
-                ("shuffled", "\n".join(shuffled) + "\n", "rows out of order"),
-                ("nan", good.replace(lines[5], ",".join(lines[5].split(",")[:3] + ["nan"])),
-                 "is not finite"),
-                ("inf", good.replace(lines[7], ",".join(lines[7].split(",")[:3] + ["-inf"])),
-                 "is not finite")):
-            open(f"{r}/values.csv", "w").write(text)
-            self.assertIn(message, run("show", r, expect=2), name)
-        open(f"{r}/values.csv", "w").write(good)
-        run("show", r)
+    def test_a_tabular_run_resumes_verifies_and_shows_its_checkpoint(self):
+        # Tabular runs are runs like any other: interrupted at a step, resumed
+        # on another thread count, they end with the uninterrupted run's
+        # digest; verify re-runs them; show reads the newest checkpoint.
+        cliff = [f"{CONFIGS}/book/qlearning_cliff.toml", "--set", "tabular.episodes=1000",
+                 "--set", "num_envs=4"]
+        whole, parts = f"{WORK}/tabular_whole", f"{WORK}/tabular_parts"
+        for r in (whole, parts):
+            shutil.rmtree(r, ignore_errors=True)
+        reference = digest_of(run("train", *cliff, "--out", whole, "--threads", 1))
+        run("train", *cliff, "--out", parts, "--threads", 2, "--checkpoint-every", 7)
+        middle = checkpoints(parts)[3]
+        for later in checkpoints(parts)[4:]:
+            os.remove(later)  # as if it had stopped there
+        step = os.path.basename(middle)[:-3]
+        out = run("resume", parts, "--from", step, "--threads", 1)
+        self.assertIn(f"from {middle}", out)
+        self.assertEqual(digest_of(out), reference)
+        self.assertIn("reproduced 100 updates", run("verify", parts, "--threads", 2))
+        self.assertIn("reproduced", run("verify", parts, "--from-checkpoint", step))
+        values = run("show", whole, "--values").splitlines()
+        self.assertEqual(values[0], "agent,state,action,value")
+        self.assertEqual(len(values), 1 + 4 * 48 * 4)
+        self.assertTrue(all(math.isfinite(float(v.split(",")[3])) for v in values[1:]))
+        self.assertIn("13 moves", run("show", whole, "--agent", 3))
+        # A changed table is refused, naming the checkpoint and its dataset.
+        flip(checkpoints(whole)[-1], "state/q")
+        out = run("show", whole, expect=2)
+        self.assertIn("state/q", out)
+        self.assertIn(os.path.basename(checkpoints(whole)[-1]), out)
 
     # --- 5. Interruptions -------------------------------------------------------------------
 

@@ -1,10 +1,12 @@
 #pragma once
-// `lockstep export RUN_DIR --format minari|d4rl`.
+// `export`: rollouts of a run's policy (or a random one), collected in batch
+// on N instances, written as a Minari dataset or a D4RL file.
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <vector>
 
-namespace lockstep::cli {
+namespace lockstep::runner {
 
 struct ExportOptions {
   std::string run_dir;
@@ -19,8 +21,16 @@ struct ExportOptions {
   bool deterministic = false;
   long long seed = -1;  // -1: the run's seed (with export's own stream purposes)
   int threads = 0;
-  bool json = false;
 };
-int export_command(const ExportOptions& options);
 
-}  // namespace lockstep::cli
+struct ExportResult {
+  std::string format, path;       // where: the Minari data folder or the D4RL file
+  std::string env_id, algorithm;  // the policy: "random" or "ALGO (latest, step N)"
+  uint64_t transitions = 0;
+  std::vector<double> returns;  // each episode's, as written
+  double collect_seconds = 0, write_seconds = 0;
+};
+
+ExportResult export_dataset(const ExportOptions& options);
+
+}  // namespace lockstep::runner

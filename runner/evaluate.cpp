@@ -1,0 +1,74 @@
+#include "runner/evaluate.h"
+
+#include <algorithm>
+#include <cmath>
+#include <memory>
+#include <vector>
+
+#include "engine/error.h"
+#include "runner/run_files.h"
+#include "runner/session.h"
+
+namespace lockstep::runner {
+
+EvalResult evaluate(const EvalOptions& o) {
+  if (o.episodes < 1) throw InputError("--episodes must be at least 1");
+  const StoredRun run = open_run(o.run);
+  // The run's seed (or --seed) with evaluation's own stream purposes: states
+  // and draws the training never saw.
+  const uint64_t seed = o.seed >= 0 ? static_cast<uint64_t>(o.seed) : run.algorithm->seed();
+  ThreadPool pool(o.threads);
+  const std::unique_ptr<algos::Actor> actor =
+      run.algorithm->actor(pool, o.episodes, seed, algos::ActorUse::Evaluation);
+  load_checkpoint(o.run, find_checkpoint(o.run), actor->checkpoint_buffers());
+  actor->reset();
+  WrappedVectorEnv& env = actor->env();
+  const bool discrete = actor->env_spec().action_space.is_discrete();
+  std::vector<int32_t> int_actions(discrete ? o.episodes : 0);
+  std::vector<float> float_actions(discrete ? 0 : o.episodes * env.action_dim());
+  std::vector<uint8_t> done(o.episodes, 0);
+  std::vector<algos::EpisodeRecord> first(o.episodes);
+  size_t remaining = o.episodes;
+  const uint64_t max_steps =
+      env.max_episode_steps() > 0 ? static_cast<uint64_t>(env.max_episode_steps()) : 100000;
+  for (uint64_t step = 0; remaining > 0 && step < max_steps; ++step) {
+    actor->draw_actions(step, o.deterministic, int_actions, float_actions);
+    if (discrete)
+      actor->step(std::span<const int32_t>(int_actions));
+    else
+      actor->step(std::span<const float>(float_actions));
+    for (const EpisodeEnd& e : env.finished_episodes())
+      if (!done[e.instance]) {
+        done[e.instance] = 1;
+        first[e.instance] = {(step + 1) * o.episodes, e.instance, e.length, e.episode_return,
+                             e.terminated};
+        --remaining;
+      }
+  }
+  if (remaining > 0)
+    throw InputError("eval: " + std::to_string(remaining) + " episodes did not end within " +
+                     std::to_string(max_steps) + " steps");
+  EvalResult r;
+  r.env_id = actor->env_spec().id;
+  r.episodes = o.episodes;
+  r.seed = seed;
+  double sum = 0, sum_sq = 0, length = 0;
+  r.min_return = first[0].episode_return;
+  r.max_return = first[0].episode_return;
+  for (const auto& e : first) {
+    sum += e.episode_return;
+    r.min_return = std::min(r.min_return, e.episode_return);
+    r.max_return = std::max(r.max_return, e.episode_return);
+    length += e.length;
+    r.terminated += e.terminated;
+  }
+  const double n = static_cast<double>(o.episodes);
+  r.mean_return = sum / n;
+  for (const auto& e : first)
+    sum_sq += (e.episode_return - r.mean_return) * (e.episode_return - r.mean_return);
+  r.std_return = std::sqrt(sum_sq / n);
+  r.mean_length = length / n;
+  return r;
+}
+
+}  // namespace lockstep::runner

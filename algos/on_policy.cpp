@@ -195,9 +195,10 @@ StateDigest OnPolicyRun::state_digest() {
 StateDigest digest_of(const std::vector<BufferView>& state) {
   Hasher total, parts[4];  // parameters, optimiser, environment, rng
   for (const BufferView& b : state) {
-    const size_t bytes = b.count * dtype_size(b.dtype);
-    total.update(b.data, bytes);
-    if (b.part != StatePart::Replay) parts[static_cast<int>(b.part) - 1].update(b.data, bytes);
+    const void* data = b.running_digest ? static_cast<const void*>(b.running_digest) : b.data;
+    const size_t bytes = b.running_digest ? sizeof(Digest128) : b.count * dtype_size(b.dtype);
+    total.update(data, bytes);
+    if (b.part != StatePart::Replay) parts[static_cast<int>(b.part) - 1].update(data, bytes);
   }
   return {total.finish(), parts[0].finish(), parts[1].finish(), parts[2].finish(),
           parts[3].finish()};

@@ -149,16 +149,20 @@ TabularTrainer::TabularTrainer(const TabularConfig& config, ThreadPool& pool)
   metrics_.assign(metric_names().size(), 0.0);
   if (checks) find_path_ = std::make_unique<GreedyPathFinder>(config_);
 
-  state_ = {view_of(is_prediction(method) ? "v" : "q", is_prediction(method) ? v_ : q_,
-                    StatePart::Parameters)};
-  if (!traces_.empty()) state_.push_back(view_of("traces", traces_, StatePart::Optimizer));
+  const std::vector<uint64_t> per_state = {K, S}, per_action = {K, S, A};
+  state_ = {is_prediction(method) ? view_of("v", v_, StatePart::Parameters, per_state)
+                                  : view_of("q", q_, StatePart::Parameters, per_action)};
+  if (!traces_.empty())
+    state_.push_back(view_of("traces", traces_, StatePart::Optimizer,
+                             method == Method::SarsaLambda ? per_action : per_state));
   for (const BufferView& b : env_->state_buffers()) state_.push_back(b);
   state_.push_back(view_of("agent_cell", cell_, StatePart::Environment));
   state_.push_back(view_of("agent_action", action_, StatePart::Environment));
   state_.push_back(view_of("agent_return", episode_return_, StatePart::Environment));
-  state_.push_back(view_of("agent_recent_returns", recent_, StatePart::Environment));
+  state_.push_back(view_of("agent_recent_returns", recent_, StatePart::Environment, {K, kRecent}));
   if (!route_moves_.empty())
-    state_.push_back(view_of("agent_route_moves", route_moves_, StatePart::Environment));
+    state_.push_back(view_of("agent_route_moves", route_moves_, StatePart::Environment,
+                             {K, config_.path_checks}));
   state_.push_back(view_of("agent_stream_words", stream_words_, StatePart::Rng));
   state_.push_back(view_of("agent_episodes", episodes_done_, StatePart::Rng));
   state_.push_back(view_of("agent_value_updates", value_updates_, StatePart::Rng));
@@ -552,7 +556,7 @@ class TabularActor final : public Actor {
   const EnvSpec& env_spec() const override { return env_->spec(); }
   std::vector<BufferView> checkpoint_buffers() override {
     if (q_.empty()) return {};
-    return {view_of("q", q_, StatePart::Parameters)};
+    return {view_of("q", q_, StatePart::Parameters, {config_.agents, num_states_, num_actions_})};
   }
   void reset() override {
     env_->reset(seed_);

@@ -26,7 +26,8 @@ struct StateDigest {
   bool operator==(const StateDigest&) const = default;
 };
 // The digest of state buffers in their order, by their StatePart tags (a
-// replay buffer counts in the total only, until the replay issue gives it a part).
+// replay buffer counts in the total only, until the replay issue gives it a
+// part); a buffer with a running digest counts by that digest, not its bytes.
 StateDigest digest_of(const std::vector<BufferView>& state);
 
 struct UpdateStats {

@@ -152,7 +152,8 @@ int show_command(const std::string& run_dir, size_t agent, bool json, bool value
   std::vector<double>& table = control ? result.q : result.v;
   table.assign(control ? c.agents * S * A : c.agents * S, 0.0);
   runner::load_checkpoint(run, runner::find_checkpoint(run),
-                          {view_of(control ? "q" : "v", table, StatePart::Parameters)});
+                          {control ? view_of("q", table, StatePart::Parameters, {c.agents, S, A})
+                                   : view_of("v", table, StatePart::Parameters, {c.agents, S})});
   if (values) {
     std::printf("agent,state,action,value\n");
     for (size_t k = 0; k < c.agents; ++k)

@@ -84,7 +84,8 @@ class SoaVectorEnv final : public VectorEnv {
     views.push_back(view_of("episode_return", episode_return_, StatePart::Environment));
     views.push_back(view_of("reset_seed", seed_, StatePart::Rng));
     views.push_back(view_of("reset_counter", reset_counter_, StatePart::Rng));
-    views.push_back(view_of("observations", observations_, StatePart::Environment));
+    views.push_back(view_of("observations", observations_, StatePart::Environment,
+                            {num_envs_, observations_.size() / num_envs_}));
     return views;
   }
 

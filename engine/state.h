@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "engine/digest.h"
 #include "engine/spaces.h"
 
 namespace lockstep {
@@ -27,6 +28,15 @@ struct BufferView {
   void* data;
   size_t count;  // elements
   StatePart part;
+  // Its dimensions, outermost first (a Q table: {agents, states, actions});
+  // empty: one dimension of `count`. Checkpoints store the buffer so, and a
+  // checkpoint whose buffer has another shape is refused.
+  std::vector<uint64_t> shape = {};
+  // For large buffers that change a little per iteration (replay): a digest
+  // of the contents its owner keeps up to date as it writes (a running hash of
+  // the rows added, say), which the state digest takes instead of rehashing
+  // every byte after every iteration. Null: the bytes are hashed.
+  const Digest128* running_digest = nullptr;
 };
 
 template <class T>
@@ -61,8 +71,14 @@ constexpr Dtype dtype_of<uint64_t>() {
 }
 
 template <class T, class Allocator>
-BufferView view_of(std::string name, std::vector<T, Allocator>& values, StatePart part) {
-  return {std::move(name), dtype_of<T>(), values.data(), values.size(), part};
+BufferView view_of(std::string name, std::vector<T, Allocator>& values, StatePart part,
+                   std::vector<uint64_t> shape = {}) {
+  return {std::move(name), dtype_of<T>(), values.data(), values.size(), part, std::move(shape)};
+}
+
+// The dimensions a buffer is stored with: its shape, or {count}.
+inline std::vector<uint64_t> dims_of(const BufferView& b) {
+  return b.shape.empty() ? std::vector<uint64_t>{b.count} : b.shape;
 }
 
 }  // namespace lockstep

@@ -118,7 +118,8 @@ std::vector<BufferView> WrappedVectorEnv::state_buffers() {
   if (!int_actions_.empty())
     views.push_back(view_of("held_action", int_actions_, StatePart::Environment));
   if (!float_actions_.empty())
-    views.push_back(view_of("held_action", float_actions_, StatePart::Environment));
+    views.push_back(
+        view_of("held_action", float_actions_, StatePart::Environment, {num_envs_, action_dim_}));
   views.push_back(view_of("wrapper_episode_step", episode_step_, StatePart::Environment));
   views.push_back(view_of("action_noise_counter", noise_counter_, StatePart::Rng));
   return views;

@@ -211,7 +211,13 @@ void H5Writer::end_array(int64_t array) {
 }
 
 void H5Writer::write(const std::string& group, const BufferView& b) {
-  write_array(join(group, b.name), b.dtype, b.data, {b.count}, false);
+  const std::vector<uint64_t> dims = dims_of(b);
+  uint64_t elements = 1;
+  for (uint64_t d : dims) elements *= d;
+  if (elements != b.count)
+    throw std::logic_error("state buffer " + b.name + ": its shape does not hold its " +
+                           std::to_string(b.count) + " elements");
+  write_array(join(group, b.name), b.dtype, b.data, dims, false);
 }
 
 void H5Writer::write(const std::string& group, const std::vector<BufferView>& buffers) {
@@ -328,7 +334,19 @@ void H5Reader::read_raw(const std::string& name, Dtype dtype, void* out, size_t 
 }
 
 void H5Reader::read(const std::string& group, const std::vector<BufferView>& buffers) const {
-  for (const BufferView& b : buffers) read_raw(join(group, b.name), b.dtype, b.data, b.count);
+  auto text = [](const std::vector<uint64_t>& dims) {
+    std::string s;
+    for (uint64_t d : dims) s += (s.empty() ? "" : " x ") + std::to_string(d);
+    return "[" + s + "]";
+  };
+  for (const BufferView& b : buffers) {
+    const std::string name = join(group, b.name);
+    read_raw(name, b.dtype, b.data, b.count);
+    const std::vector<uint64_t> want = dims_of(b), have = dims(name);
+    if (have != want)
+      raise(path_ + ": dataset '" + name + "' has shape " + text(have) + ", expected " +
+            text(want) + " (a checkpoint of another config?)");
+  }
 }
 
 bool H5Reader::has_attribute(const std::string& object, const std::string& name) const {

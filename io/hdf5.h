@@ -24,7 +24,7 @@ class H5Writer {
   H5Writer(const H5Writer&) = delete;
   H5Writer& operator=(const H5Writer&) = delete;
 
-  // Writes each buffer as a 1-D dataset group/name (groups created as needed).
+  // Writes each buffer as a dataset group/name of its shape (groups created as needed).
   void write(const std::string& group, const std::vector<BufferView>& buffers);
   void write(const std::string& group, const BufferView& buffer);
   // An N-d row-major array at `path`; with `extendible`, chunked with an

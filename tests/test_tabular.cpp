@@ -329,6 +329,9 @@ TEST(Tabular, TrainWritesARunFolderAndShowDrawsRealPictures) {
   EXPECT_GE(
       std::distance(fs::directory_iterator(dir / "run" / "checkpoints"), fs::directory_iterator{}),
       10);
+  const io::H5Reader last(
+      (dir / "run" / "checkpoints" / run.attribute("last_checkpoint")).string());
+  EXPECT_EQ(last.dims("state/q"), (std::vector<uint64_t>{8, 48, 4}));  // agents x states x actions
   ASSERT_EQ(cli::show_command((dir / "run").string(), 2, false, false), 0);
   const io::Image heat = io::read_png((dir / "run" / "q_agent2.png").string());
   const io::Image path = io::read_png((dir / "run" / "path_agent2.png").string());

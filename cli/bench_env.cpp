@@ -1,5 +1,13 @@
 #include "cli/bench_env.h"
 
+#include <algorithm>
+#include <cstdio>
+#include <stdexcept>
+#include <string>
+
+#include "cli/bench_kernels.h"
+#include "cli/commands.h"
+
 #include <chrono>
 #include <vector>
 
@@ -85,6 +93,66 @@ BenchEnvResult run_bench_env(const BenchEnvConfig& config) {
   result.steps_per_s_with_actions = total_steps / (result.seconds + result.action_seconds);
   result.digest = hasher.finish();
   return result;
+}
+
+// Runs the benchmark `repeat` times (fresh environment each time) and reports
+// the median, with min and max; every run must give the same digest. Untimed
+// runs come first for at least `warmup_seconds`: this VM's cores reach full
+// speed only after some load, and a cold first run read 20-40% low.
+int bench_env_command(const BenchEnvConfig& config, int repeat, double warmup_seconds, bool json) {
+  using Clock = std::chrono::steady_clock;  // timing only
+  const auto warmup_start = Clock::now();
+  int warmup_runs = 0;
+  while (std::chrono::duration<double>(Clock::now() - warmup_start).count() < warmup_seconds) {
+    run_bench_env(config);
+    ++warmup_runs;
+  }
+  std::vector<BenchEnvResult> runs;
+  for (int k = 0; k < repeat; ++k) {
+    runs.push_back(run_bench_env(config));
+    if (config.digest && !(runs.back().digest == runs.front().digest))
+      throw std::runtime_error("bench env: repeat " + std::to_string(k) + " gave digest " +
+                               runs.back().digest.hex() + ", the first gave " +
+                               runs.front().digest.hex());
+  }
+  std::sort(runs.begin(), runs.end(),
+            [](const auto& a, const auto& b) { return a.steps_per_s < b.steps_per_s; });
+  const BenchEnvResult& r = runs[runs.size() / 2];
+  const double min_sps = runs.front().steps_per_s, max_sps = runs.back().steps_per_s;
+  const char* physics = config.physics == Physics::Fast ? "fast" : "exact";
+  // (Appended, not concatenated: GCC 12 warns falsely (-Wrestrict) on the latter here.)
+  std::string digest = "null";
+  if (config.digest) digest.assign(1, '"').append(r.digest.hex()).append(1, '"');
+  if (json) {
+    std::printf(
+        "{\"env\": \"%s\", \"physics\": \"%s\", \"num_envs\": %zu, \"threads\": %d, \"steps\": "
+        "%zu, "
+        "\"shard_size\": %zu, \"seed\": %llu, \"repeat\": %d, \"warmup_runs\": %d, "
+        "\"steps_per_s\": %.1f, "
+        "\"steps_per_s_min\": %.1f, \"steps_per_s_max\": %.1f, \"ns_per_step\": %.3f, "
+        "\"steps_per_s_with_actions\": %.1f, \"episodes\": %llu, \"seconds\": %.4f, \"digest\": "
+        "%s, "
+        "\"load_avg\": \"%s\"}\n",
+        config.env_id.c_str(), physics, config.num_envs, r.threads, config.steps, config.shard_size,
+        static_cast<unsigned long long>(config.seed), repeat, warmup_runs, r.steps_per_s, min_sps,
+        max_sps, r.ns_per_step, r.steps_per_s_with_actions,
+        static_cast<unsigned long long>(r.episodes), r.seconds, digest.c_str(),
+        load_average().c_str());
+  } else {
+    std::printf(
+        "%s (%s physics): %zu instances x %zu steps on %d threads, shard %zu, median of %d "
+        "(after %d warm-up runs)\n",
+        config.env_id.c_str(), physics, config.num_envs, config.steps, r.threads, config.shard_size,
+        repeat, warmup_runs);
+    std::printf(
+        "  %.3g steps/s (min %.3g, max %.3g), %.2f ns/step in VectorEnv::step; %.3g steps/s with "
+        "action drawing\n",
+        r.steps_per_s, min_sps, max_sps, r.ns_per_step, r.steps_per_s_with_actions);
+    std::printf("  %llu episodes finished, digest %s   (load average %s)\n",
+                static_cast<unsigned long long>(r.episodes), digest.c_str(),
+                load_average().c_str());
+  }
+  return 0;
 }
 
 }  // namespace lockstep::cli

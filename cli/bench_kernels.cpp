@@ -1,5 +1,9 @@
 #include "cli/bench_kernels.h"
 
+#include <cstdio>
+
+#include "cli/commands.h"
+
 #include <immintrin.h>
 
 #include <Eigen/Core>
@@ -155,6 +159,44 @@ std::string load_average() {
   std::string one, five, fifteen;
   in >> one >> five >> fifteen;
   return one.empty() ? "unknown" : one + " " + five + " " + fifteen;
+}
+
+int bench_kernels_command(int threads, double seconds, bool json) {
+  ThreadPool probe(threads);
+  const int used = probe.threads();
+  const auto results = run_bench_kernels(used, seconds);
+  const double peak = peak_gflops(used), measured = measured_fma_gflops(used);
+  if (json) {
+    std::printf(
+        "{\"threads\": %d, \"peak_gflops_nominal\": %.1f, \"peak_gflops_measured\": %.1f, "
+        "\"load_avg\": \"%s\", \"cases\": [",
+        used, peak, measured, load_average().c_str());
+    for (size_t k = 0; k < results.size(); ++k) {
+      const auto& r = results[k];
+      std::printf("%s{\"name\": \"%s\", \"batch\": %zu, \"samples_per_s\": %.1f, \"gflops\": %.3f",
+                  k ? ", " : "", r.name.c_str(), r.batch, r.samples_per_s, r.gflops);
+      if (r.baseline_samples_per_s > 0)
+        std::printf(", \"unfused_samples_per_s\": %.1f, \"fused_over_unfused\": %.3f",
+                    r.baseline_samples_per_s, r.samples_per_s / r.baseline_samples_per_s);
+      std::printf("}");
+    }
+    std::printf("]}\n");
+    return 0;
+  }
+  std::printf(
+      "kernels (networks: forward + backward), %d threads; float32 FMA peak %.0f GFLOP/s nominal "
+      "(cpu MHz x 32 FLOP/cycle), %.0f GFLOP/s measured (load average %s)\n",
+      used, peak, measured, load_average().c_str());
+  std::printf("  %-42s %6s %14s %9s %16s %7s\n", "case", "batch", "samples/s", "GFLOP/s",
+              "unfused samples/s", "ratio");
+  for (const auto& r : results) {
+    std::printf("  %-42s %6zu %14.0f %9.2f", r.name.c_str(), r.batch, r.samples_per_s, r.gflops);
+    if (r.baseline_samples_per_s > 0)
+      std::printf(" %16.0f %7.2f", r.baseline_samples_per_s,
+                  r.samples_per_s / r.baseline_samples_per_s);
+    std::printf("\n");
+  }
+  return 0;
 }
 
 }  // namespace lockstep::cli

@@ -8,9 +8,24 @@
 #include <string>
 #include <vector>
 
+#include "engine/vector_env.h"
 #include "runner/export.h"
 
 namespace lockstep::cli {
+
+// envs_cmd.cpp: `envs` (every registered environment) and `envcheck` (a
+// golden CSV of Gymnasium transitions replayed; 1: some rows differ).
+int envs_command();
+// "exact" or "fast" (InputError naming --physics otherwise).
+Physics parse_physics(const std::string& name);
+int envcheck_command(const std::string& env_id, const std::string& path, const std::string& physics,
+                     int numpy, int threads);
+
+// bench_env.cpp, bench_kernels.cpp: `bench env` (the median of `repeat` runs
+// after `warmup_seconds` of untimed ones) and `bench kernels`.
+struct BenchEnvConfig;
+int bench_env_command(const BenchEnvConfig& config, int repeat, double warmup_seconds, bool json);
+int bench_kernels_command(int threads, double seconds, bool json);
 
 // train_cmd.cpp: `train`, `train --help-config ALGO`, `resume`.
 struct TrainOptions {

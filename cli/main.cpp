@@ -1,183 +1,31 @@
-// The `lockstep` command: parses arguments, wires the libraries, prints.
+// The `lockstep` command: parses the arguments and calls the command (one
+// file each in cli/, declared in cli/commands.h).
 // Exit status: 0 success, 1 a check failed (envcheck mismatch) or an internal
 // error, 2 bad input (one line on stderr naming the file, key, id or index).
 #include <CLI/CLI.hpp>
 
-#include <algorithm>
 #include <charconv>
-#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
-#include <fstream>
 #include <iostream>
 #include <new>
-#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "cli/bench_env.h"
-#include "cli/bench_kernels.h"
 #include "cli/commands.h"
 #include "engine/build_info.h"
 #include "engine/error.h"
-#include "engine/thread_pool.h"
-#include "envs/registry.h"
-#include "io/csv.h"
 
 namespace lockstep::cli {
 namespace {
-
-Physics parse_physics(const std::string& s) {
-  if (s == "exact") return Physics::Exact;
-  if (s == "fast") return Physics::Fast;
-  throw InputError("--physics must be 'exact' or 'fast', got '" + s + "'");
-}
 
 void print_version() {
   std::printf("lockstep %s (commit %s)\n  isa: %s\n  fp flags: %s\n  compiler: %s\n  build: %s\n",
               build_info::kVersion, build_info::kGitCommit, build_info::kIsa, build_info::kFpFlags,
               build_info::kCompiler, build_info::kBuildType);
-}
-
-int cmd_envs() {
-  std::printf("%-26s %-58s %-30s %6s %9s %s\n", "id", "observation space", "action space", "limit",
-              "threshold", "physics");
-  for (const auto& info : envs::registered_envs()) {
-    const EnvSpec& s = info.spec;
-    std::string threshold =
-        s.reward_threshold ? std::to_string(static_cast<int>(*s.reward_threshold)) : "-";
-    std::printf("%-26s %-58s %-30s %6d %9s %s\n", s.id.c_str(),
-                s.observation_space.describe().c_str(), s.action_space.describe().c_str(),
-                s.max_episode_steps, threshold.c_str(),
-                info.has_fast_physics ? "exact, fast" : "exact");
-  }
-  return 0;
-}
-
-int cmd_envcheck(const std::string& env_id, const std::string& path, const std::string& physics,
-                 int numpy, int threads) {
-  const envs::EnvInfo& info = envs::find_env(env_id);
-  VectorEnvOptions options;
-  options.physics = parse_physics(physics);
-  if (numpy != 1 && numpy != 2) throw InputError("--numpy must be 1 or 2");
-  options.numpy = numpy == 1 ? NumpySemantics::V1 : NumpySemantics::V2;
-  if (options.physics == Physics::Fast && !info.has_fast_physics)
-    throw InputError(env_id + " has no fast physics");
-  const ColumnTable table = io::read_csv(path);
-  ThreadPool pool(threads);
-  const envs::ReplayTolerance tolerance =
-      options.physics == Physics::Fast ? envs::fast_physics_tolerance() : envs::ReplayTolerance{};
-  const envs::ReplayReport report =
-      envs::replay_transitions(env_id, table, options, pool, tolerance);
-  std::printf("%s: %zu rows, %zu mismatching rows (physics %s, numpy %d)\n", report.env_id.c_str(),
-              report.rows, report.mismatched_rows, physics.c_str(), numpy);
-  if (options.physics == Physics::Fast)
-    std::printf("  tolerance: state %g ULP or %g, obs %g float32 ULP, reward %g ULP or %g\n",
-                tolerance.state.ulp, tolerance.state.abs, tolerance.obs.ulp, tolerance.reward.ulp,
-                tolerance.reward.abs);
-  std::printf("  %-22s %10s %12s %12s\n", "column", "mismatches", "worst_ulp", "worst_abs");
-  for (const auto& c : report.columns)
-    std::printf("  %-22s %10zu %12.0f %12.3g\n", c.name.c_str(), c.mismatches, c.worst_ulp,
-                c.worst_abs);
-  return report.mismatched_rows == 0 ? 0 : 1;
-}
-
-// Runs the benchmark `repeat` times (fresh environment each time) and reports
-// the median, with min and max; every run must give the same digest. Untimed
-// runs come first for at least `warmup_seconds`: this VM's cores reach full
-// speed only after some load, and a cold first run read 20-40% low.
-int cmd_bench_env(const BenchEnvConfig& config, int repeat, double warmup_seconds, bool json) {
-  using Clock = std::chrono::steady_clock;  // timing only
-  const auto warmup_start = Clock::now();
-  int warmup_runs = 0;
-  while (std::chrono::duration<double>(Clock::now() - warmup_start).count() < warmup_seconds) {
-    run_bench_env(config);
-    ++warmup_runs;
-  }
-  std::vector<BenchEnvResult> runs;
-  for (int k = 0; k < repeat; ++k) {
-    runs.push_back(run_bench_env(config));
-    if (config.digest && !(runs.back().digest == runs.front().digest))
-      throw std::runtime_error("bench env: repeat " + std::to_string(k) + " gave digest " +
-                               runs.back().digest.hex() + ", the first gave " +
-                               runs.front().digest.hex());
-  }
-  std::sort(runs.begin(), runs.end(),
-            [](const auto& a, const auto& b) { return a.steps_per_s < b.steps_per_s; });
-  const BenchEnvResult& r = runs[runs.size() / 2];
-  const double min_sps = runs.front().steps_per_s, max_sps = runs.back().steps_per_s;
-  const char* physics = config.physics == Physics::Fast ? "fast" : "exact";
-  const std::string digest = config.digest ? "\"" + r.digest.hex() + "\"" : "null";
-  if (json) {
-    std::printf(
-        "{\"env\": \"%s\", \"physics\": \"%s\", \"num_envs\": %zu, \"threads\": %d, \"steps\": "
-        "%zu, "
-        "\"shard_size\": %zu, \"seed\": %llu, \"repeat\": %d, \"warmup_runs\": %d, "
-        "\"steps_per_s\": %.1f, "
-        "\"steps_per_s_min\": %.1f, \"steps_per_s_max\": %.1f, \"ns_per_step\": %.3f, "
-        "\"steps_per_s_with_actions\": %.1f, \"episodes\": %llu, \"seconds\": %.4f, \"digest\": "
-        "%s, "
-        "\"load_avg\": \"%s\"}\n",
-        config.env_id.c_str(), physics, config.num_envs, r.threads, config.steps, config.shard_size,
-        static_cast<unsigned long long>(config.seed), repeat, warmup_runs, r.steps_per_s, min_sps,
-        max_sps, r.ns_per_step, r.steps_per_s_with_actions,
-        static_cast<unsigned long long>(r.episodes), r.seconds, digest.c_str(),
-        load_average().c_str());
-  } else {
-    std::printf(
-        "%s (%s physics): %zu instances x %zu steps on %d threads, shard %zu, median of %d "
-        "(after %d warm-up runs)\n",
-        config.env_id.c_str(), physics, config.num_envs, config.steps, r.threads, config.shard_size,
-        repeat, warmup_runs);
-    std::printf(
-        "  %.3g steps/s (min %.3g, max %.3g), %.2f ns/step in VectorEnv::step; %.3g steps/s with "
-        "action drawing\n",
-        r.steps_per_s, min_sps, max_sps, r.ns_per_step, r.steps_per_s_with_actions);
-    std::printf("  %llu episodes finished, digest %s   (load average %s)\n",
-                static_cast<unsigned long long>(r.episodes), digest.c_str(),
-                load_average().c_str());
-  }
-  return 0;
-}
-
-int cmd_bench_kernels(int threads, double seconds, bool json) {
-  ThreadPool probe(threads);
-  const int used = probe.threads();
-  const auto results = run_bench_kernels(used, seconds);
-  const double peak = peak_gflops(used), measured = measured_fma_gflops(used);
-  if (json) {
-    std::printf(
-        "{\"threads\": %d, \"peak_gflops_nominal\": %.1f, \"peak_gflops_measured\": %.1f, "
-        "\"load_avg\": \"%s\", \"cases\": [",
-        used, peak, measured, load_average().c_str());
-    for (size_t k = 0; k < results.size(); ++k) {
-      const auto& r = results[k];
-      std::printf("%s{\"name\": \"%s\", \"batch\": %zu, \"samples_per_s\": %.1f, \"gflops\": %.3f",
-                  k ? ", " : "", r.name.c_str(), r.batch, r.samples_per_s, r.gflops);
-      if (r.baseline_samples_per_s > 0)
-        std::printf(", \"unfused_samples_per_s\": %.1f, \"fused_over_unfused\": %.3f",
-                    r.baseline_samples_per_s, r.samples_per_s / r.baseline_samples_per_s);
-      std::printf("}");
-    }
-    std::printf("]}\n");
-    return 0;
-  }
-  std::printf(
-      "kernels (networks: forward + backward), %d threads; float32 FMA peak %.0f GFLOP/s nominal "
-      "(cpu MHz x 32 FLOP/cycle), %.0f GFLOP/s measured (load average %s)\n",
-      used, peak, measured, load_average().c_str());
-  std::printf("  %-42s %6s %14s %9s %16s %7s\n", "case", "batch", "samples/s", "GFLOP/s",
-              "unfused samples/s", "ratio");
-  for (const auto& r : results) {
-    std::printf("  %-42s %6zu %14.0f %9.2f", r.name.c_str(), r.batch, r.samples_per_s, r.gflops);
-    if (r.baseline_samples_per_s > 0)
-      std::printf(" %16.0f %7.2f", r.baseline_samples_per_s,
-                  r.samples_per_s / r.baseline_samples_per_s);
-    std::printf("\n");
-  }
-  return 0;
 }
 
 // A whole number in [lo, hi], digits only. CLI11 alone would wrap "-1" into
@@ -425,9 +273,9 @@ int run(int argc, char** argv) {
     print_version();
     return 0;
   }
-  if (*envs_cmd) return cmd_envs();
+  if (*envs_cmd) return envs_command();
   if (*envcheck)
-    return cmd_envcheck(check_env, check_file, check_physics, check_numpy, check_threads);
+    return envcheck_command(check_env, check_file, check_physics, check_numpy, check_threads);
   if (*train && !help_config.empty()) return help_config_command(help_config);
   if (*train && train_options.config_path.empty())
     throw InputError("train: a CONFIG file is required (or --help-config ALGO)");
@@ -439,11 +287,11 @@ int run(int argc, char** argv) {
   if (*export_cmd) return export_command(export_options);
   if (*bench_train) return bench_train_command(bench_train_options);
   if (*show) return show_command(show_dir, show_agent, show_json, show_values);
-  if (*bench_kernels) return cmd_bench_kernels(kernel_threads, kernel_seconds, kernel_json);
+  if (*bench_kernels) return bench_kernels_command(kernel_threads, kernel_seconds, kernel_json);
   if (*bench_env) {
     bench_config.physics = parse_physics(bench_physics);
     bench_config.digest = !no_digest;
-    return cmd_bench_env(bench_config, bench_repeat, bench_warmup_seconds, bench_json);
+    return bench_env_command(bench_config, bench_repeat, bench_warmup_seconds, bench_json);
   }
   std::cout << app.help();
   return 0;

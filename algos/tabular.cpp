@@ -230,7 +230,7 @@ void TabularTrainer::iterate() {
       env_->step(std::span<const int32_t>(action_));
     }
     {
-      const PhaseTimer timer(times_.optimizer);
+      const PhaseTimer timer(times_.optimizer);  // the TD updates and the next actions
       step_agents();
     }
     counters_[1] += K;

@@ -110,6 +110,16 @@ learning_test(ppo_pendulum_fast ppo/pendulum_fast.toml --min-return -200)
 learning_test(ppo_mountaincar_continuous ppo/mountaincar_continuous.toml
               --eval-min-return 90 --eval-min-terminated 0.9)
 learning_test(a2c_cartpole a2c/cartpole.toml --min-return 475)
+# The book's tabular presets, shortened: greedy evaluation (one episode per
+# instance, instance i acting with agent i mod 100's table). Q-learning takes
+# the 13-move edge route, SARSA a safe one of 15-17 moves (-13 would be the
+# edge), and SARSA on the grid world a shortest 17-move route round the obstacles.
+learning_test(tabular_qlearning_cliff book/qlearning_cliff.toml --set tabular.episodes=1000
+              --eval-min-return -13 --eval-min-terminated 1)
+learning_test(tabular_sarsa_cliff book/sarsa_cliff.toml --set tabular.episodes=5000
+              --eval-min-return -17 --eval-max-return -14.5 --eval-min-terminated 1)
+learning_test(tabular_sarsa_gridworld book/sarsa_gridworld.toml --set tabular.episodes=5000
+              --eval-min-return -17 --eval-min-terminated 1)
 
 # PPO / A2C through the command line.
 set(NO_RUN ${CMAKE_CURRENT_SOURCE_DIR}/expect_no_run.sh)
@@ -140,6 +150,8 @@ cli_test(train.ppo_summary 0 "reward threshold 475 (reached at step [0-9]+ |not 
          train ${CONFIGS}/ppo/cartpole.toml --total-steps 20480 --out ${RUNS}/ppo_short --threads 2 --force)
 cli_test(bench_train_json 0 "\"steps_per_s\": [0-9.]+, \"share\": \\{\"env\""
          bench train ${CONFIGS}/ppo/cartpole.toml --warmup 1 --updates 2 --json)
+cli_test(bench_train_tabular 0 "\"algo\": \"tabular\", \"env_id\": \"book/CliffWalking\".*\"optimizer\": 0[.][1-9]"
+         bench train ${CONFIGS}/book/sarsa_cliff.toml --warmup 1 --warmup-seconds 0 --updates 2 --json)
 cli_test(bad.eval_missing_run 2 "no_such_run: no such run folder" eval ${RUNS}/no_such_run)
 # The book's PPO (its loop on 32 instances, its 1000 episodes): the car
 # reaches the flag in >= 90% of evaluation episodes.

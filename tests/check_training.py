@@ -18,6 +18,8 @@ def main():
     p.add_argument("--seed", type=int, required=True)
     p.add_argument("--min-return", type=float, help="final mean return of the last 100 episodes")
     p.add_argument("--eval-min-return", type=float)
+    p.add_argument("--eval-max-return", type=float,
+                   help="e.g. SARSA's safe route on the cliff walk: longer than the edge's")
     p.add_argument("--eval-min-terminated", type=float,
                    help="share of evaluation episodes that terminate (MountainCar: reach the flag)")
     p.add_argument("--set", action="append", default=[])
@@ -38,7 +40,8 @@ def main():
         if args.min_return is not None and not summary["final_mean_return"] >= args.min_return:
             print(f"FAIL: final mean return {summary['final_mean_return']} < {args.min_return}")
             ok = False
-        if args.eval_min_return is not None or args.eval_min_terminated is not None:
+        if (args.eval_min_return is not None or args.eval_max_return is not None
+                or args.eval_min_terminated is not None):
             out = subprocess.run([args.lockstep, "eval", run, "--episodes", "100",
                                   "--deterministic", "--json"],
                                  check=True, capture_output=True, text=True).stdout
@@ -47,6 +50,9 @@ def main():
                   f"terminated {ev['terminated_share']:.2f}")
             if args.eval_min_return is not None and not ev["mean_return"] >= args.eval_min_return:
                 print(f"FAIL: evaluation return {ev['mean_return']} < {args.eval_min_return}")
+                ok = False
+            if args.eval_max_return is not None and not ev["mean_return"] <= args.eval_max_return:
+                print(f"FAIL: evaluation return {ev['mean_return']} > {args.eval_max_return}")
                 ok = False
             if (args.eval_min_terminated is not None
                     and not ev["terminated_share"] >= args.eval_min_terminated):

@@ -371,7 +371,7 @@ void TabularTrainer::check_paths(uint64_t slowest) {
   if (slowest < half || done >= checks) return;
   if ((slowest - half) * checks < done * (config_.episodes - half)) return;
   for (size_t k = 0; k < config_.agents; ++k) {
-    const GreedyPath p = (*find_path_)(q_, k);
+    const GreedyPath& p = (*find_path_)(q_, k);
     route_moves_[k * checks + done] =
         p.reached_goal ? static_cast<int32_t>(p.cells.size() - 1) : -1;
   }
@@ -475,15 +475,22 @@ GreedyPathFinder::GreedyPathFinder(const TabularConfig& config) : config_(config
   VectorEnvOptions options;
   options.obstacles = config.obstacles;
   env_ = envs::make_vector_env(config.env_id, options, pool_);
+  seen_.assign(static_cast<size_t>(env_->spec().observation_space.n), 0);
+  path_.cells.reserve(201);  // the default 200 moves and the start
 }
 
 GreedyPathFinder::~GreedyPathFinder() = default;
 
-GreedyPath GreedyPathFinder::operator()(std::span<const double> q, size_t agent, size_t max_moves) {
+const GreedyPath& GreedyPathFinder::operator()(std::span<const double> q, size_t agent,
+                                               size_t max_moves) {
   env_->reset(config_.seed);
   const size_t S = static_cast<size_t>(env_->spec().observation_space.n),
                A = static_cast<size_t>(env_->spec().action_space.n);
-  GreedyPath path;
+  GreedyPath& path = path_;  // reused: following paths during training allocates nothing
+  path.cells.clear();
+  path.cells.reserve(max_moves + 1);
+  path.episode_return = 0;
+  path.reached_goal = path.fell = false;
   auto cell = static_cast<int32_t>(env_->observations()[0]);
   path.cells.push_back(cell);
   seen_.assign(S, 0);

@@ -126,9 +126,10 @@ class GreedyPathFinder {
  public:
   explicit GreedyPathFinder(const TabularConfig& config);  // config must outlive it
   ~GreedyPathFinder();
-  // `q`: every agent's Q table, [agent][state][action].
-  GreedyPath operator()(std::span<const double> q, size_t agent, size_t max_moves = 200);
-  GreedyPath operator()(const TabularResult& result, size_t agent, size_t max_moves = 200) {
+  // `q`: every agent's Q table, [agent][state][action]. The path is the
+  // finder's own, valid until the next call.
+  const GreedyPath& operator()(std::span<const double> q, size_t agent, size_t max_moves = 200);
+  const GreedyPath& operator()(const TabularResult& result, size_t agent, size_t max_moves = 200) {
     return (*this)(result.q, agent, max_moves);
   }
 
@@ -137,6 +138,7 @@ class GreedyPathFinder {
   ThreadPool pool_{1};
   std::unique_ptr<VectorEnv> env_;
   std::vector<uint8_t> seen_;
+  GreedyPath path_;
 };
 
 // One path, with a finder of its own.

@@ -9,6 +9,7 @@
 
 #include "algos/a2c.h"
 #include "algos/ppo.h"
+#include "algos/tabular.h"
 #include "engine/thread_pool.h"
 #include "envs/registry.h"
 #include "kernels/network.h"
@@ -171,4 +172,30 @@ TEST(Allocation, PpoAndA2cUpdatesAllocateNothing) {
       EXPECT_EQ(g_allocations.load() - before, 0) << "A2C, " << threads << " threads";
     }
   }
+}
+
+// Tabular iterations (lockstep steps, TD updates, traces, path checks)
+// allocate nothing once running: counted over iterations 3-6.
+TEST(Allocation, TabularIterationsAllocateNothing) {
+  for (const char* method : {"q_learning", "sarsa_lambda", "td_lambda"})
+    for (int threads : {1, 2}) {
+      algos::TabularConfig c;
+      c.method = method;
+      c.env_id = "book/CliffWalking";
+      c.agents = 64;
+      c.shard_size = 16;
+      c.episodes = 200;
+      c.episodes_per_iteration = 20;
+      c.path_checks = 50;  // every iteration of the second half follows 64 greedy paths
+      ThreadPool pool(threads);
+      algos::TabularTrainer trainer(c, pool);
+      trainer.iterate();
+      trainer.iterate();
+      const long before = g_allocations.load();
+      for (int k = 0; k < 4; ++k) trainer.iterate();
+      const long after_iterations = g_allocations.load();
+      trainer.digest();
+      EXPECT_EQ(g_allocations.load() - after_iterations, 0) << "digest";
+      EXPECT_EQ(g_allocations.load() - before, 0) << method << ", " << threads << " threads";
+    }
 }

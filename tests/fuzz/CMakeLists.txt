@@ -3,6 +3,6 @@
 # `make fuzz-smoke` (part of `make test`) for a few seconds each.
 foreach(target fuzz_config fuzz_csv fuzz_hdf5)
   add_executable(${target} ${target}.cpp)
-  target_link_libraries(${target} PRIVATE lockstep_cli lockstep_algos lockstep_envs lockstep_io)
+  target_link_libraries(${target} PRIVATE lockstep_runner lockstep_algos lockstep_envs lockstep_io)
   target_link_options(${target} PRIVATE -fsanitize=fuzzer)
 endforeach()

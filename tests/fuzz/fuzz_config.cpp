@@ -5,9 +5,9 @@
 #include <cstdint>
 #include <string>
 
-#include "cli/train_cmd.h"
 #include "engine/error.h"
 #include "io/config.h"
+#include "runner/session.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string input(reinterpret_cast<const char*>(data), size);
@@ -15,9 +15,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string text = input.substr(0, nul);
   try {
     lockstep::io::Config config = lockstep::io::Config::parse(text, "fuzz.toml");
-    std::string algo;
-    config.get("algo", algo);
-    lockstep::cli::read_registered_config(config, algo);
+    const std::string algo = lockstep::runner::read_algo(config);
+    lockstep::runner::read_algorithm_config(config, algo);
   } catch (const lockstep::InputError&) {
   }
   if (nul != std::string::npos) {

@@ -11,7 +11,6 @@
 #include <string>
 
 #include "algos/ppo.h"
-#include "cli/train_cmd.h"
 #include "engine/error.h"
 #include "io/hdf5.h"
 #include "runner/run_files.h"

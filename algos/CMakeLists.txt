@@ -1,4 +1,5 @@
-add_library(lockstep_algos a2c.cpp actor_critic.cpp env_pipeline.cpp on_policy.cpp ppo.cpp registry.cpp rollout.cpp
+add_library(lockstep_algos a2c.cpp actor_critic.cpp env_pipeline.cpp on_policy.cpp optimizer.cpp ppo.cpp
+  registry.cpp rollout.cpp
   tabular.cpp)
 target_link_libraries(lockstep_algos PUBLIC lockstep_envs lockstep_kernels)
 target_compile_options(lockstep_algos PRIVATE ${LOCKSTEP_NUMERIC_FLAGS})

@@ -29,6 +29,8 @@ enum class StreamPurpose : uint32_t {
   EvalReset = 8,       // initial states of `lockstep eval`'s environments, index = env instance
   ExportReset = 9,     // ... of `lockstep export`'s, index = env instance
   ExportActions = 10,  // the actions `lockstep export` draws (policy or random), index = instance
+  ReplaySample = 11,   // which replay rows a gradient step trains on, index = the update
+  Explore = 12,        // epsilon-greedy exploration of off-policy learners, index = instance
   Test = 0xFFFF,       // unit tests
 };
 

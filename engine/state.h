@@ -6,7 +6,6 @@
 #include <string>
 #include <vector>
 
-#include "engine/digest.h"
 #include "engine/spaces.h"
 
 namespace lockstep {
@@ -35,8 +34,10 @@ struct BufferView {
   // For large buffers that change a little per iteration (replay): a digest
   // of the contents its owner keeps up to date as it writes (a running hash of
   // the rows added, say), which the state digest takes instead of rehashing
-  // every byte after every iteration. Null: the bytes are hashed.
-  const Digest128* running_digest = nullptr;
+  // every byte after every iteration. Two words (a Digest128's high and low),
+  // which the owner keeps in a state buffer of its own, so that a checkpoint
+  // restores them with the contents. Null: the bytes are hashed.
+  const uint64_t* running_digest = nullptr;
 };
 
 template <class T>

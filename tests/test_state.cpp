@@ -53,9 +53,9 @@ TEST(State, BuffersKeepTheirShapeAndAnotherShapeIsRefused) {
 TEST(State, ARunningDigestStandsForItsBuffersBytes) {
   std::vector<float> params = {1, 2, 3};
   std::vector<uint8_t> rows(1 << 20, 0);
-  Digest128 rows_digest{1, 2};
+  std::vector<uint64_t> rows_digest = {1, 2};
   BufferView replay = view_of("replay_rows", rows, StatePart::Replay);
-  replay.running_digest = &rows_digest;
+  replay.running_digest = rows_digest.data();
   const std::vector<BufferView> state = {view_of("params", params, StatePart::Parameters), replay};
   const algos::StateDigest before = algos::digest_of(state);
   // Bytes the running digest does not know of do not count: it is the owner's
@@ -63,7 +63,7 @@ TEST(State, ARunningDigestStandsForItsBuffersBytes) {
   rows[12345] = 1;
   EXPECT_EQ(algos::digest_of(state), before);
   // A new running digest changes the total (replay has no part digest of its own yet).
-  rows_digest = {1, 3};
+  rows_digest[1] = 3;
   const algos::StateDigest after = algos::digest_of(state);
   EXPECT_NE(after.total, before.total);
   EXPECT_EQ(after.parameters, before.parameters);

@@ -1,0 +1,163 @@
+// Replay storage and the sum tree, on cases small enough to compute by hand.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+#include <vector>
+
+#include "engine/replay.h"
+#include "engine/sum_tree.h"
+
+namespace lockstep {
+namespace {
+
+TEST(SumTree, SumsAndFindsByPrefixMass) {
+  SumTree tree(5);  // 8 leaves
+  EXPECT_EQ(tree.leaves(), 8u);
+  const double priorities[5] = {1.0, 0.0, 2.0, 0.5, 0.5};
+  for (size_t k = 0; k < 5; ++k) tree.set(k, priorities[k]);
+  EXPECT_EQ(tree.total(), 4.0);
+  // Prefix intervals: [0, 1) -> 0, (leaf 1 is empty), [1, 3) -> 2, [3, 3.5) -> 3, [3.5, 4) -> 4.
+  EXPECT_EQ(tree.find(0.0), 0u);
+  EXPECT_EQ(tree.find(0.999), 0u);
+  EXPECT_EQ(tree.find(1.0), 2u);
+  EXPECT_EQ(tree.find(2.999), 2u);
+  EXPECT_EQ(tree.find(3.0), 3u);
+  EXPECT_EQ(tree.find(3.7), 4u);
+  EXPECT_EQ(tree.find(4.0), 4u);  // the edge never lands on an empty leaf
+  tree.set(2, 0.0);
+  EXPECT_EQ(tree.total(), 2.0);
+  EXPECT_EQ(tree.find(1.2), 3u);  // [1, 1.5) is leaf 3 now, [1.5, 2) leaf 4
+  EXPECT_EQ(tree.find(1.5), 4u);
+  // Inner nodes are left + right of the current leaves: a tree set in another
+  // order holds the same bits.
+  SumTree other(5);
+  for (size_t k : {4, 3, 2, 1, 0}) other.set(k, k == 2 ? 0.0 : priorities[k]);
+  EXPECT_EQ(other.total(), tree.total());
+  for (double mass : {0.1, 1.2, 1.9}) EXPECT_EQ(other.find(mass), tree.find(mass));
+}
+
+ReplaySpec small_spec(size_t n_step, bool prioritized = false) {
+  ReplaySpec s;
+  s.instances = 2;
+  s.capacity = 2 * 6;  // 6 slots
+  s.obs_dim = 1;
+  s.n_step = n_step;
+  s.gamma = 0.5;
+  s.prioritized = prioritized;
+  s.alpha = 1.0;
+  return s;
+}
+
+// Step t of instance i: observation 10 t + i, reward t + 1; instance 0's
+// episode terminates at step 2, instance 1's is truncated at step 1.
+void fill(ReplayBuffer& replay, int steps) {
+  for (int t = 0; t < steps; ++t) {
+    const std::vector<float> obs = {10.0f * t, 10.0f * t + 1},
+                             next = {10.0f * (t + 1), 10.0f * (t + 1) + 1};
+    std::vector<float> final_next = next;
+    if (t == 2) final_next[0] = -1;  // instance 0's final observation
+    if (t == 1) final_next[1] = -2;  // instance 1's
+    const std::vector<int32_t> actions = {t % 2, 1};
+    const std::vector<double> rewards = {t + 1.0, t + 1.0};
+    const std::vector<uint8_t> terminated = {t == 2, 0}, truncated = {0, t == 1};
+    replay.add(obs, actions, rewards, terminated, truncated, final_next);
+  }
+}
+
+// Every sampleable row, by its observation (the batch is large enough to hit each).
+std::map<float, std::vector<float>> rows_by_obs(const ReplayBuffer& replay) {
+  ReplayBatch batch(replay.spec(), 400);
+  replay.sample(1, 0, 400, 0.0, batch);
+  std::map<float, std::vector<float>> rows;
+  for (size_t b = 0; b < batch.size; ++b)
+    rows[batch.obs[b]] = {batch.returns[b], batch.discounts[b], batch.next_obs[b]};
+  return rows;
+}
+
+TEST(Replay, NStepReturnsStopAtTheEndOfAnEpisode) {
+  ReplayBuffer replay(small_spec(3));
+  fill(replay, 5);
+  EXPECT_EQ(replay.rows(), 10u);
+  EXPECT_EQ(replay.sampleable_rows(), 6u);  // steps 0-2: steps 3 and 4 wait for their 3 steps
+  const auto rows = rows_by_obs(replay);
+  ASSERT_EQ(rows.size(), 6u);
+  // Instance 0, step 0: 1 + 0.5 x 2 + 0.25 x 3, and step 2 terminated: no bootstrap.
+  EXPECT_EQ(rows.at(0.0f), (std::vector<float>{2.75f, 0.0f, -1.0f}));
+  EXPECT_EQ(rows.at(10.0f), (std::vector<float>{2.0f + 1.5f, 0.0f, -1.0f}));
+  EXPECT_EQ(rows.at(20.0f), (std::vector<float>{3.0f, 0.0f, -1.0f}));
+  // Instance 1, step 0: truncated at step 1, bootstrapped from its final
+  // observation with gamma^2.
+  EXPECT_EQ(rows.at(1.0f), (std::vector<float>{1.0f + 0.5f * 2, 0.25f, -2.0f}));
+  EXPECT_EQ(rows.at(11.0f), (std::vector<float>{2.0f, 0.5f, -2.0f}));
+  // Step 2 of instance 1 (a new episode): three full steps, bootstrapped from step 4's next.
+  EXPECT_EQ(rows.at(21.0f), (std::vector<float>{3.0f + 0.5f * 4 + 0.25f * 5, 0.125f, 51.0f}));
+}
+
+TEST(Replay, TheRingOverwritesTheOldestSlotAndSamplesAreAFunctionOfSeedAndUpdate) {
+  ReplayBuffer replay(small_spec(1));
+  fill(replay, 8);  // 6 slots: steps 0 and 1 are overwritten
+  EXPECT_EQ(replay.rows(), 12u);
+  const auto rows = rows_by_obs(replay);
+  EXPECT_EQ(rows.size(), 12u);
+  EXPECT_EQ(rows.count(0.0f) + rows.count(11.0f), 0u);
+  EXPECT_EQ(rows.at(70.0f)[0], 8.0f);
+  ReplayBatch a(replay.spec(), 16), b(replay.spec(), 16), c(replay.spec(), 16);
+  replay.sample(5, 9, 16, 0.0, a);
+  replay.sample(5, 9, 16, 0.0, b);
+  replay.sample(5, 10, 16, 0.0, c);
+  EXPECT_EQ(a.rows, b.rows);
+  EXPECT_NE(a.rows, c.rows);
+}
+
+TEST(Replay, PrioritiesSetTheSamplingOddsAndTheImportanceWeights) {
+  ReplayBuffer replay(small_spec(1, true));
+  fill(replay, 2);  // 4 rows, all at the initial largest priority 1
+  ReplayBatch batch(replay.spec(), 4);
+  replay.sample(3, 0, 4, 1.0, batch);
+  for (float w : batch.weights) EXPECT_EQ(w, 1.0f);
+  // Rows 0-3 (slot x 2 + instance) get priorities 1, 1, 3, 3 (|TD error| + eps, alpha = 1):
+  // each of 4 stratified draws lands in one slice of the total 8.
+  const std::vector<uint64_t> rows = {0, 1, 2, 3};
+  const std::vector<float> errors = {1.0f, 1.0f, 3.0f, 3.0f};
+  replay.update_priorities(rows, errors);
+  replay.sample(3, 1, 4, 1.0, batch);
+  // Slices [0, 2) -> rows 0, 1; [2, 4), [4, 6), [6, 8) -> row 2 or 3.
+  EXPECT_LT(batch.rows[0], 2u);
+  for (size_t b = 1; b < 4; ++b) EXPECT_GE(batch.rows[b], 2u);
+  // Weights (N P)^-1 over the largest: rows of priority 1 weigh 1, of priority 3 weigh 1/3.
+  EXPECT_FLOAT_EQ(batch.weights[0], 1.0f);
+  for (size_t b = 1; b < 4; ++b) EXPECT_NEAR(batch.weights[b], 1.0f / 3.0f, 1e-6);
+  // A new row enters at the largest priority so far (3 + eps).
+  ReplayBuffer grown(small_spec(1, true));
+  fill(grown, 2);
+  grown.update_priorities(rows, errors);
+  fill(grown, 1);  // slot 2: rows 4 and 5
+  grown.sample(3, 2, 4, 0.0, batch);
+  size_t new_rows = 0;
+  for (size_t b = 0; b < 4; ++b) new_rows += batch.rows[b] >= 4;
+  EXPECT_GE(new_rows, 1u);  // 6 of the total 14 (+ eps) is theirs
+}
+
+TEST(Replay, TheRunningDigestFollowsWhatWasWritten) {
+  ReplayBuffer a(small_spec(1, true)), b(small_spec(1, true));
+  fill(a, 3);
+  fill(b, 3);
+  auto digest = [](ReplayBuffer& r) {
+    for (const BufferView& v : r.state_buffers())
+      if (v.name == "replay_digest")
+        return std::vector<uint64_t>(static_cast<const uint64_t*>(v.data),
+                                     static_cast<const uint64_t*>(v.data) + 2);
+    return std::vector<uint64_t>{};
+  };
+  EXPECT_EQ(digest(a), digest(b));
+  const std::vector<uint64_t> rows = {1};
+  const std::vector<float> errors = {2.0f};
+  a.update_priorities(rows, errors);
+  EXPECT_NE(digest(a), digest(b));
+  b.update_priorities(rows, errors);
+  EXPECT_EQ(digest(a), digest(b));
+}
+
+}  // namespace
+}  // namespace lockstep

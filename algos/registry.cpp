@@ -1,6 +1,7 @@
 #include "algos/registry.h"
 
 #include "algos/a2c.h"
+#include "algos/dqn.h"
 #include "algos/on_policy_trainer.h"
 #include "algos/ppo.h"
 #include "algos/tabular.h"
@@ -36,6 +37,8 @@ const Algorithm kAlgorithms[] = {
        return on_policy<A2c, A2cConfig>({"lr", "policy_loss", "value_loss", "entropy", "grad_norm"},
                                         &a2c_metrics);
      }},
+    {"dqn", "batched DQN: Double, dueling, n-step, prioritised replay (CleanRL's dqn.py semantics)",
+     &new_dqn_config},
     {"tabular", "the book's tabular TD methods, batched over independent agents",
      &new_tabular_config},
 };

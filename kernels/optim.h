@@ -5,6 +5,7 @@
 // Python floats are computed in double and rounded to float once.
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <span>
 #include <vector>
 
@@ -33,6 +34,16 @@ struct AdamConfig {
   bool decoupled = false;     // AdamW: decay the parameters instead
 };
 
+// A moment whose gradient stays zero (a dead ReLU unit) decays geometrically:
+// Adam's first moment by beta1 per step, so within ~800 steps it is a float32
+// subnormal, and every operation on a subnormal costs ~100 cycles on x86 (a
+// DQN update ran 5x slower). Moments below FLT_MIN are set to zero instead:
+// what they would add to a step is below 1e-38 x lr. PyTorch keeps them; this
+// is the one place lockstep's optimisers differ from its bits.
+inline float flush_subnormal(float x) {
+  return std::fabs(x) < std::numeric_limits<float>::min() ? 0.0f : x;
+}
+
 class Adam {
  public:
   Adam(size_t n, AdamConfig config) : config_(config), m_(n, 0.0f), v_(n, 0.0f), t_(1, 0) {}
@@ -60,6 +71,8 @@ class Adam {
       const float g = l2 != 0.0f ? grad[i] + l2 * p[i] : grad[i];
       m[i] += b1 * (g - m[i]);                  // exp_avg.lerp_(grad, 1 - beta1)
       v[i] = v[i] * b2 + one_minus_b2 * g * g;  // exp_avg_sq.mul_(beta2).addcmul_(g, g, 1 - beta2)
+      m[i] = flush_subnormal(m[i]);
+      v[i] = flush_subnormal(v[i]);
       const float denom = std::sqrt(v[i]) / bias2_sqrt + eps;
       p[i] += -step_size * (m[i] / denom);  // addcdiv_(exp_avg, denom, -step_size)
     }

@@ -571,3 +571,21 @@ TEST(Kernels, Uint8InputIsScaledInTheFirstRead) {
   net.forward(pool, scaled.data(), 2);
   for (size_t k = 0; k < from_pixels.size(); ++k) EXPECT_EQ(from_pixels[k], net.output()[k]);
 }
+
+// A moment that decays into float32's subnormal range is flushed to zero
+// (subnormal arithmetic is ~100x slower); normal moments are untouched.
+TEST(Kernels, AdamFlushesSubnormalMoments) {
+  kernels::Adam adam(2, {});
+  std::vector<float> params = {1.0f, 1.0f}, grads = {1e-3f, 1e-3f};
+  adam.step(params, grads, 1e-3);
+  // Parameter 1's gradient stops: its first moment, 1e-4 x 0.9^k, would be
+  // subnormal from k = 771 to 896.
+  grads = {1e-20f, 0.0f};
+  for (int k = 0; k < 850; ++k) adam.step(params, grads, 1e-3);
+  const auto state = adam.state_buffers();
+  const float* m = static_cast<const float*>(state[0].data);
+  EXPECT_EQ(m[1], 0.0f);
+  EXPECT_GT(m[0], 0.0f);  // ~1e-20: small but normal, kept
+  EXPECT_GE(std::fabs(m[0]), std::numeric_limits<float>::min());
+  for (int i = 0; i < 2; ++i) EXPECT_EQ(std::fpclassify(m[i]) == FP_SUBNORMAL, false);
+}

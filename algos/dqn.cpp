@@ -1,0 +1,389 @@
+// Batched DQN, top to bottom: the config's checks, the trainer (act, store,
+// train, track the target), the acting policy for eval and export, and the
+// registry's entry.
+//
+// Determinism: exploration draws come from (seed, Explore, instance) at the
+// vector step, replay batches from (seed, ReplaySample, update); networks cut
+// batches into shards fixed by the config. Nothing depends on --threads.
+#include "algos/dqn.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "engine/error.h"
+#include "engine/memory.h"
+#include "engine/rng.h"
+#include "envs/registry.h"
+#include "kernels/losses.h"
+
+namespace lockstep::algos {
+namespace {
+
+// Words of an instance's exploration stream per vector step (a draw, and an
+// action drawn with rejection: far fewer are ever used).
+constexpr uint64_t kExploreWords = 64;
+
+// The first action of the largest Q (torch.argmax's tie rule).
+int32_t greedy(const float* q, size_t actions) {
+  size_t best = 0;
+  for (size_t a = 1; a < actions; ++a)
+    if (q[a] > q[best]) best = a;
+  return static_cast<int32_t>(best);
+}
+
+double linear(double from, double to, uint64_t step, uint64_t steps) {
+  const double frac = std::min(1.0, static_cast<double>(step) / static_cast<double>(steps));
+  return from + (to - from) * frac;
+}
+
+ReplaySpec replay_spec(const DqnConfig& c, const EnvSpec& spec) {
+  ReplaySpec r;
+  r.instances = c.env.num_envs;
+  r.capacity = c.buffer_size;
+  r.obs_dim = spec.observation_space.flat_size();
+  r.action_dim = 1;
+  r.discrete = true;
+  r.n_step = c.n_step;
+  r.gamma = c.gamma;
+  r.prioritized = c.prioritized;
+  r.alpha = c.per_alpha;
+  r.priority_eps = c.per_eps;
+  return r;
+}
+
+QNetSpec net_spec(const DqnConfig& c, const EnvSpec& spec) {
+  QNetSpec q = c.net;
+  q.inputs = spec.observation_space.flat_size();
+  q.actions = static_cast<size_t>(spec.action_space.n);
+  return q;
+}
+
+// Gradient steps over the run (the learning-rate and beta schedules' length).
+uint64_t planned_updates(const DqnConfig& c) {
+  const uint64_t steps = c.iterations() * c.steps_per_iteration();
+  if (steps <= c.learning_starts) return 1;
+  return std::max<uint64_t>(1, (steps - c.learning_starts) / c.train_every * c.gradient_steps);
+}
+
+}  // namespace
+
+double DqnConfig::epsilon_at(uint64_t step) const {
+  if (epsilon_decay2_steps == 0)
+    return linear(epsilon_start, epsilon_end, step, epsilon_decay_steps);
+  if (step < epsilon_decay_steps)
+    return linear(epsilon_start, epsilon_mid, step, epsilon_decay_steps);
+  return linear(epsilon_mid, epsilon_end, step - epsilon_decay_steps, epsilon_decay2_steps);
+}
+
+void validate(const DqnConfig& c) {
+  DqnConfig declared = c;
+  config::RangeCheck range_check;
+  visit_fields(range_check, declared);
+  validate(c.env);
+  const EnvSpec& spec = envs::find_env(c.env.env_id).spec;
+  if (!spec.action_space.is_discrete())
+    throw InputError("env_id: DQN needs discrete actions; " + c.env.env_id + " has " +
+                     spec.action_space.describe());
+  if (spec.observation_space.is_discrete())
+    throw InputError("env_id: DQN's network needs Box observations; " + c.env.env_id + " has " +
+                     spec.observation_space.describe());
+  if (c.env.normalize_obs || c.env.normalize_reward)
+    throw InputError("env.normalize_obs / env.normalize_reward: not supported by dqn");
+  if (c.net.hidden.empty() && c.net.dueling)
+    throw InputError("net.hidden: a dueling net needs at least one trunk layer");
+  const uint64_t slots = c.buffer_size / c.env.num_envs;
+  if (slots < c.n_step + 1)
+    throw InputError("dqn.buffer_size: " + std::to_string(c.buffer_size) +
+                     " rows hold fewer than n_step + 1 = " + std::to_string(c.n_step + 1) +
+                     " steps of " + std::to_string(c.env.num_envs) + " instances");
+  if (c.batch_size > c.buffer_size)
+    throw InputError("dqn.batch_size: " + std::to_string(c.batch_size) +
+                     " is more than the replay holds (dqn.buffer_size " +
+                     std::to_string(c.buffer_size) + ")");
+  if (c.learning_starts >= c.total_steps)
+    throw InputError("dqn.learning_starts: " + std::to_string(c.learning_starts) +
+                     " is not below total_steps " + std::to_string(c.total_steps) +
+                     " (no update would run)");
+  // The replay's rows must be in the buffer before a batch is drawn from it.
+  if (c.learning_starts < c.batch_size)
+    throw InputError("dqn.learning_starts: " + std::to_string(c.learning_starts) +
+                     " steps are fewer than one batch (dqn.batch_size " +
+                     std::to_string(c.batch_size) + ")");
+  const auto d = static_cast<long double>(spec.observation_space.flat_size());
+  const auto rows = static_cast<long double>(slots * c.env.num_envs);
+  MemoryBudget()
+      .add("the replay", {rows, 2 * 4 * d + 4 + 4 + 2})
+      .add("the priority tree", {c.prioritized ? 2 * 2 * rows : 0, 8})
+      .check("this config (dqn.buffer_size)");
+}
+
+// --- The trainer -----------------------------------------------------------------------------
+
+DqnTrainer::DqnTrainer(const DqnConfig& c, ThreadPool& pool)
+    : config_(c),
+      pool_(pool),
+      env_((validate(c), c.env), pool, c.seed, true),
+      online_(net_spec(c, env_.spec()), std::max(c.batch_size, c.env.num_envs), c.env.shard_size,
+              c.seed, "q"),
+      target_(net_spec(c, env_.spec()), c.batch_size, c.env.shard_size, c.seed, "q"),
+      optimizer_(c.optim, online_.params(), planned_updates(c)),
+      replay_(replay_spec(c, env_.spec())),
+      batch_(replay_.spec(), c.batch_size) {
+  const size_t n = c.env.num_envs, d = env_.spec().observation_space.flat_size(),
+               A = online_.actions(), B = c.batch_size;
+  target_.track(online_, 1.0f);
+  obs_before_.resize(n * d);
+  next_obs_.resize(n * d);
+  actions_.resize(n);
+  terminal_.resize(n);
+  next_actions_.resize(B);
+  targets_.resize(B);
+  chosen_.resize(B);
+  td_.resize(B);
+  d_q_.assign(B * A, 0.0f);
+  episodes_.reserve(c.steps_per_iteration());
+  metrics_.assign(metric_names().size(), 0.0);
+  env_.reset();
+  state_ = online_.state_buffers("q");
+  for (const BufferView& b : target_.state_buffers("target")) state_.push_back(b);
+  for (const BufferView& b : optimizer_.state_buffers()) state_.push_back(b);
+  for (const BufferView& b : env_.state_buffers()) state_.push_back(b);
+  for (const BufferView& b : replay_.state_buffers()) state_.push_back(b);
+  state_.push_back(view_of("counters", counters_, StatePart::Rng));
+}
+
+DqnTrainer::~DqnTrainer() = default;
+
+const std::vector<std::string>& DqnTrainer::metric_names() const {
+  static const std::vector<std::string> names = {"epsilon", "loss",      "q_mean",
+                                                 "updates", "grad_norm", "lr"};
+  return names;
+}
+
+bool DqnTrainer::more(uint64_t until_steps) const {
+  return iteration() < planned_iterations() && (until_steps == 0 || steps() < until_steps);
+}
+
+void DqnTrainer::iterate() {
+  episodes_.clear();
+  loss_sum_ = q_sum_ = 0;
+  iteration_updates_ = 0;
+  const uint64_t first = steps() / config_.env.num_envs;
+  for (uint64_t t = 0; t < config_.vector_steps_per_iteration(); ++t) act(first + t);
+  ++counters_[0];
+  const double updates = static_cast<double>(iteration_updates_);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  metrics_ = {config_.epsilon_at(steps()),
+              iteration_updates_ ? loss_sum_ / updates : nan,
+              iteration_updates_ ? q_sum_ / updates : nan,
+              updates,
+              grad_norm_,
+              optimizer_.lr_at(counters_[2])};
+}
+
+// One vector step: epsilon-greedy actions, the environments' step, its rows
+// into the replay, then the training points and target updates that fall in it.
+void DqnTrainer::act(uint64_t vector_step) {
+  const size_t n = config_.env.num_envs, A = online_.actions();
+  const uint64_t first_step = steps();  // the global index of instance 0's step (CleanRL's)
+  const double epsilon = config_.epsilon_at(first_step);
+  bool any_greedy = false;
+  {
+    PhaseTimer timer(times_.sampling);
+    for (size_t i = 0; i < n; ++i) {
+      RngStream rng(config_.seed, StreamPurpose::Explore, static_cast<uint32_t>(i),
+                    vector_step * kExploreWords);
+      if (rng.uniform_double() < epsilon) {
+        actions_[i] = static_cast<int32_t>(rng.uniform_int(static_cast<uint32_t>(A)));
+      } else {
+        actions_[i] = -1;  // greedy: after the forward pass below
+        any_greedy = true;
+      }
+    }
+  }
+  const auto obs = env_.observations();
+  if (any_greedy) {
+    PhaseTimer timer(times_.forward);
+    online_.forward(pool_, obs.data(), n);
+    const auto q = online_.q();
+    for (size_t i = 0; i < n; ++i)
+      if (actions_[i] < 0) actions_[i] = greedy(&q[i * A], A);
+  }
+  std::copy(obs.begin(), obs.end(), obs_before_.begin());
+  {
+    PhaseTimer timer(times_.env);
+    env_.step(std::span<const int32_t>(actions_));
+  }
+  WrappedVectorEnv& env = env_.env();
+  const auto terminated = env.terminated(), truncated = env.truncated();
+  const auto next = env_.observations(), final_obs = env.final_observations();
+  const size_t d = obs.size() / n;
+  std::copy(next.begin(), next.end(), next_obs_.begin());
+  for (size_t i = 0; i < n; ++i) {
+    if (terminated[i] || truncated[i]) std::copy_n(&final_obs[i * d], d, &next_obs_[i * d]);
+    // A time limit is bootstrapped from its final observation (CleanRL's
+    // real_next_obs), unless the config treats it as a termination.
+    terminal_[i] = terminated[i] || (truncated[i] && !config_.env.bootstrap_truncated);
+  }
+  {
+    PhaseTimer timer(times_.shuffle);  // the replay's share
+    replay_.add(obs_before_, std::span<const int32_t>(env.executed_int_actions()), env.rewards(),
+                terminal_, truncated, next_obs_);
+  }
+  counters_[1] += n;
+  for (const EpisodeEnd& e : env.finished_episodes()) {
+    episodes_.push_back({steps(), e.instance, e.length, e.episode_return, e.terminated});
+    ++counters_[3];
+  }
+  // CleanRL's schedule, per global step g of this vector step: after
+  // learning_starts, train when g % train_every == 0, then update the target
+  // when g % target_every == 0.
+  for (uint64_t g = first_step; g < first_step + n; ++g) {
+    if (g <= config_.learning_starts) continue;
+    if (g % config_.train_every == 0)
+      for (size_t k = 0; k < config_.gradient_steps; ++k) update();
+    if (g % config_.target_every == 0) target_.track(online_, static_cast<float>(config_.tau));
+  }
+}
+
+// One gradient step on a sampled batch.
+void DqnTrainer::update() {
+  const uint64_t u = counters_[2];
+  const size_t B = config_.batch_size, A = online_.actions();
+  const double beta =
+      config_.per_beta +
+      (config_.per_beta_final - config_.per_beta) *
+          std::min(1.0, static_cast<double>(u) / static_cast<double>(planned_updates(config_)));
+  {
+    PhaseTimer timer(times_.sampling);
+    replay_.sample(config_.seed, u, B, beta, batch_);
+  }
+  {
+    PhaseTimer timer(times_.forward);
+    // y = R + gamma^n (1 - terminal) Q_target(s', a'), a' = argmax of the
+    // target net, or of the online net (Double DQN).
+    if (config_.double_q) {
+      online_.forward(pool_, batch_.next_obs.data(), B);
+      const auto q = online_.q();
+      for (size_t b = 0; b < B; ++b) next_actions_[b] = greedy(&q[b * A], A);
+    }
+    target_.forward(pool_, batch_.next_obs.data(), B);
+    const auto qt = target_.q();
+    for (size_t b = 0; b < B; ++b) {
+      const float* row = &qt[b * A];
+      const float next = config_.double_q ? row[static_cast<size_t>(next_actions_[b])]
+                                          : *std::max_element(row, row + A);
+      targets_[b] = batch_.returns[b] + batch_.discounts[b] * next;
+    }
+    online_.forward(pool_, batch_.obs.data(), B);
+  }
+  const auto q = online_.q();
+  for (size_t b = 0; b < B; ++b) chosen_[b] = q[b * A + static_cast<size_t>(batch_.actions[b])];
+  double loss;
+  {
+    PhaseTimer timer(times_.loss);
+    const std::span<const float> weights =
+        config_.prioritized ? std::span<const float>(batch_.weights) : std::span<const float>();
+    loss = config_.loss == "huber" ? kernels::huber_loss(chosen_, targets_, td_, weights)
+                                   : kernels::mse_loss(chosen_, targets_, td_, weights);
+    std::fill(d_q_.begin(), d_q_.end(), 0.0f);
+    for (size_t b = 0; b < B; ++b) d_q_[b * A + static_cast<size_t>(batch_.actions[b])] = td_[b];
+  }
+  {
+    PhaseTimer timer(times_.backward);
+    online_.backward(pool_, d_q_.data());
+  }
+  {
+    PhaseTimer timer(times_.optimizer);
+    grad_norm_ = optimizer_.step(online_.params(), online_.grads(), u);
+  }
+  if (config_.prioritized) {
+    for (size_t b = 0; b < B; ++b) td_[b] = chosen_[b] - targets_[b];
+    replay_.update_priorities(batch_.rows, td_);
+  }
+  double q_sum = 0;
+  for (size_t b = 0; b < B; ++b) q_sum += chosen_[b];
+  loss_sum_ += loss;
+  q_sum_ += q_sum / static_cast<double>(B);
+  ++iteration_updates_;
+  ++counters_[2];
+}
+
+// --- Acting (eval, export) -------------------------------------------------------------------
+
+namespace {
+
+// The trained Q net on fresh environments: greedy (deterministic), or
+// epsilon-greedy at the schedule's final rate.
+class DqnActor final : public Actor {
+ public:
+  DqnActor(const DqnConfig& c, ThreadPool& pool, size_t instances, uint64_t seed, ActorUse use)
+      : config_(c),
+        pool_(pool),
+        seed_(seed),
+        purpose_(use == ActorUse::Export ? StreamPurpose::ExportActions
+                                         : StreamPurpose::Evaluation),
+        env_(with_instances(c.env, instances), pool, seed, false,
+             use == ActorUse::Export ? StreamPurpose::ExportReset : StreamPurpose::EvalReset,
+             purpose_),
+        online_(net_spec(c, env_.spec()), instances, c.env.shard_size, c.seed, "q") {}
+  const EnvSpec& env_spec() const override { return env_.spec(); }
+  std::vector<BufferView> checkpoint_buffers() override { return online_.state_buffers("q"); }
+  void reset() override { env_.reset(); }
+  void draw_actions(uint64_t vector_step, bool deterministic, std::span<int32_t> actions,
+                    std::span<float>) override {
+    const size_t n = actions.size(), A = online_.actions();
+    online_.forward(pool_, env_.observations().data(), n);
+    const auto q = online_.q();
+    const double epsilon = deterministic ? 0.0 : config_.epsilon_end;
+    for (size_t i = 0; i < n; ++i) {
+      RngStream rng(seed_, purpose_, static_cast<uint32_t>(i), vector_step * kExploreWords);
+      actions[i] = rng.uniform_double() < epsilon
+                       ? static_cast<int32_t>(rng.uniform_int(static_cast<uint32_t>(A)))
+                       : greedy(&q[i * A], A);
+    }
+  }
+  void step(std::span<const int32_t> actions) override { env_.step(actions); }
+  void step(std::span<const float>) override {
+    throw InputError(config_.env.env_id + ": DQN acts in discrete action spaces");
+  }
+  WrappedVectorEnv& env() override { return env_.env(); }
+
+ private:
+  static EnvConfig with_instances(EnvConfig c, size_t instances) {
+    c.num_envs = instances;
+    return c;
+  }
+  const DqnConfig config_;
+  ThreadPool& pool_;
+  uint64_t seed_;
+  StreamPurpose purpose_;
+  OnPolicyEnv env_;
+  QNetwork online_;
+};
+
+class DqnAlgorithmConfig final : public AlgorithmConfig {
+ public:
+  void visit(config::FieldVisitor& visitor) override { visit_fields(visitor, config_); }
+  void validate() const override { algos::validate(config_); }
+  uint64_t seed() const override { return config_.seed; }
+  std::unique_ptr<Trainer> trainer(ThreadPool& pool) const override {
+    return std::make_unique<DqnTrainer>(config_, pool);
+  }
+  std::unique_ptr<Actor> actor(ThreadPool& pool, size_t instances, uint64_t seed,
+                               ActorUse use) const override {
+    return std::make_unique<DqnActor>(config_, pool, instances, seed, use);
+  }
+
+ private:
+  DqnConfig config_;
+};
+
+}  // namespace
+
+std::unique_ptr<AlgorithmConfig> new_dqn_config() {
+  return std::make_unique<DqnAlgorithmConfig>();
+}
+
+}  // namespace lockstep::algos

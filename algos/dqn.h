@@ -1,0 +1,163 @@
+#pragma once
+// Batched DQN (the book's chapters 3 and 4; CleanRL's dqn.py semantics):
+// N instances step in lockstep and fill one replay; every `train_every`
+// environment steps after `learning_starts`, `gradient_steps` updates on
+// sampled batches; the target network is copied (or Polyak-averaged) every
+// `target_every` steps. Double DQN targets, a dueling head, n-step returns
+// and prioritised replay are config keys.
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "algos/algorithm.h"
+#include "algos/env_pipeline.h"
+#include "algos/optimizer.h"
+#include "algos/q_network.h"
+#include "engine/config_fields.h"
+#include "engine/replay.h"
+
+namespace lockstep::algos {
+
+struct DqnConfig {
+  EnvConfig env;  // num_envs instances; the same [env] and [wrappers] keys as PPO's
+  uint64_t total_steps = 500'000;  // environment steps over all instances
+  uint64_t seed = 1;
+  QNetSpec net;  // [net]: hidden, activation, init, dueling, stream_hidden
+  OptimizerConfig optim = [] {
+    OptimizerConfig o;
+    o.lr = 2.5e-4;
+    o.anneal_lr = false;
+    o.adam_eps = 1e-8;  // torch.optim.Adam's default (CleanRL)
+    o.max_grad_norm = 0;
+    return o;
+  }();
+  size_t buffer_size = 10'000;  // replay rows over all instances
+  size_t batch_size = 128;
+  uint64_t learning_starts = 10'000;  // environment steps before the first update
+  uint64_t train_every = 10;          // environment steps between training points
+  size_t gradient_steps = 1;          // updates per training point
+  uint64_t target_every = 500;        // environment steps between target updates
+  double tau = 1.0;                   // 1: hard copy; < 1: Polyak averaging
+  double gamma = 0.99;
+  std::string loss = "mse";  // mse (CleanRL) or huber (the book; delta 1)
+  bool double_q = false;     // Double DQN: the online net picks, the target net values
+  size_t n_step = 1;         // n-step returns (pending rows read from the replay lane)
+  bool prioritized = false;  // prioritised replay
+  double per_alpha = 0.6, per_beta = 0.4, per_beta_final = 1.0, per_eps = 1e-6;
+  // Exploration: epsilon-greedy, linear from epsilon_start to epsilon_mid over
+  // epsilon_decay_steps, then (the book's second piece) to epsilon_end over
+  // epsilon_decay2_steps; with epsilon_decay2_steps = 0, start to end.
+  double epsilon_start = 1.0, epsilon_mid = 0.1, epsilon_end = 0.05;
+  uint64_t epsilon_decay_steps = 250'000;
+  uint64_t epsilon_decay2_steps = 0;
+  uint64_t iteration_steps = 1000;  // environment steps per iteration (a log row)
+
+  double epsilon_at(uint64_t step) const;
+  uint64_t vector_steps_per_iteration() const {
+    return std::max<uint64_t>(1, (iteration_steps + env.num_envs - 1) / env.num_envs);
+  }
+  uint64_t steps_per_iteration() const { return vector_steps_per_iteration() * env.num_envs; }
+  uint64_t iterations() const {
+    return (total_steps + steps_per_iteration() - 1) / steps_per_iteration();
+  }
+};
+
+template <class V>
+void visit_fields(V& v, DqnConfig& c) {
+  using namespace config;
+  visit_fields(v, c.env);
+  v("total_steps", c.total_steps, "environment steps over all instances",
+    between(1, static_cast<double>(uint64_t{1} << 50)));
+  v("seed", c.seed, "every random stream's seed");
+  v("net.hidden", c.net.hidden, "the Q net's hidden layers (with dueling: the trunk)");
+  v("net.activation", c.net.activation, "hidden activation",
+    OneOf{"relu", "tanh", "elu", "sigmoid", "softplus", "identity"});
+  v("net.init", c.net.init, "torch (nn.Linear's default), he (the book) or orthogonal",
+    OneOf{"torch", "he", "orthogonal"});
+  v("net.dueling", c.net.dueling, "dueling head: Q = V + A - mean A");
+  v("net.stream_hidden", c.net.stream_hidden, "dueling: each stream's hidden layers");
+  visit_fields(v, c.optim, "dqn");
+  v("dqn.buffer_size", c.buffer_size, "replay rows over all instances",
+    between(1, static_cast<double>(uint64_t{1} << 32)));
+  v("dqn.batch_size", c.batch_size, "rows per gradient step", between(1, 1 << 20));
+  v("dqn.learning_starts", c.learning_starts, "environment steps before the first update");
+  v("dqn.train_every", c.train_every, "environment steps between training points",
+    between(1, static_cast<double>(uint64_t{1} << 40)));
+  v("dqn.gradient_steps", c.gradient_steps, "updates per training point", between(1, 1 << 16));
+  v("dqn.target_every", c.target_every, "environment steps between target updates",
+    between(1, static_cast<double>(uint64_t{1} << 40)));
+  v("dqn.tau", c.tau, "target update: 1 copies, < 1 Polyak-averages", step_size);
+  v("dqn.gamma", c.gamma, "discount", unit_interval);
+  v("dqn.loss", c.loss, "mse, or huber (delta 1)", OneOf{"mse", "huber"});
+  v("dqn.double_q", c.double_q, "Double DQN targets");
+  v("dqn.n_step", c.n_step, "steps per return", between(1, 1000));
+  v("dqn.prioritized", c.prioritized, "prioritised replay (sum tree)");
+  v("dqn.per_alpha", c.per_alpha, "priority exponent", unit_interval);
+  v("dqn.per_beta", c.per_beta, "importance-weight exponent at the start", unit_interval);
+  v("dqn.per_beta_final", c.per_beta_final, "... annealed linearly to this", unit_interval);
+  v("dqn.per_eps", c.per_eps, "added to |TD error| for a priority", positive);
+  v("dqn.epsilon_start", c.epsilon_start, "exploration at the start", unit_interval);
+  v("dqn.epsilon_mid", c.epsilon_mid, "after epsilon_decay_steps (two pieces)", unit_interval);
+  v("dqn.epsilon_end", c.epsilon_end, "at the end of the decay", unit_interval);
+  v("dqn.epsilon_decay_steps", c.epsilon_decay_steps, "the first piece's length (steps)",
+    between(1, static_cast<double>(uint64_t{1} << 50)));
+  v("dqn.epsilon_decay2_steps", c.epsilon_decay2_steps,
+    "the second piece's length; 0: one piece from start to end");
+  v("dqn.iteration_steps", c.iteration_steps, "environment steps per iteration (a log row)",
+    between(1, static_cast<double>(uint64_t{1} << 32)));
+}
+
+// What the declared checks cannot say, naming the key.
+void validate(const DqnConfig& config);
+
+class DqnTrainer final : public Trainer {
+ public:
+  DqnTrainer(const DqnConfig& config, ThreadPool& pool);
+  ~DqnTrainer() override;
+
+  const EnvSpec& env_spec() const override { return env_.spec(); }
+  bool more(uint64_t until_steps) const override;
+  void iterate() override;
+  uint64_t iteration() const override { return counters_[0]; }
+  uint64_t steps() const override { return counters_[1]; }
+  uint64_t planned_iterations() const override { return config_.iterations(); }
+  uint64_t steps_per_iteration() const override { return config_.steps_per_iteration(); }
+  uint64_t episodes_done() const override { return counters_[3]; }
+  std::span<const EpisodeRecord> episodes() const override { return episodes_; }
+  const std::vector<std::string>& metric_names() const override;
+  std::span<const double> metrics() const override { return metrics_; }
+  StateDigest digest() override { return digest_of(state_); }
+  std::vector<BufferView> state() override { return state_; }
+  Digest128 param_digest() const override { return online_.param_digest(); }
+  const PhaseTimes& times() const override { return times_; }
+
+ private:
+  void act(uint64_t vector_step);
+  void update();
+
+  const DqnConfig config_;
+  ThreadPool& pool_;
+  OnPolicyEnv env_;  // the environment pipeline (wrappers; no normalisers here)
+  QNetwork online_, target_;
+  BlockOptimizer optimizer_;
+  ReplayBuffer replay_;
+  ReplayBatch batch_;
+  // {iteration, environment steps, gradient steps, episodes}
+  std::vector<uint64_t> counters_{0, 0, 0, 0};
+  std::vector<BufferView> state_;
+  // Scratch, preallocated.
+  std::vector<float> obs_before_, next_obs_, targets_, chosen_, d_q_, td_;
+  std::vector<int32_t> actions_, next_actions_;
+  std::vector<uint8_t> terminal_;  // terminated (or truncated, without bootstrap_truncated)
+  std::vector<EpisodeRecord> episodes_;
+  std::vector<double> metrics_;
+  double loss_sum_ = 0, q_sum_ = 0, grad_norm_ = 0;
+  uint64_t iteration_updates_ = 0;
+  PhaseTimes times_;
+};
+
+std::unique_ptr<AlgorithmConfig> new_dqn_config();
+
+}  // namespace lockstep::algos

@@ -1,0 +1,160 @@
+#include "algos/q_network.h"
+
+#include <cmath>
+#include <stdexcept>
+
+#include "engine/digest.h"
+#include "kernels/activation.h"
+#include "kernels/params.h"
+
+namespace lockstep::algos {
+namespace {
+
+// Layers of `units` on `inputs` features: hidden ones with the activation,
+// then (outputs > 0) a linear output layer.
+kernels::NetSpec layers(const std::string& name, size_t inputs, const std::vector<size_t>& hidden,
+                        size_t outputs, const QNetSpec& q) {
+  kernels::NetSpec net;
+  net.name = name;
+  net.input_shape = {inputs};
+  const kernels::Activation act = kernels::parse_activation(q.activation);
+  size_t fan_in = inputs;
+  auto add = [&](size_t units, kernels::Activation activation, bool output) {
+    kernels::LayerSpec layer = kernels::dense(units, activation);
+    const auto bound = static_cast<float>(1.0 / std::sqrt(static_cast<double>(fan_in)));
+    if (q.init == "torch") {
+      layer.weight_init = {kernels::Init::Uniform, 1.0f, -bound, bound};
+      layer.bias_init = {kernels::Init::Uniform, 1.0f, -bound, bound};
+    } else if (q.init == "he") {
+      layer.weight_init = {kernels::Init::He, 1.0f, 0.0f, 0.0f};
+      layer.bias_init = {kernels::Init::Constant, 1.0f, 0.0f, 0.0f};
+    } else {
+      layer.weight_init = {kernels::Init::Orthogonal, output ? 1.0f : std::sqrt(2.0f), 0.0f, 0.0f};
+      layer.bias_init = {kernels::Init::Constant, 1.0f, 0.0f, 0.0f};
+    }
+    net.layers.push_back(layer);
+    fan_in = units;
+  };
+  for (size_t units : hidden) add(units, act, false);
+  if (outputs > 0) add(outputs, kernels::Activation::Identity, true);
+  return net;
+}
+
+}  // namespace
+
+QNetwork::QNetwork(const QNetSpec& spec, size_t max_batch, size_t shard_size, uint64_t seed,
+                   const std::string& name)
+    : spec_(spec), max_batch_(max_batch), q_(max_batch * spec.actions) {
+  if (!spec_.dueling) {
+    trunk_ = std::make_unique<kernels::Network>(
+        layers(name, spec_.inputs, spec_.hidden, spec_.actions, spec_), max_batch, shard_size,
+        seed);
+    return;
+  }
+  if (spec_.hidden.empty()) throw std::logic_error("a dueling net needs a trunk");
+  const size_t features = spec_.hidden.back();
+  trunk_ = std::make_unique<kernels::Network>(
+      layers(name + "/trunk", spec_.inputs, spec_.hidden, 0, spec_), max_batch, shard_size, seed);
+  value_ = std::make_unique<kernels::Network>(
+      layers(name + "/value", features, spec_.stream_hidden, 1, spec_), max_batch, shard_size,
+      seed);
+  advantage_ = std::make_unique<kernels::Network>(
+      layers(name + "/advantage", features, spec_.stream_hidden, spec_.actions, spec_), max_batch,
+      shard_size, seed);
+  d_value_.assign(max_batch, 0.0f);
+  d_advantage_.assign(max_batch * spec_.actions, 0.0f);
+  d_features_.assign(max_batch * features, 0.0f);
+}
+
+void QNetwork::forward(ThreadPool& pool, const float* obs, size_t batch) {
+  batch_ = batch;
+  const size_t A = spec_.actions;
+  trunk_->forward(pool, obs, batch);
+  if (!spec_.dueling) {
+    std::copy_n(trunk_->output().begin(), batch * A, q_.begin());
+    return;
+  }
+  const float* features = trunk_->output().data();
+  value_->forward(pool, features, batch);
+  advantage_->forward(pool, features, batch);
+  const auto v = value_->output(), adv = advantage_->output();
+  for (size_t b = 0; b < batch; ++b) {
+    double mean = 0;
+    for (size_t a = 0; a < A; ++a) mean += adv[b * A + a];
+    mean /= static_cast<double>(A);
+    for (size_t a = 0; a < A; ++a) q_[b * A + a] = v[b] + adv[b * A + a] - static_cast<float>(mean);
+  }
+}
+
+void QNetwork::backward(ThreadPool& pool, const float* d_q) {
+  if (!spec_.dueling) {
+    trunk_->backward(pool, d_q);
+    return;
+  }
+  // dQ_a/dV = 1, dQ_a/dA_c = [a = c] - 1/|A|.
+  const size_t A = spec_.actions, batch = batch_;
+  for (size_t b = 0; b < batch; ++b) {
+    double sum = 0;
+    for (size_t a = 0; a < A; ++a) sum += d_q[b * A + a];
+    d_value_[b] = static_cast<float>(sum);
+    const auto mean = static_cast<float>(sum / static_cast<double>(A));
+    for (size_t a = 0; a < A; ++a) d_advantage_[b * A + a] = d_q[b * A + a] - mean;
+  }
+  value_->backward(pool, d_value_.data(), true);
+  advantage_->backward(pool, d_advantage_.data(), true);
+  const auto dv = value_->input_grad(), da = advantage_->input_grad();
+  const size_t width = spec_.hidden.back();
+  for (size_t k = 0; k < batch * width; ++k) d_features_[k] = dv[k] + da[k];
+  trunk_->backward(pool, d_features_.data());
+}
+
+std::vector<std::span<float>> QNetwork::params() {
+  if (!spec_.dueling) return {trunk_->params()};
+  return {trunk_->params(), value_->params(), advantage_->params()};
+}
+
+std::vector<std::span<float>> QNetwork::grads() {
+  if (!spec_.dueling) return {trunk_->grads()};
+  return {trunk_->grads(), value_->grads(), advantage_->grads()};
+}
+
+void QNetwork::track(const QNetwork& online, float tau) {
+  auto follow = [tau](const kernels::Network& from, kernels::Network& to) {
+    if (tau >= 1.0f)
+      std::copy(from.params().begin(), from.params().end(), to.params().begin());
+    else
+      kernels::polyak_update(from.params(), to.params(), tau);
+  };
+  follow(*online.trunk_, *trunk_);
+  if (spec_.dueling) {
+    follow(*online.value_, *value_);
+    follow(*online.advantage_, *advantage_);
+  }
+}
+
+std::vector<BufferView> QNetwork::state_buffers(const std::string& prefix) {
+  std::vector<BufferView> views;
+  auto add = [&](const std::string& name, std::span<float> values) {
+    views.push_back(
+        {prefix + name, Dtype::Float32, values.data(), values.size(), StatePart::Parameters});
+  };
+  add("_params", trunk_->params());
+  if (spec_.dueling) {
+    add("_value_params", value_->params());
+    add("_advantage_params", advantage_->params());
+  }
+  return views;
+}
+
+Digest128 QNetwork::param_digest() const {
+  Hasher h;
+  auto add = [&](const kernels::Network& net) { h.update(net.params()); };
+  add(*trunk_);
+  if (spec_.dueling) {
+    add(*value_);
+    add(*advantage_);
+  }
+  return h.finish();
+}
+
+}  // namespace lockstep::algos

@@ -1,0 +1,62 @@
+#pragma once
+// The Q network of value-based learners: an MLP from the observation to one
+// value per action, or a dueling one (Wang et al.): a trunk of hidden layers,
+// then a value stream V and an advantage stream A, each with hidden layers of
+// its own, combined as Q = V + A - mean_a A.
+#include <cstddef>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "engine/digest.h"
+#include "engine/state.h"
+#include "engine/thread_pool.h"
+#include "kernels/network.h"
+
+namespace lockstep::algos {
+
+struct QNetSpec {
+  size_t inputs = 0, actions = 0;
+  std::vector<size_t> hidden{120, 84};  // the trunk (all of the net without dueling)
+  std::string activation = "relu";
+  // torch: PyTorch's nn.Linear default, weights and biases U(-1/sqrt(fan_in),
+  // 1/sqrt(fan_in)) (CleanRL's DQN); he: N(0, 2/fan_in) weights, zero biases
+  // (the book's variance scaling 2); orthogonal: gain sqrt 2, zero biases.
+  std::string init = "torch";
+  bool dueling = false;
+  std::vector<size_t> stream_hidden;  // dueling: each stream's hidden layers (the book: [512])
+};
+
+class QNetwork {
+ public:
+  // `name` keys the initialiser streams: a target net built with the online
+  // net's name starts with the same weights.
+  QNetwork(const QNetSpec& spec, size_t max_batch, size_t shard_size, uint64_t seed,
+           const std::string& name);
+  size_t actions() const { return spec_.actions; }
+  size_t max_batch() const { return max_batch_; }
+
+  // Q of a batch of observations (batch x inputs): q() is batch x actions.
+  void forward(ThreadPool& pool, const float* obs, size_t batch);
+  std::span<const float> q() const { return {q_.data(), batch_ * spec_.actions}; }
+  // The parameters' gradient for d(loss)/dQ of the last forward (batch x actions).
+  void backward(ThreadPool& pool, const float* d_q);
+
+  std::vector<std::span<float>> params();
+  std::vector<std::span<float>> grads();
+  // Polyak averaging toward `online` (tau = 1: a copy).
+  void track(const QNetwork& online, float tau);
+  std::vector<BufferView> state_buffers(const std::string& prefix);
+  Digest128 param_digest() const;
+
+ private:
+  QNetSpec spec_;
+  size_t max_batch_, batch_ = 0;
+  std::unique_ptr<kernels::Network> trunk_;              // all of it without dueling
+  std::unique_ptr<kernels::Network> value_, advantage_;  // dueling streams
+  std::vector<float> q_;                                 // max_batch x actions
+  std::vector<float> d_value_, d_advantage_, d_features_;
+};
+
+}  // namespace lockstep::algos

@@ -118,6 +118,18 @@ void validate(const DqnConfig& c) {
       .check("this config (dqn.buffer_size)");
 }
 
+void q_targets(std::span<const float> target_next, std::span<const float> online_next,
+               size_t actions, std::span<const float> returns, std::span<const float> discounts,
+               std::span<float> targets) {
+  for (size_t b = 0; b < targets.size(); ++b) {
+    const float* row = &target_next[b * actions];
+    const float next = online_next.empty()
+                           ? *std::max_element(row, row + actions)
+                           : row[static_cast<size_t>(greedy(&online_next[b * actions], actions))];
+    targets[b] = returns[b] + discounts[b] * next;
+  }
+}
+
 // --- The trainer -----------------------------------------------------------------------------
 
 DqnTrainer::DqnTrainer(const DqnConfig& c, ThreadPool& pool)
@@ -137,7 +149,7 @@ DqnTrainer::DqnTrainer(const DqnConfig& c, ThreadPool& pool)
   next_obs_.resize(n * d);
   actions_.resize(n);
   terminal_.resize(n);
-  next_actions_.resize(B);
+  online_next_.resize(B * A);
   targets_.resize(B);
   chosen_.resize(B);
   td_.resize(B);
@@ -265,17 +277,12 @@ void DqnTrainer::update() {
     // target net, or of the online net (Double DQN).
     if (config_.double_q) {
       online_.forward(pool_, batch_.next_obs.data(), B);
-      const auto q = online_.q();
-      for (size_t b = 0; b < B; ++b) next_actions_[b] = greedy(&q[b * A], A);
+      std::copy(online_.q().begin(), online_.q().end(), online_next_.begin());
     }
     target_.forward(pool_, batch_.next_obs.data(), B);
-    const auto qt = target_.q();
-    for (size_t b = 0; b < B; ++b) {
-      const float* row = &qt[b * A];
-      const float next = config_.double_q ? row[static_cast<size_t>(next_actions_[b])]
-                                          : *std::max_element(row, row + A);
-      targets_[b] = batch_.returns[b] + batch_.discounts[b] * next;
-    }
+    q_targets(target_.q(),
+              config_.double_q ? std::span<const float>(online_next_) : std::span<const float>(), A,
+              batch_.returns, batch_.discounts, targets_);
     online_.forward(pool_, batch_.obs.data(), B);
   }
   const auto q = online_.q();

@@ -112,6 +112,14 @@ void visit_fields(V& v, DqnConfig& c) {
 // What the declared checks cannot say, naming the key.
 void validate(const DqnConfig& config);
 
+// The TD targets y_b = R_b + discount_b Q_target(s'_b, a'_b) of a batch
+// (discount_b: gamma^n, or 0 after a termination), with a' the action of the
+// largest Q_target(s'_b, .), or with Double DQN (`online_next`: the online
+// net's Q(s'_b, .), else empty) the online net's largest.
+void q_targets(std::span<const float> target_next, std::span<const float> online_next,
+               size_t actions, std::span<const float> returns, std::span<const float> discounts,
+               std::span<float> targets);
+
 class DqnTrainer final : public Trainer {
  public:
   DqnTrainer(const DqnConfig& config, ThreadPool& pool);
@@ -148,8 +156,8 @@ class DqnTrainer final : public Trainer {
   std::vector<uint64_t> counters_{0, 0, 0, 0};
   std::vector<BufferView> state_;
   // Scratch, preallocated.
-  std::vector<float> obs_before_, next_obs_, targets_, chosen_, d_q_, td_;
-  std::vector<int32_t> actions_, next_actions_;
+  std::vector<float> obs_before_, next_obs_, targets_, chosen_, d_q_, td_, online_next_;
+  std::vector<int32_t> actions_;
   std::vector<uint8_t> terminal_;  // terminated (or truncated, without bootstrap_truncated)
   std::vector<EpisodeRecord> episodes_;
   std::vector<double> metrics_;

@@ -1,0 +1,172 @@
+// DQN's pieces on hand-computed cases (TD targets, the dueling aggregation),
+// gradients by finite differences, and whole runs: the same bits for any
+// thread count and after a resume from a full prioritised replay.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <vector>
+
+#include "algos/dqn.h"
+#include "algos/q_network.h"
+
+namespace lockstep::algos {
+namespace {
+
+TEST(Dqn, TargetsTakeTheTargetNetsMaxOrTheOnlineNetsChoice) {
+  const std::vector<float> target_next = {1, 5, 2, 4, 0, 3};  // 2 rows x 3 actions
+  const std::vector<float> online_next = {9, 0, 0, 0, 0, 7};
+  const std::vector<float> returns = {1, 2}, discounts = {0.5f, 0.0f};  // row 1 terminated
+  std::vector<float> y(2);
+  q_targets(target_next, {}, 3, returns, discounts, y);
+  EXPECT_EQ(y, (std::vector<float>{1 + 0.5f * 5, 2}));
+  // Double DQN: the online net picks actions 0 and 2, the target net values them.
+  q_targets(target_next, online_next, 3, returns, discounts, y);
+  EXPECT_EQ(y, (std::vector<float>{1 + 0.5f * 1, 2}));
+}
+
+QNetSpec spec(bool dueling) {
+  QNetSpec s;
+  s.inputs = 3;
+  s.actions = 4;
+  s.hidden = {8, 6};
+  s.activation = "tanh";  // smooth, for finite differences
+  s.dueling = dueling;
+  s.stream_hidden = {5};
+  return s;
+}
+
+TEST(Dqn, TheDuelingHeadIsValuePlusCentredAdvantage) {
+  ThreadPool pool(1);
+  QNetwork net(spec(true), 4, 4, 3, "q");
+  const std::vector<float> obs = {0.1f, -0.2f, 0.3f, 1.0f, 0.5f, -0.7f};
+  auto params = net.params();  // trunk, value stream, advantage stream
+  ASSERT_EQ(params.size(), 3u);
+  // V = 0: each row's Q values are A - mean A, which sum to zero.
+  const std::vector<float> value(params[1].begin(), params[1].end());
+  std::fill(params[1].begin(), params[1].end(), 0.0f);
+  net.forward(pool, obs.data(), 2);
+  for (size_t b = 0; b < 2; ++b) {
+    double sum = 0;
+    for (size_t a = 0; a < 4; ++a) sum += net.q()[b * 4 + a];
+    EXPECT_NEAR(sum, 0.0, 1e-6);
+    EXPECT_NE(net.q()[b * 4], net.q()[b * 4 + 1]);
+  }
+  // A = 0: every action's Q is V.
+  std::copy(value.begin(), value.end(), params[1].begin());
+  std::fill(params[2].begin(), params[2].end(), 0.0f);
+  net.forward(pool, obs.data(), 2);
+  for (size_t b = 0; b < 2; ++b) {
+    EXPECT_NE(net.q()[b * 4], 0.0f);
+    for (size_t a = 1; a < 4; ++a) EXPECT_EQ(net.q()[b * 4 + a], net.q()[b * 4]);
+  }
+}
+
+// d(sum_b,a c_ba Q_ba)/d(theta) by backward() against central differences.
+void gradcheck(bool dueling) {
+  ThreadPool pool(1);
+  QNetwork net(spec(dueling), 3, 2, 11, "q");
+  const std::vector<float> obs = {0.1f, -0.2f, 0.3f, 1.0f, 0.5f, -0.7f, -0.4f, 0.2f, 0.9f};
+  std::vector<float> c(3 * 4);
+  for (size_t k = 0; k < c.size(); ++k) c[k] = 0.3f * static_cast<float>(k % 5) - 0.5f;
+  auto loss = [&] {
+    net.forward(pool, obs.data(), 3);
+    double l = 0;
+    for (size_t k = 0; k < c.size(); ++k) l += static_cast<double>(c[k]) * net.q()[k];
+    return l;
+  };
+  loss();
+  net.backward(pool, c.data());
+  std::vector<std::vector<float>> analytic;
+  for (auto g : net.grads()) analytic.emplace_back(g.begin(), g.end());
+  auto params = net.params();
+  size_t checked = 0;
+  for (size_t block = 0; block < params.size(); ++block)
+    for (size_t i = 0; i < params[block].size(); i += 3) {
+      const float saved = params[block][i], h = 1e-2f;
+      params[block][i] = saved + h;
+      const double up = loss();
+      params[block][i] = saved - h;
+      const double down = loss();
+      params[block][i] = saved;
+      const double numeric = (up - down) / (2.0 * h);
+      EXPECT_NEAR(analytic[block][i], numeric, 2e-3 + 2e-2 * std::fabs(numeric))
+          << (dueling ? "dueling" : "plain") << " block " << block << " param " << i;
+      ++checked;
+    }
+  EXPECT_GT(checked, 30u);
+}
+
+TEST(Dqn, GradientsMatchFiniteDifferences) {
+  gradcheck(false);
+  gradcheck(true);
+}
+
+// Rainbow's parts but C51 and noisy nets: Double, dueling, 3-step returns,
+// prioritised replay; 4 instances, a replay of 1,000 rows that wraps twice.
+DqnConfig small_run() {
+  DqnConfig c;
+  c.env.env_id = "CartPole-v1";
+  c.env.num_envs = 4;
+  c.env.shard_size = 8;
+  c.total_steps = 4000;
+  c.net.hidden = {16};
+  c.net.dueling = true;
+  c.net.stream_hidden = {8};
+  c.buffer_size = 1000;
+  c.batch_size = 32;
+  c.learning_starts = 200;
+  c.train_every = 4;
+  c.target_every = 100;
+  c.double_q = true;
+  c.n_step = 3;
+  c.prioritized = true;
+  c.loss = "huber";
+  c.epsilon_decay_steps = 2000;
+  c.iteration_steps = 400;
+  return c;
+}
+
+std::vector<StateDigest> chain(DqnTrainer& trainer, uint64_t iterations) {
+  std::vector<StateDigest> digests;
+  while (trainer.more(0) && digests.size() < iterations) {
+    trainer.iterate();
+    digests.push_back(trainer.digest());
+  }
+  return digests;
+}
+
+TEST(Dqn, SameBitsForAnyThreadCountAndAfterAResumeFromAFullPrioritisedReplay) {
+  const DqnConfig c = small_run();
+  ThreadPool one(1), two(2);
+  DqnTrainer reference(c, one);
+  const std::vector<StateDigest> want = chain(reference, 100);
+  ASSERT_EQ(want.size(), 10u);
+  DqnTrainer other(c, two);
+  EXPECT_EQ(chain(other, 100), want);
+  // Six iterations, the state copied out (as a checkpoint holds it), then a
+  // fresh trainer on another thread count continues from the copy.
+  DqnTrainer first(c, two);
+  chain(first, 6);
+  std::vector<std::vector<uint8_t>> saved;
+  for (const BufferView& b : first.state()) {
+    const auto* p = static_cast<const uint8_t*>(b.data);
+    saved.emplace_back(p, p + b.count * dtype_size(b.dtype));
+  }
+  DqnTrainer resumed(c, one);
+  const std::vector<BufferView> state = resumed.state();
+  ASSERT_EQ(state.size(), saved.size());
+  for (size_t k = 0; k < state.size(); ++k)
+    std::memcpy(state[k].data, saved[k].data(), saved[k].size());
+  EXPECT_EQ(resumed.digest(), want[5]);
+  EXPECT_EQ(chain(resumed, 100), std::vector<StateDigest>(want.begin() + 6, want.end()));
+  EXPECT_EQ(resumed.param_digest(), reference.param_digest());
+  // And the learning changed the state: a run with another seed differs.
+  DqnConfig seeded = c;
+  seeded.seed = 2;
+  DqnTrainer different(seeded, one);
+  EXPECT_NE(chain(different, 100).back(), want.back());
+}
+
+}  // namespace
+}  // namespace lockstep::algos

@@ -398,6 +398,31 @@ class Safety(unittest.TestCase):
         self.assertIn("state/q", out)
         self.assertIn(os.path.basename(checkpoints(whole)[-1]), out)
 
+    def test_a_dqn_run_resumes_bit_exact_from_a_full_prioritised_replay(self):
+        # DQN through the runner: a checkpoint taken with the replay full
+        # (2,000 rows, 6,000 steps) resumes on another thread count to the
+        # uninterrupted run's digest; verify, eval and export work on it.
+        dqn = [f"{CONFIGS}/dqn/cartpole_cleanrl.toml", "--total-steps", 6000,
+               "--set", "dqn.learning_starts=1000", "--set", "dqn.buffer_size=2000",
+               "--set", "dqn.prioritized=true", "--set", "dqn.n_step=3",
+               "--set", "dqn.double_q=true", "--set", "net.dueling=true",
+               "--set", "dqn.iteration_steps=500", "--set", "dqn.epsilon_decay_steps=3000"]
+        whole, parts = f"{WORK}/dqn_whole", f"{WORK}/dqn_parts"
+        for r in (whole, parts):
+            shutil.rmtree(r, ignore_errors=True)
+        reference = digest_of(run("train", *dqn, "--out", whole, "--threads", 2))
+        run("train", *dqn, "--out", parts, "--threads", 1, "--checkpoint-every", 3)
+        middle = checkpoints(parts)[2]  # iteration 9, step 4500: the replay is full
+        self.assertTrue(middle.endswith("step_4500.h5"), middle)
+        os.remove(checkpoints(parts)[-1])
+        out = run("resume", parts, "--from", "step_4500", "--threads", 2)
+        self.assertEqual(digest_of(out), reference)
+        self.assertIn("reproduced 12 updates", run("verify", parts, "--threads", 1))
+        ev = json.loads(run("eval", parts, "--episodes", 10, "--deterministic", "--json"))
+        self.assertEqual(ev["episodes"], 10)
+        out = run("export", parts, "--format", "d4rl", "--episodes", 3, "--json")
+        self.assertEqual(len(json.loads(out)["returns"]), 3)
+
     # --- 5. Interruptions -------------------------------------------------------------------
 
     def test_kill_before_the_first_checkpoint_resumes_from_step_zero(self):

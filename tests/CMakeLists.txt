@@ -145,6 +145,18 @@ bad_train_test(continuous_on_discrete "cartpole.toml: key .net.head.: a Gaussian
 bad_train_test(a2c_negative_gamma "--set a2c.gamma must be in \\[0, 1\\], got -0.5"
                ${CONFIGS}/a2c/cartpole.toml --set a2c.gamma=-0.5)
 bad_train_test(missing_config "no_such.toml: cannot open file" ${CONFIGS}/ppo/no_such.toml)
+# DQN's bad input: one line naming the key, no run folder.
+set(DQN ${CONFIGS}/dqn/cartpole_cleanrl.toml)
+bad_train_test(dqn_batch_over_buffer "dqn.batch_size: 128 is more than the replay holds .dqn.buffer_size 100."
+               ${DQN} --set dqn.buffer_size=100)
+bad_train_test(dqn_learning_starts "dqn.learning_starts: 10000 is not below total_steps 5000"
+               ${DQN} --total-steps 5000)
+bad_train_test(dqn_n_step "--set dqn.n_step must be in \\[1, 1000\\], got 0" ${DQN} --set dqn.n_step=0)
+bad_train_test(dqn_per_alpha "--set dqn.per_alpha must be in \\[0, 1\\], got 1.5" ${DQN} --set dqn.per_alpha=1.5)
+bad_train_test(dqn_continuous "env_id: DQN needs discrete actions. Pendulum-v1 has Box"
+               ${DQN} --set env_id=Pendulum-v1)
+bad_train_test(dqn_memory "dqn.buffer_size. needs about [0-9.]+ GiB .the replay [0-9.]+ GiB"
+               ${DQN} --set dqn.buffer_size=4000000000 --total-steps 8000000000000)
 
 cli_test(train.ppo_summary 0 "reward threshold 475 (reached at step [0-9]+ |not reached)"
          train ${CONFIGS}/ppo/cartpole.toml --total-steps 20480 --out ${RUNS}/ppo_short --threads 2 --force)
@@ -221,4 +233,5 @@ cli_test(bad.empty_out 2 "--out: 1 required TEXT missing" train ${PPO_CONFIG} --
 cli_test(train.help_config 0 "^ppo.lr = 0.00025$" train --help-config ppo)
 cli_test(train.help_config_checks 0 "^    discount .must be in \\[0, 1\\].$" train --help-config a2c)
 cli_test(train.help_config_tabular 0 "^tabular.alpha = 0.1$" train --help-config tabular)
-cli_test(bad.help_config 2 "unknown algorithm 'dqn' .known: ppo, a2c, tabular." train --help-config dqn)
+cli_test(bad.help_config 2 "unknown algorithm 'c51' .known: ppo, a2c, dqn, tabular." train --help-config c51)
+cli_test(train.help_config_dqn 0 "^dqn.double_q = false$" train --help-config dqn)

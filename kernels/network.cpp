@@ -400,6 +400,11 @@ std::vector<BenchNetwork> bench_networks() {
       {"a3c 8-256-128-4 elu", mlp_spec("a3c", 8, {256, 128}, 4, Activation::ELU), 4096, 256},
       {"minatar conv16-3x3 fc128", minatar_spec("minatar", 4, 3), 32, 32},
       {"minatar conv16-3x3 fc128", minatar_spec("minatar", 4, 3), 256, 64},
+      // DQN's latency-bound updates: CleanRL's CartPole net and RL Zoo's.
+      {"dqn 4-120-84-2 relu (CleanRL)", mlp_spec("dqn", 4, {120, 84}, 2, Activation::ReLU), 128,
+       256},
+      {"dqn 4-256-256-2 relu (RL Zoo)", mlp_spec("dqn", 4, {256, 256}, 2, Activation::ReLU), 64,
+       64},
   };
 }
 

@@ -56,7 +56,16 @@ QNetSpec net_spec(const DqnConfig& c, const EnvSpec& spec) {
   QNetSpec q = c.net;
   q.inputs = spec.observation_space.flat_size();
   q.actions = static_cast<size_t>(spec.action_space.n);
+  q.atoms = c.distributional ? c.atoms : 1;
   return q;
+}
+
+std::vector<float> support_of(const DqnConfig& c) {
+  std::vector<float> z(c.distributional ? c.atoms : 0);
+  for (size_t k = 0; k < z.size(); ++k)
+    z[k] = static_cast<float>(c.v_min + (c.v_max - c.v_min) * static_cast<double>(k) /
+                                            static_cast<double>(c.atoms - 1));
+  return z;
 }
 
 // Gradient steps over the run (the learning-rate and beta schedules' length).
@@ -97,6 +106,9 @@ void validate(const DqnConfig& c) {
     throw InputError("dqn.buffer_size: " + std::to_string(c.buffer_size) +
                      " rows hold fewer than n_step + 1 = " + std::to_string(c.n_step + 1) +
                      " steps of " + std::to_string(c.env.num_envs) + " instances");
+  if (c.distributional && !(c.v_min < c.v_max))
+    throw InputError("dqn.v_min: " + std::to_string(c.v_min) + " is not below dqn.v_max " +
+                     std::to_string(c.v_max));
   if (c.batch_size > c.buffer_size)
     throw InputError("dqn.batch_size: " + std::to_string(c.batch_size) +
                      " is more than the replay holds (dqn.buffer_size " +
@@ -116,6 +128,57 @@ void validate(const DqnConfig& c) {
       .add("the replay", {rows, 2 * 4 * d + 4 + 4 + 2})
       .add("the priority tree", {c.prioritized ? 2 * 2 * rows : 0, 8})
       .check("this config (dqn.buffer_size)");
+}
+
+void c51_project(std::span<const float> next_probs, std::span<const float> support,
+                 std::span<const float> returns, std::span<const float> discounts,
+                 std::span<float> target) {
+  const size_t Z = support.size();
+  const double lo = support[0], hi = support[Z - 1], dz = (hi - lo) / static_cast<double>(Z - 1);
+  std::fill(target.begin(), target.end(), 0.0f);
+  for (size_t b = 0; b < returns.size(); ++b) {
+    float* m = &target[b * Z];
+    for (size_t j = 0; j < Z; ++j) {
+      const double tz =
+          std::clamp(returns[b] + static_cast<double>(discounts[b]) * support[j], lo, hi);
+      const double pos = (tz - lo) / dz;
+      const auto l = static_cast<size_t>(std::floor(pos)), u = static_cast<size_t>(std::ceil(pos));
+      const double p = next_probs[b * Z + j];
+      if (l == u) {
+        m[l] += static_cast<float>(p);
+      } else {
+        m[l] += static_cast<float>(p * (static_cast<double>(u) - pos));
+        m[u] += static_cast<float>(p * (pos - static_cast<double>(l)));
+      }
+    }
+  }
+}
+
+void softmax_rows(std::span<const float> logits, size_t atoms, std::span<float> probs) {
+  for (size_t r = 0; r * atoms < logits.size(); ++r) {
+    const float* x = &logits[r * atoms];
+    const float top = *std::max_element(x, x + atoms);
+    double sum = 0;
+    for (size_t z = 0; z < atoms; ++z) sum += std::exp(static_cast<double>(x[z] - top));
+    for (size_t z = 0; z < atoms; ++z)
+      probs[r * atoms + z] = static_cast<float>(std::exp(static_cast<double>(x[z] - top)) / sum);
+  }
+}
+
+void expected_values(std::span<const float> logits, std::span<const float> support,
+                     std::span<float> values) {
+  const size_t Z = support.size();
+  for (size_t r = 0; r < values.size(); ++r) {
+    const float* x = &logits[r * Z];
+    const float top = *std::max_element(x, x + Z);
+    double sum = 0, weighted = 0;
+    for (size_t z = 0; z < Z; ++z) {
+      const double e = std::exp(static_cast<double>(x[z] - top));
+      sum += e;
+      weighted += e * support[z];
+    }
+    values[r] = static_cast<float>(weighted / sum);
+  }
 }
 
 void q_targets(std::span<const float> target_next, std::span<const float> online_next,
@@ -149,11 +212,17 @@ DqnTrainer::DqnTrainer(const DqnConfig& c, ThreadPool& pool)
   next_obs_.resize(n * d);
   actions_.resize(n);
   terminal_.resize(n);
-  online_next_.resize(B * A);
+  online_next_.resize(B * online_.outputs());
+  support_ = support_of(c);
+  if (c.distributional) {
+    values_.resize(std::max(B, n) * A);
+    probs_.resize(B * c.atoms);
+    target_probs_.resize(B * c.atoms);
+  }
   targets_.resize(B);
   chosen_.resize(B);
   td_.resize(B);
-  d_q_.assign(B * A, 0.0f);
+  d_q_.assign(B * online_.outputs(), 0.0f);
   episodes_.reserve(c.steps_per_iteration());
   metrics_.assign(metric_names().size(), 0.0);
   env_.reset();
@@ -218,7 +287,11 @@ void DqnTrainer::act(uint64_t vector_step) {
   if (any_greedy) {
     PhaseTimer timer(times_.forward);
     online_.forward(pool_, obs.data(), n);
-    const auto q = online_.q();
+    std::span<const float> q = online_.q();
+    if (config_.distributional) {
+      expected_values(q, support_, std::span<float>(values_).first(n * A));
+      q = values_;
+    }
     for (size_t i = 0; i < n; ++i)
       if (actions_[i] < 0) actions_[i] = greedy(&q[i * A], A);
   }
@@ -262,7 +335,7 @@ void DqnTrainer::act(uint64_t vector_step) {
 // One gradient step on a sampled batch.
 void DqnTrainer::update() {
   const uint64_t u = counters_[2];
-  const size_t B = config_.batch_size, A = online_.actions();
+  const size_t B = config_.batch_size;
   const double beta =
       config_.per_beta +
       (config_.per_beta_final - config_.per_beta) *
@@ -271,10 +344,30 @@ void DqnTrainer::update() {
     PhaseTimer timer(times_.sampling);
     replay_.sample(config_.seed, u, B, beta, batch_);
   }
+  const double loss = config_.distributional ? c51_loss() : td_loss();
+  {
+    PhaseTimer timer(times_.backward);
+    online_.backward(pool_, d_q_.data());
+  }
+  {
+    PhaseTimer timer(times_.optimizer);
+    grad_norm_ = optimizer_.step(online_.params(), online_.grads(), u);
+  }
+  if (config_.prioritized) replay_.update_priorities(batch_.rows, td_);
+  double q_sum = 0;
+  for (size_t b = 0; b < B; ++b) q_sum += chosen_[b];
+  loss_sum_ += loss;
+  q_sum_ += q_sum / static_cast<double>(B);
+  ++iteration_updates_;
+  ++counters_[2];
+}
+
+// y = R + gamma^n (1 - terminal) Q_target(s', a'), a' the target net's
+// argmax, or the online net's (Double DQN); MSE or Huber on Q(s, a).
+double DqnTrainer::td_loss() {
+  const size_t B = config_.batch_size, A = online_.actions();
   {
     PhaseTimer timer(times_.forward);
-    // y = R + gamma^n (1 - terminal) Q_target(s', a'), a' = argmax of the
-    // target net, or of the online net (Double DQN).
     if (config_.double_q) {
       online_.forward(pool_, batch_.next_obs.data(), B);
       std::copy(online_.q().begin(), online_.q().end(), online_next_.begin());
@@ -285,36 +378,70 @@ void DqnTrainer::update() {
               batch_.returns, batch_.discounts, targets_);
     online_.forward(pool_, batch_.obs.data(), B);
   }
+  PhaseTimer timer(times_.loss);
   const auto q = online_.q();
   for (size_t b = 0; b < B; ++b) chosen_[b] = q[b * A + static_cast<size_t>(batch_.actions[b])];
-  double loss;
+  const std::span<const float> weights =
+      config_.prioritized ? std::span<const float>(batch_.weights) : std::span<const float>();
+  const double loss = config_.loss == "huber" ? kernels::huber_loss(chosen_, targets_, td_, weights)
+                                              : kernels::mse_loss(chosen_, targets_, td_, weights);
+  std::fill(d_q_.begin(), d_q_.end(), 0.0f);
+  for (size_t b = 0; b < B; ++b) {
+    d_q_[b * A + static_cast<size_t>(batch_.actions[b])] = td_[b];
+    td_[b] = chosen_[b] - targets_[b];  // the priority's TD error
+  }
+  return loss;
+}
+
+// C51: the target net's distribution at (s', a') projected onto the support
+// after R + gamma^n z; cross-entropy of the online net's distribution at
+// (s, a) to it, which is also the priority (Rainbow's).
+double DqnTrainer::c51_loss() {
+  const size_t B = config_.batch_size, A = online_.actions(), Z = config_.atoms;
+  const std::span<float> values = std::span<float>(values_).first(B * A);
   {
-    PhaseTimer timer(times_.loss);
-    const std::span<const float> weights =
-        config_.prioritized ? std::span<const float>(batch_.weights) : std::span<const float>();
-    loss = config_.loss == "huber" ? kernels::huber_loss(chosen_, targets_, td_, weights)
-                                   : kernels::mse_loss(chosen_, targets_, td_, weights);
-    std::fill(d_q_.begin(), d_q_.end(), 0.0f);
-    for (size_t b = 0; b < B; ++b) d_q_[b * A + static_cast<size_t>(batch_.actions[b])] = td_[b];
+    PhaseTimer timer(times_.forward);
+    if (config_.double_q) {
+      online_.forward(pool_, batch_.next_obs.data(), B);
+      expected_values(online_.q(), support_, values);
+    }
+    target_.forward(pool_, batch_.next_obs.data(), B);
+    if (!config_.double_q) expected_values(target_.q(), support_, values);
+    const auto logits = target_.q();
+    for (size_t b = 0; b < B; ++b) {
+      const auto next = static_cast<size_t>(greedy(&values[b * A], A));
+      softmax_rows(logits.subspan((b * A + next) * Z, Z), Z,
+                   std::span<float>(probs_).subspan(b * Z, Z));
+    }
+    c51_project(probs_, support_, batch_.returns, batch_.discounts, target_probs_);
+    online_.forward(pool_, batch_.obs.data(), B);
   }
-  {
-    PhaseTimer timer(times_.backward);
-    online_.backward(pool_, d_q_.data());
+  PhaseTimer timer(times_.loss);
+  const auto logits = online_.q();
+  std::fill(d_q_.begin(), d_q_.end(), 0.0f);
+  double loss = 0;
+  for (size_t b = 0; b < B; ++b) {
+    const size_t row = b * A + static_cast<size_t>(batch_.actions[b]);
+    const std::span<const float> x = logits.subspan(row * Z, Z);
+    softmax_rows(x, Z, std::span<float>(probs_).subspan(b * Z, Z));
+    const float top = *std::max_element(x.begin(), x.end());
+    double sum = 0, q = 0;
+    for (size_t z = 0; z < Z; ++z) sum += std::exp(static_cast<double>(x[z] - top));
+    const double log_sum = std::log(sum) + top;
+    double ce = 0;
+    for (size_t z = 0; z < Z; ++z) {
+      ce -= static_cast<double>(target_probs_[b * Z + z]) * (x[z] - log_sum);
+      q += static_cast<double>(probs_[b * Z + z]) * support_[z];
+    }
+    const double w = config_.prioritized ? batch_.weights[b] : 1.0;
+    loss += w * ce;
+    for (size_t z = 0; z < Z; ++z)
+      d_q_[row * Z + z] = static_cast<float>(w * (probs_[b * Z + z] - target_probs_[b * Z + z]) /
+                                             static_cast<double>(B));
+    chosen_[b] = static_cast<float>(q);
+    td_[b] = static_cast<float>(ce);
   }
-  {
-    PhaseTimer timer(times_.optimizer);
-    grad_norm_ = optimizer_.step(online_.params(), online_.grads(), u);
-  }
-  if (config_.prioritized) {
-    for (size_t b = 0; b < B; ++b) td_[b] = chosen_[b] - targets_[b];
-    replay_.update_priorities(batch_.rows, td_);
-  }
-  double q_sum = 0;
-  for (size_t b = 0; b < B; ++b) q_sum += chosen_[b];
-  loss_sum_ += loss;
-  q_sum_ += q_sum / static_cast<double>(B);
-  ++iteration_updates_;
-  ++counters_[2];
+  return loss / static_cast<double>(B);
 }
 
 // --- Acting (eval, export) -------------------------------------------------------------------
@@ -334,7 +461,8 @@ class DqnActor final : public Actor {
         env_(with_instances(c.env, instances), pool, seed, false,
              use == ActorUse::Export ? StreamPurpose::ExportReset : StreamPurpose::EvalReset,
              purpose_),
-        online_(net_spec(c, env_.spec()), instances, c.env.shard_size, c.seed, "q") {}
+        online_(net_spec(c, env_.spec()), instances, c.env.shard_size, c.seed, "q"),
+        support_(support_of(c)) {}
   const EnvSpec& env_spec() const override { return env_.spec(); }
   std::vector<BufferView> checkpoint_buffers() override { return online_.state_buffers("q"); }
   void reset() override { env_.reset(); }
@@ -342,7 +470,12 @@ class DqnActor final : public Actor {
                     std::span<float>) override {
     const size_t n = actions.size(), A = online_.actions();
     online_.forward(pool_, env_.observations().data(), n);
-    const auto q = online_.q();
+    std::span<const float> q = online_.q();
+    if (config_.distributional) {
+      values_.resize(n * A);
+      expected_values(q, support_, values_);
+      q = values_;
+    }
     const double epsilon = deterministic ? 0.0 : config_.epsilon_end;
     for (size_t i = 0; i < n; ++i) {
       RngStream rng(seed_, purpose_, static_cast<uint32_t>(i), vector_step * kExploreWords);
@@ -368,6 +501,7 @@ class DqnActor final : public Actor {
   StreamPurpose purpose_;
   OnPolicyEnv env_;
   QNetwork online_;
+  std::vector<float> support_, values_;
 };
 
 class DqnAlgorithmConfig final : public AlgorithmConfig {

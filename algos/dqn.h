@@ -45,6 +45,11 @@ struct DqnConfig {
   bool double_q = false;     // Double DQN: the online net picks, the target net values
   size_t n_step = 1;         // n-step returns (pending rows read from the replay lane)
   bool prioritized = false;  // prioritised replay
+  // C51 (Bellemare et al.): a return distribution of `atoms` atoms on
+  // [v_min, v_max] per action, trained by cross-entropy to the projected target.
+  bool distributional = false;
+  size_t atoms = 51;
+  double v_min = -10, v_max = 10;
   double per_alpha = 0.6, per_beta = 0.4, per_beta_final = 1.0, per_eps = 1e-6;
   // Exploration: epsilon-greedy, linear from epsilon_start to epsilon_mid over
   // epsilon_decay_steps, then (the book's second piece) to epsilon_end over
@@ -94,6 +99,10 @@ void visit_fields(V& v, DqnConfig& c) {
   v("dqn.double_q", c.double_q, "Double DQN targets");
   v("dqn.n_step", c.n_step, "steps per return", between(1, 1000));
   v("dqn.prioritized", c.prioritized, "prioritised replay (sum tree)");
+  v("dqn.distributional", c.distributional, "C51: a distribution of returns per action");
+  v("dqn.atoms", c.atoms, "C51: atoms of the support", between(2, 1001));
+  v("dqn.v_min", c.v_min, "C51: the support's lowest return");
+  v("dqn.v_max", c.v_max, "C51: the support's highest return");
   v("dqn.per_alpha", c.per_alpha, "priority exponent", unit_interval);
   v("dqn.per_beta", c.per_beta, "importance-weight exponent at the start", unit_interval);
   v("dqn.per_beta_final", c.per_beta_final, "... annealed linearly to this", unit_interval);
@@ -111,6 +120,17 @@ void visit_fields(V& v, DqnConfig& c) {
 
 // What the declared checks cannot say, naming the key.
 void validate(const DqnConfig& config);
+
+// C51's projection (Bellemare et al. 2017, algorithm 1): row b's target
+// distribution, next_probs[b] moved to R_b + discount_b z and split between
+// the two nearest atoms of `support` (clipped to its ends).
+void c51_project(std::span<const float> next_probs, std::span<const float> support,
+                 std::span<const float> returns, std::span<const float> discounts,
+                 std::span<float> target);
+// Softmax of `atoms`-wide rows, and each action's expected value under it.
+void softmax_rows(std::span<const float> logits, size_t atoms, std::span<float> probs);
+void expected_values(std::span<const float> logits, std::span<const float> support,
+                     std::span<float> values);
 
 // The TD targets y_b = R_b + discount_b Q_target(s'_b, a'_b) of a batch
 // (discount_b: gamma^n, or 0 after a termination), with a' the action of the
@@ -144,6 +164,10 @@ class DqnTrainer final : public Trainer {
  private:
   void act(uint64_t vector_step);
   void update();
+  // One step's loss and d(loss)/d(output) into d_q_, td_ (per-sample error,
+  // for priorities) and chosen_ (Q of the taken actions); returns the loss.
+  double td_loss();
+  double c51_loss();
 
   const DqnConfig config_;
   ThreadPool& pool_;
@@ -157,6 +181,7 @@ class DqnTrainer final : public Trainer {
   std::vector<BufferView> state_;
   // Scratch, preallocated.
   std::vector<float> obs_before_, next_obs_, targets_, chosen_, d_q_, td_, online_next_;
+  std::vector<float> support_, values_, probs_, target_probs_;  // C51
   std::vector<int32_t> actions_;
   std::vector<uint8_t> terminal_;  // terminated (or truncated, without bootstrap_truncated)
   std::vector<EpisodeRecord> episodes_;

@@ -44,10 +44,11 @@ kernels::NetSpec layers(const std::string& name, size_t inputs, const std::vecto
 
 QNetwork::QNetwork(const QNetSpec& spec, size_t max_batch, size_t shard_size, uint64_t seed,
                    const std::string& name)
-    : spec_(spec), max_batch_(max_batch), q_(max_batch * spec.actions) {
+    : spec_(spec), max_batch_(max_batch), q_(max_batch * spec.actions * spec.atoms) {
+  const size_t Z = spec_.atoms;
   if (!spec_.dueling) {
     trunk_ = std::make_unique<kernels::Network>(
-        layers(name, spec_.inputs, spec_.hidden, spec_.actions, spec_), max_batch, shard_size,
+        layers(name, spec_.inputs, spec_.hidden, spec_.actions * Z, spec_), max_batch, shard_size,
         seed);
     return;
   }
@@ -56,34 +57,37 @@ QNetwork::QNetwork(const QNetSpec& spec, size_t max_batch, size_t shard_size, ui
   trunk_ = std::make_unique<kernels::Network>(
       layers(name + "/trunk", spec_.inputs, spec_.hidden, 0, spec_), max_batch, shard_size, seed);
   value_ = std::make_unique<kernels::Network>(
-      layers(name + "/value", features, spec_.stream_hidden, 1, spec_), max_batch, shard_size,
+      layers(name + "/value", features, spec_.stream_hidden, Z, spec_), max_batch, shard_size,
       seed);
   advantage_ = std::make_unique<kernels::Network>(
-      layers(name + "/advantage", features, spec_.stream_hidden, spec_.actions, spec_), max_batch,
-      shard_size, seed);
-  d_value_.assign(max_batch, 0.0f);
-  d_advantage_.assign(max_batch * spec_.actions, 0.0f);
+      layers(name + "/advantage", features, spec_.stream_hidden, spec_.actions * Z, spec_),
+      max_batch, shard_size, seed);
+  d_value_.assign(max_batch * Z, 0.0f);
+  d_advantage_.assign(max_batch * spec_.actions * Z, 0.0f);
   d_features_.assign(max_batch * features, 0.0f);
 }
 
 void QNetwork::forward(ThreadPool& pool, const float* obs, size_t batch) {
   batch_ = batch;
-  const size_t A = spec_.actions;
+  const size_t A = spec_.actions, Z = spec_.atoms;
   trunk_->forward(pool, obs, batch);
   if (!spec_.dueling) {
-    std::copy_n(trunk_->output().begin(), batch * A, q_.begin());
+    std::copy_n(trunk_->output().begin(), batch * A * Z, q_.begin());
     return;
   }
   const float* features = trunk_->output().data();
   value_->forward(pool, features, batch);
   advantage_->forward(pool, features, batch);
   const auto v = value_->output(), adv = advantage_->output();
-  for (size_t b = 0; b < batch; ++b) {
-    double mean = 0;
-    for (size_t a = 0; a < A; ++a) mean += adv[b * A + a];
-    mean /= static_cast<double>(A);
-    for (size_t a = 0; a < A; ++a) q_[b * A + a] = v[b] + adv[b * A + a] - static_cast<float>(mean);
-  }
+  // Output (b, a, z) is at (b A + a) Z + z; V's (b, z) at b Z + z.
+  for (size_t b = 0; b < batch; ++b)
+    for (size_t z = 0; z < Z; ++z) {
+      double mean = 0;
+      for (size_t a = 0; a < A; ++a) mean += adv[(b * A + a) * Z + z];
+      const auto centre = static_cast<float>(mean / static_cast<double>(A));
+      for (size_t a = 0; a < A; ++a)
+        q_[(b * A + a) * Z + z] = v[b * Z + z] + adv[(b * A + a) * Z + z] - centre;
+    }
 }
 
 void QNetwork::backward(ThreadPool& pool, const float* d_q) {
@@ -91,15 +95,17 @@ void QNetwork::backward(ThreadPool& pool, const float* d_q) {
     trunk_->backward(pool, d_q);
     return;
   }
-  // dQ_a/dV = 1, dQ_a/dA_c = [a = c] - 1/|A|.
-  const size_t A = spec_.actions, batch = batch_;
-  for (size_t b = 0; b < batch; ++b) {
-    double sum = 0;
-    for (size_t a = 0; a < A; ++a) sum += d_q[b * A + a];
-    d_value_[b] = static_cast<float>(sum);
-    const auto mean = static_cast<float>(sum / static_cast<double>(A));
-    for (size_t a = 0; a < A; ++a) d_advantage_[b * A + a] = d_q[b * A + a] - mean;
-  }
+  // dQ_a/dV = 1, dQ_a/dA_c = [a = c] - 1/|A| (atom by atom).
+  const size_t A = spec_.actions, Z = spec_.atoms, batch = batch_;
+  for (size_t b = 0; b < batch; ++b)
+    for (size_t z = 0; z < Z; ++z) {
+      double sum = 0;
+      for (size_t a = 0; a < A; ++a) sum += d_q[(b * A + a) * Z + z];
+      d_value_[b * Z + z] = static_cast<float>(sum);
+      const auto mean = static_cast<float>(sum / static_cast<double>(A));
+      for (size_t a = 0; a < A; ++a)
+        d_advantage_[(b * A + a) * Z + z] = d_q[(b * A + a) * Z + z] - mean;
+    }
   value_->backward(pool, d_value_.data(), true);
   advantage_->backward(pool, d_advantage_.data(), true);
   const auto dv = value_->input_grad(), da = advantage_->input_grad();

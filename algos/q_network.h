@@ -2,7 +2,9 @@
 // The Q network of value-based learners: an MLP from the observation to one
 // value per action, or a dueling one (Wang et al.): a trunk of hidden layers,
 // then a value stream V and an advantage stream A, each with hidden layers of
-// its own, combined as Q = V + A - mean_a A.
+// its own, combined as Q = V + A - mean_a A. A distributional net (C51) has
+// `atoms` outputs per action, the logits of its return distribution; the
+// dueling combination is then made atom by atom (as Rainbow's).
 #include <cstddef>
 #include <memory>
 #include <span>
@@ -26,6 +28,7 @@ struct QNetSpec {
   std::string init = "torch";
   bool dueling = false;
   std::vector<size_t> stream_hidden;  // dueling: each stream's hidden layers (the book: [512])
+  size_t atoms = 1;                   // outputs per action (C51: 51)
 };
 
 class QNetwork {
@@ -37,10 +40,12 @@ class QNetwork {
   size_t actions() const { return spec_.actions; }
   size_t max_batch() const { return max_batch_; }
 
-  // Q of a batch of observations (batch x inputs): q() is batch x actions.
+  // Q of a batch of observations (batch x inputs): q() is batch x actions
+  // (x atoms: logits, for a distributional net).
   void forward(ThreadPool& pool, const float* obs, size_t batch);
-  std::span<const float> q() const { return {q_.data(), batch_ * spec_.actions}; }
-  // The parameters' gradient for d(loss)/dQ of the last forward (batch x actions).
+  std::span<const float> q() const { return {q_.data(), batch_ * outputs()}; }
+  size_t outputs() const { return spec_.actions * spec_.atoms; }  // per sample
+  // The parameters' gradient for d(loss)/dQ of the last forward (like q()).
   void backward(ThreadPool& pool, const float* d_q);
 
   std::vector<std::span<float>> params();

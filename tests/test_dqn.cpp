@@ -25,6 +25,28 @@ TEST(Dqn, TargetsTakeTheTargetNetsMaxOrTheOnlineNetsChoice) {
   EXPECT_EQ(y, (std::vector<float>{1 + 0.5f * 1, 2}));
 }
 
+TEST(Dqn, C51ProjectsTheShiftedDistributionOntoTheSupport) {
+  const std::vector<float> support = {-1, 0, 1};
+  // Row 0: p = (0.2, 0.5, 0.3) moved to 0.5 + z = (-0.5, 0.5, 1.5 -> 1): the
+  // first atom splits half and half between -1 and 0, the second between 0
+  // and 1, the third lands on 1. Row 1 terminated: all mass at R = -0.25,
+  // split 1/4 to -1 and 3/4 to 0.
+  const std::vector<float> next = {0.2f, 0.5f, 0.3f, 0.1f, 0.1f, 0.8f};
+  const std::vector<float> returns = {0.5f, -0.25f}, discounts = {1.0f, 0.0f};
+  std::vector<float> m(6);
+  c51_project(next, support, returns, discounts, m);
+  const std::vector<float> want = {0.1f, 0.1f + 0.25f, 0.25f + 0.3f, 0.25f, 0.75f, 0.0f};
+  for (size_t k = 0; k < 6; ++k) EXPECT_FLOAT_EQ(m[k], want[k]) << k;
+  // Softmax rows and expected values: logits (0, ln 3) -> (1/4, 3/4), mean 0.5 on {-1, 1}.
+  const std::vector<float> logits = {0.0f, std::log(3.0f)}, two = {-1, 1};
+  std::vector<float> probs(2), value(1);
+  softmax_rows(logits, 2, probs);
+  EXPECT_FLOAT_EQ(probs[0], 0.25f);
+  EXPECT_FLOAT_EQ(probs[1], 0.75f);
+  expected_values(logits, two, value);
+  EXPECT_FLOAT_EQ(value[0], 0.5f);
+}
+
 QNetSpec spec(bool dueling) {
   QNetSpec s;
   s.inputs = 3;
@@ -33,6 +55,12 @@ QNetSpec spec(bool dueling) {
   s.activation = "tanh";  // smooth, for finite differences
   s.dueling = dueling;
   s.stream_hidden = {5};
+  return s;
+}
+
+QNetSpec spec(bool dueling, size_t atoms) {
+  QNetSpec s = spec(dueling);
+  s.atoms = atoms;
   return s;
 }
 
@@ -63,11 +91,11 @@ TEST(Dqn, TheDuelingHeadIsValuePlusCentredAdvantage) {
 }
 
 // d(sum_b,a c_ba Q_ba)/d(theta) by backward() against central differences.
-void gradcheck(bool dueling) {
+void gradcheck(bool dueling, size_t atoms = 1) {
   ThreadPool pool(1);
-  QNetwork net(spec(dueling), 3, 2, 11, "q");
+  QNetwork net(spec(dueling, atoms), 3, 2, 11, "q");
   const std::vector<float> obs = {0.1f, -0.2f, 0.3f, 1.0f, 0.5f, -0.7f, -0.4f, 0.2f, 0.9f};
-  std::vector<float> c(3 * 4);
+  std::vector<float> c(3 * 4 * atoms);
   for (size_t k = 0; k < c.size(); ++k) c[k] = 0.3f * static_cast<float>(k % 5) - 0.5f;
   auto loss = [&] {
     net.forward(pool, obs.data(), 3);
@@ -100,6 +128,7 @@ void gradcheck(bool dueling) {
 TEST(Dqn, GradientsMatchFiniteDifferences) {
   gradcheck(false);
   gradcheck(true);
+  gradcheck(true, 5);  // a dueling C51 head: the combination is made atom by atom
 }
 
 // Rainbow's parts but C51 and noisy nets: Double, dueling, 3-step returns,
@@ -161,6 +190,16 @@ TEST(Dqn, SameBitsForAnyThreadCountAndAfterAResumeFromAFullPrioritisedReplay) {
   EXPECT_EQ(resumed.digest(), want[5]);
   EXPECT_EQ(chain(resumed, 100), std::vector<StateDigest>(want.begin() + 6, want.end()));
   EXPECT_EQ(resumed.param_digest(), reference.param_digest());
+  // C51 (with the same parts): the same bits on 1 and 2 threads too.
+  DqnConfig c51 = c;
+  c51.distributional = true;
+  c51.atoms = 11;
+  c51.v_min = 0;
+  c51.v_max = 50;
+  DqnTrainer c51_one(c51, one), c51_two(c51, two);
+  const std::vector<StateDigest> c51_chain = chain(c51_one, 100);
+  EXPECT_EQ(chain(c51_two, 100), c51_chain);
+  EXPECT_NE(c51_chain.back(), want.back());
   // And the learning changed the state: a run with another seed differs.
   DqnConfig seeded = c;
   seeded.seed = 2;

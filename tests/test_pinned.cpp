@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "algos/a2c.h"
+#include "algos/dqn.h"
 #include "algos/ppo.h"
 #include "algos/tabular.h"
 #include "cli/bench_env.h"
@@ -94,6 +95,35 @@ TEST(Pinned, A2cRuns) {
                                       preset(pin.preset, pin.overrides), pin.preset, "a2c"),
                                   threads),
           pin.digest);
+}
+
+// DQN: CleanRL's preset, shortened, plain and with Rainbow's parts (Double,
+// dueling, 3-step returns, prioritised replay, C51); the replay wraps.
+TEST(Pinned, DqnRuns) {
+  if (!default_isa()) GTEST_SKIP();
+  const std::vector<std::string> short_run = {"total_steps=4000", "dqn.learning_starts=1000",
+                                              "dqn.buffer_size=2000", "dqn.iteration_steps=500",
+                                              "dqn.epsilon_decay_steps=2000"};
+  std::vector<std::string> rainbow = short_run;
+  for (const char* key :
+       {"dqn.double_q=true", "net.dueling=true", "dqn.n_step=3", "dqn.prioritized=true",
+        "dqn.distributional=true", "dqn.atoms=11", "dqn.v_min=0", "dqn.v_max=100"})
+    rainbow.push_back(key);
+  const Pin pins[] = {
+      {"dqn/cartpole_cleanrl.toml", short_run, "a7fe4787d53a038996deddd9abf556bf"},
+      {"dqn/cartpole_cleanrl.toml", rainbow, "431d11b0a267b62c7ec2c806001958f3"},
+  };
+  for (const Pin& pin : pins)
+    for (int threads : {1, 2}) {
+      ThreadPool pool(threads);
+      algos::DqnTrainer trainer(runner::read_config_as<algos::DqnConfig>(
+                                    preset(pin.preset, pin.overrides), pin.preset, "dqn"),
+                                pool);
+      while (trainer.more(0)) trainer.iterate();
+      expect_pinned(std::string(pin.preset) + (pin.overrides.size() > 5 ? " (rainbow parts)" : "") +
+                        ", " + std::to_string(threads) + " threads",
+                    trainer.digest().total, pin.digest);
+    }
 }
 
 TEST(Pinned, TabularRuns) {

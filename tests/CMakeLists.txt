@@ -110,6 +110,8 @@ learning_test(ppo_pendulum_fast ppo/pendulum_fast.toml --min-return -200)
 learning_test(ppo_mountaincar_continuous ppo/mountaincar_continuous.toml
               --eval-min-return 90 --eval-min-terminated 0.9)
 learning_test(a2c_cartpole a2c/cartpole.toml --min-return 475)
+# DQN on CartPole: the greedy policy balances the pole for the whole 500 steps.
+learning_test(dqn_cartpole dqn/cartpole.toml --eval-min-return 475)
 # The book's tabular presets, shortened: greedy evaluation (one episode per
 # instance, instance i acting with agent i mod 100's table). Q-learning takes
 # the 13-move edge route, SARSA a safe one of 15-17 moves (-13 would be the

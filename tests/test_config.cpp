@@ -34,14 +34,6 @@ struct KeyList {
   }
 };
 
-template <class AlgoConfig>
-std::string resolved(const std::string& algo, AlgoConfig c) {
-  io::ConfigWriter writer;
-  writer.add("algo", io::toml_value(algo));
-  visit_fields(writer, c);
-  return writer.text();
-}
-
 TEST(Config, EveryKeyIsDeclaredOnceWithItsDocumentation) {
   KeyList ppo, a2c, tabular;
   algos::PpoConfig p;
@@ -68,25 +60,19 @@ TEST(Config, ResolvedConfigsReadBackToTheSameValues) {
     io::Config config = io::Config::parse(text, entry.path().string());
     std::string algo;
     config.get("algo", algo);
-    std::string first, second;
-    if (algo == "ppo") {
-      first = resolved("ppo", runner::read_config_as<algos::PpoConfig>(text, "preset", "ppo"));
-      second = resolved("ppo", runner::read_config_as<algos::PpoConfig>(first, "resolved", "ppo"));
-    } else if (algo == "a2c") {
-      first = resolved("a2c", runner::read_config_as<algos::A2cConfig>(text, "preset", "a2c"));
-      second = resolved("a2c", runner::read_config_as<algos::A2cConfig>(first, "resolved", "a2c"));
-    } else {
-      ASSERT_EQ(algo, "tabular") << entry.path();
-      first = resolved("tabular",
-                       runner::read_config_as<algos::TabularConfig>(text, "preset", "tabular"));
-      second = resolved("tabular",
-                        runner::read_config_as<algos::TabularConfig>(first, "resolved", "tabular"));
-    }
+    // Through the registry, as `lockstep train` reads and saves it.
+    auto resolve = [&](const std::string& toml, const std::string& source) {
+      io::Config parsed = io::Config::parse(toml, source);
+      const std::string name = runner::read_algo(parsed);
+      return runner::resolved_config_text(name, *runner::read_algorithm_config(parsed, name));
+    };
+    const std::string first = resolve(text, entry.path().string());
+    const std::string second = resolve(first, "resolved");
     EXPECT_EQ(first, second) << entry.path();
     EXPECT_NE(first.find("[" + algo + "]"), std::string::npos);
     ++presets;
   }
-  EXPECT_GE(presets, 12u);
+  EXPECT_GE(presets, 15u);
 }
 
 TEST(Config, ChecksNameTheKeyAndWhereItsValueCameFrom) {

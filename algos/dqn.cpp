@@ -23,6 +23,8 @@ namespace {
 // Words of an instance's exploration stream per vector step (a draw, and an
 // action drawn with rejection: far fewer are ever used).
 constexpr uint64_t kExploreWords = 64;
+// The acting policy's noise stream (noisy nets) beside the instances' ones.
+constexpr uint32_t kNoiseIndex = 0xFFFFFFFEu;
 
 // The first action of the largest Q (torch.argmax's tie rule).
 int32_t greedy(const float* q, size_t actions) {
@@ -286,6 +288,11 @@ void DqnTrainer::act(uint64_t vector_step) {
   const auto obs = env_.observations();
   if (any_greedy) {
     PhaseTimer timer(times_.forward);
+    if (config_.net.noisy) {  // a fresh draw for every vector step
+      RngStream noise(config_.seed, StreamPurpose::NoisyNet, 0,
+                      vector_step * online_.noise_words());
+      online_.draw_noise(noise);
+    }
     online_.forward(pool_, obs.data(), n);
     std::span<const float> q = online_.q();
     if (config_.distributional) {
@@ -343,6 +350,12 @@ void DqnTrainer::update() {
   {
     PhaseTimer timer(times_.sampling);
     replay_.sample(config_.seed, u, B, beta, batch_);
+    if (config_.net.noisy) {  // one draw per net and update (as Rainbow's reset_noise)
+      RngStream online_noise(config_.seed, StreamPurpose::NoisyNet, 1, u * online_.noise_words());
+      RngStream target_noise(config_.seed, StreamPurpose::NoisyNet, 2, u * target_.noise_words());
+      online_.draw_noise(online_noise);
+      target_.draw_noise(target_noise);
+    }
   }
   const double loss = config_.distributional ? c51_loss() : td_loss();
   {
@@ -469,6 +482,13 @@ class DqnActor final : public Actor {
   void draw_actions(uint64_t vector_step, bool deterministic, std::span<int32_t> actions,
                     std::span<float>) override {
     const size_t n = actions.size(), A = online_.actions();
+    if (config_.net.noisy) {  // deterministic: the noise-free weights
+      RngStream noise(seed_, purpose_, kNoiseIndex, vector_step * online_.noise_words());
+      if (deterministic)
+        online_.mean_weights();
+      else
+        online_.draw_noise(noise);
+    }
     online_.forward(pool_, env_.observations().data(), n);
     std::span<const float> q = online_.q();
     if (config_.distributional) {

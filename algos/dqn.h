@@ -83,6 +83,9 @@ void visit_fields(V& v, DqnConfig& c) {
     OneOf{"torch", "he", "orthogonal"});
   v("net.dueling", c.net.dueling, "dueling head: Q = V + A - mean A");
   v("net.stream_hidden", c.net.stream_hidden, "dueling: each stream's hidden layers");
+  v("net.noisy", c.net.noisy, "noisy nets: factorised Gaussian noise on every linear layer");
+  v("net.noisy_sigma0", c.net.noisy_sigma0, "noisy nets: sigma starts at sigma0 / sqrt(fan_in)",
+    positive);
   visit_fields(v, c.optim, "dqn");
   v("dqn.buffer_size", c.buffer_size, "replay rows over all instances",
     between(1, static_cast<double>(uint64_t{1} << 32)));

@@ -42,6 +42,65 @@ kernels::NetSpec layers(const std::string& name, size_t inputs, const std::vecto
 
 }  // namespace
 
+NoisyLayers::NoisyLayers(kernels::Network& net, double sigma0) : net_(net) {
+  const auto params = net.params();
+  mu_.assign(params.begin(), params.end());
+  sigma_.assign(params.size(), 0.0f);
+  sigma_grad_.assign(params.size(), 0.0f);
+  size_t fan_in = net.input_size(), eps = 0;
+  for (size_t l = 0; l < net.spec().layers.size(); ++l) {
+    const size_t fan_out = net.spec().layers[l].units;
+    layers_.push_back(
+        {fan_in, fan_out, net.weight_offset(l), net.bias_offset(l), eps, eps + fan_in});
+    const auto s = static_cast<float>(sigma0 / std::sqrt(static_cast<double>(fan_in)));
+    std::fill_n(&sigma_[net.weight_offset(l)], fan_in * fan_out, s);
+    std::fill_n(&sigma_[net.bias_offset(l)], fan_out, s);
+    eps += fan_in + fan_out;
+    fan_in = fan_out;
+  }
+  eps_.assign(eps, 0.0f);
+}
+
+void NoisyLayers::draw(RngStream& rng) {
+  for (float& e : eps_) {
+    const double x = rng.normal();
+    e = static_cast<float>(x < 0 ? -std::sqrt(-x) : std::sqrt(x));
+  }
+  apply();
+}
+
+void NoisyLayers::mean() {
+  std::fill(eps_.begin(), eps_.end(), 0.0f);
+  apply();
+}
+
+// w = mu + sigma f(e_in) f(e_out) (weights fan_in x fan_out, row = input), b = mu + sigma f(e_out).
+void NoisyLayers::apply() {
+  const auto w = net_.params();
+  for (const Layer& l : layers_) {
+    for (size_t i = 0; i < l.fan_in; ++i)
+      for (size_t o = 0; o < l.fan_out; ++o) {
+        const size_t k = l.w_offset + i * l.fan_out + o;
+        w[k] = mu_[k] + sigma_[k] * (eps_[l.eps_in + i] * eps_[l.eps_out + o]);
+      }
+    for (size_t o = 0; o < l.fan_out; ++o)
+      w[l.b_offset + o] = mu_[l.b_offset + o] + sigma_[l.b_offset + o] * eps_[l.eps_out + o];
+  }
+}
+
+void NoisyLayers::map_grads() {
+  const auto g = net_.grads();
+  for (const Layer& l : layers_) {
+    for (size_t i = 0; i < l.fan_in; ++i)
+      for (size_t o = 0; o < l.fan_out; ++o) {
+        const size_t k = l.w_offset + i * l.fan_out + o;
+        sigma_grad_[k] = g[k] * (eps_[l.eps_in + i] * eps_[l.eps_out + o]);
+      }
+    for (size_t o = 0; o < l.fan_out; ++o)
+      sigma_grad_[l.b_offset + o] = g[l.b_offset + o] * eps_[l.eps_out + o];
+  }
+}
+
 QNetwork::QNetwork(const QNetSpec& spec, size_t max_batch, size_t shard_size, uint64_t seed,
                    const std::string& name)
     : spec_(spec), max_batch_(max_batch), q_(max_batch * spec.actions * spec.atoms) {
@@ -50,6 +109,7 @@ QNetwork::QNetwork(const QNetSpec& spec, size_t max_batch, size_t shard_size, ui
     trunk_ = std::make_unique<kernels::Network>(
         layers(name, spec_.inputs, spec_.hidden, spec_.actions * Z, spec_), max_batch, shard_size,
         seed);
+    if (spec_.noisy) noisy_.emplace_back(*trunk_, spec_.noisy_sigma0);
     return;
   }
   if (spec_.hidden.empty()) throw std::logic_error("a dueling net needs a trunk");
@@ -62,6 +122,9 @@ QNetwork::QNetwork(const QNetSpec& spec, size_t max_batch, size_t shard_size, ui
   advantage_ = std::make_unique<kernels::Network>(
       layers(name + "/advantage", features, spec_.stream_hidden, spec_.actions * Z, spec_),
       max_batch, shard_size, seed);
+  if (spec_.noisy)
+    for (kernels::Network* net : {trunk_.get(), value_.get(), advantage_.get()})
+      noisy_.emplace_back(*net, spec_.noisy_sigma0);
   d_value_.assign(max_batch * Z, 0.0f);
   d_advantage_.assign(max_batch * spec_.actions * Z, 0.0f);
   d_features_.assign(max_batch * features, 0.0f);
@@ -93,6 +156,7 @@ void QNetwork::forward(ThreadPool& pool, const float* obs, size_t batch) {
 void QNetwork::backward(ThreadPool& pool, const float* d_q) {
   if (!spec_.dueling) {
     trunk_->backward(pool, d_q);
+    for (NoisyLayers& n : noisy_) n.map_grads();
     return;
   }
   // dQ_a/dV = 1, dQ_a/dA_c = [a = c] - 1/|A| (atom by atom).
@@ -112,24 +176,62 @@ void QNetwork::backward(ThreadPool& pool, const float* d_q) {
   const size_t width = spec_.hidden.back();
   for (size_t k = 0; k < batch * width; ++k) d_features_[k] = dv[k] + da[k];
   trunk_->backward(pool, d_features_.data());
+  for (NoisyLayers& n : noisy_) n.map_grads();
 }
 
+// Noisy: mu and sigma of each network (the networks' own parameters are
+// derived from them at every draw).
 std::vector<std::span<float>> QNetwork::params() {
+  if (!noisy_.empty()) {
+    std::vector<std::span<float>> blocks;
+    for (NoisyLayers& n : noisy_) blocks.push_back(n.mu());
+    for (NoisyLayers& n : noisy_) blocks.push_back(n.sigma());
+    return blocks;
+  }
   if (!spec_.dueling) return {trunk_->params()};
   return {trunk_->params(), value_->params(), advantage_->params()};
 }
 
 std::vector<std::span<float>> QNetwork::grads() {
-  if (!spec_.dueling) return {trunk_->grads()};
-  return {trunk_->grads(), value_->grads(), advantage_->grads()};
+  std::vector<std::span<float>> blocks = {trunk_->grads()};
+  if (spec_.dueling) {
+    blocks.push_back(value_->grads());
+    blocks.push_back(advantage_->grads());
+  }
+  for (NoisyLayers& n : noisy_) blocks.push_back(n.sigma_grad());
+  return blocks;
+}
+
+void QNetwork::draw_noise(RngStream& rng) {
+  for (NoisyLayers& n : noisy_) n.draw(rng);
+}
+
+void QNetwork::mean_weights() {
+  for (NoisyLayers& n : noisy_) n.mean();
+}
+
+uint64_t QNetwork::noise_words() const {
+  uint64_t count = 0;
+  for (const NoisyLayers& n : noisy_) count += n.noise_count();
+  return 4 * count;  // a normal draw takes two doubles
 }
 
 void QNetwork::track(const QNetwork& online, float tau) {
-  auto follow = [tau](const kernels::Network& from, kernels::Network& to) {
+  auto follow_values = [tau](std::span<const float> from, std::span<float> to) {
     if (tau >= 1.0f)
-      std::copy(from.params().begin(), from.params().end(), to.params().begin());
+      std::copy(from.begin(), from.end(), to.begin());
     else
-      kernels::polyak_update(from.params(), to.params(), tau);
+      kernels::polyak_update(from, to, tau);
+  };
+  if (!noisy_.empty()) {  // mu and sigma (the weights follow at the next draw)
+    for (size_t k = 0; k < noisy_.size(); ++k) {
+      follow_values(online.noisy_[k].mu(), noisy_[k].mu());
+      follow_values(online.noisy_[k].sigma(), noisy_[k].sigma());
+    }
+    return;
+  }
+  auto follow = [&](const kernels::Network& from, kernels::Network& to) {
+    follow_values(from.params(), to.params());
   };
   follow(*online.trunk_, *trunk_);
   if (spec_.dueling) {
@@ -144,6 +246,15 @@ std::vector<BufferView> QNetwork::state_buffers(const std::string& prefix) {
     views.push_back(
         {prefix + name, Dtype::Float32, values.data(), values.size(), StatePart::Parameters});
   };
+  if (!noisy_.empty()) {
+    const char* names[] = {"_trunk", "_value", "_advantage"};
+    for (size_t k = 0; k < noisy_.size(); ++k) {
+      const std::string net = spec_.dueling ? names[k] : "";
+      add(net + "_mu", noisy_[k].mu());
+      add(net + "_sigma", noisy_[k].sigma());
+    }
+    return views;
+  }
   add("_params", trunk_->params());
   if (spec_.dueling) {
     add("_value_params", value_->params());
@@ -154,6 +265,13 @@ std::vector<BufferView> QNetwork::state_buffers(const std::string& prefix) {
 
 Digest128 QNetwork::param_digest() const {
   Hasher h;
+  if (!noisy_.empty()) {
+    for (const NoisyLayers& n : noisy_) {
+      h.update(n.mu());
+      h.update(n.sigma());
+    }
+    return h.finish();
+  }
   auto add = [&](const kernels::Network& net) { h.update(net.params()); };
   add(*trunk_);
   if (spec_.dueling) {

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "engine/digest.h"
+#include "engine/rng.h"
 #include "engine/state.h"
 #include "engine/thread_pool.h"
 #include "kernels/network.h"
@@ -29,6 +30,39 @@ struct QNetSpec {
   bool dueling = false;
   std::vector<size_t> stream_hidden;  // dueling: each stream's hidden layers (the book: [512])
   size_t atoms = 1;                   // outputs per action (C51: 51)
+  // Noisy nets (Fortunato et al.): every linear layer's weights and biases are
+  // mu + sigma * noise, factorised Gaussian noise f(e_in) f(e_out) with
+  // f(x) = sign(x) sqrt|x|; mu and sigma are trained, sigma starts at
+  // sigma0 / sqrt(fan_in).
+  bool noisy = false;
+  double noisy_sigma0 = 0.5;
+};
+
+// One network's noisy layers, by reparametrisation: the network's own
+// parameters hold mu + sigma * noise for the current draw, so its forward and
+// backward run unchanged; d/dmu is the network's gradient and d/dsigma that
+// gradient times the noise.
+class NoisyLayers {
+ public:
+  NoisyLayers(kernels::Network& net, double sigma0);
+  size_t noise_count() const { return eps_.size(); }
+  void draw(RngStream& rng);  // fresh noise, then the network's weights
+  void mean();                // the network's weights = mu (no noise)
+  void map_grads();           // d(loss)/d(sigma) from the network's gradient
+  std::span<float> mu() { return mu_; }
+  std::span<float> sigma() { return sigma_; }
+  std::span<const float> mu() const { return mu_; }
+  std::span<const float> sigma() const { return sigma_; }
+  std::span<float> sigma_grad() { return sigma_grad_; }
+
+ private:
+  void apply();
+  struct Layer {
+    size_t fan_in, fan_out, w_offset, b_offset, eps_in, eps_out;  // eps_*: offsets in eps_
+  };
+  kernels::Network& net_;
+  std::vector<Layer> layers_;
+  std::vector<float> mu_, sigma_, sigma_grad_, eps_;  // eps_: f(noise), per layer in then out
 };
 
 class QNetwork {
@@ -52,6 +86,11 @@ class QNetwork {
   std::vector<std::span<float>> grads();
   // Polyak averaging toward `online` (tau = 1: a copy).
   void track(const QNetwork& online, float tau);
+  // Noisy nets: a fresh draw of every layer's noise (RngStream words:
+  // noise_words()), or the noise-free weights (deterministic evaluation).
+  void draw_noise(RngStream& rng);
+  void mean_weights();
+  uint64_t noise_words() const;
   std::vector<BufferView> state_buffers(const std::string& prefix);
   Digest128 param_digest() const;
 
@@ -62,6 +101,7 @@ class QNetwork {
   std::unique_ptr<kernels::Network> value_, advantage_;  // dueling streams
   std::vector<float> q_;                                 // max_batch x actions
   std::vector<float> d_value_, d_advantage_, d_features_;
+  std::vector<NoisyLayers> noisy_;  // per network (trunk, value, advantage) with noisy layers
 };
 
 }  // namespace lockstep::algos

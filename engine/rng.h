@@ -31,6 +31,7 @@ enum class StreamPurpose : uint32_t {
   ExportActions = 10,  // the actions `lockstep export` draws (policy or random), index = instance
   ReplaySample = 11,   // which replay rows a gradient step trains on, index = the update
   Explore = 12,        // epsilon-greedy exploration of off-policy learners, index = instance
+  NoisyNet = 13,       // noisy layers' noise: index 0 acting, 1 online update, 2 target update
   Test = 0xFFFF,       // unit tests
 };
 

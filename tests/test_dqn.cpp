@@ -9,6 +9,7 @@
 
 #include "algos/dqn.h"
 #include "algos/q_network.h"
+#include "engine/rng.h"
 
 namespace lockstep::algos {
 namespace {
@@ -91,13 +92,18 @@ TEST(Dqn, TheDuelingHeadIsValuePlusCentredAdvantage) {
 }
 
 // d(sum_b,a c_ba Q_ba)/d(theta) by backward() against central differences.
-void gradcheck(bool dueling, size_t atoms = 1) {
+void gradcheck(bool dueling, size_t atoms = 1, bool noisy = false) {
   ThreadPool pool(1);
-  QNetwork net(spec(dueling, atoms), 3, 2, 11, "q");
+  QNetSpec s = spec(dueling, atoms);
+  s.noisy = noisy;
+  QNetwork net(s, 3, 2, 11, "q");
+  const RngStream noise(5, StreamPurpose::Test, 0);  // the same draw for every evaluation
   const std::vector<float> obs = {0.1f, -0.2f, 0.3f, 1.0f, 0.5f, -0.7f, -0.4f, 0.2f, 0.9f};
   std::vector<float> c(3 * 4 * atoms);
   for (size_t k = 0; k < c.size(); ++k) c[k] = 0.3f * static_cast<float>(k % 5) - 0.5f;
   auto loss = [&] {
+    RngStream draw = noise;
+    net.draw_noise(draw);
     net.forward(pool, obs.data(), 3);
     double l = 0;
     for (size_t k = 0; k < c.size(); ++k) l += static_cast<double>(c[k]) * net.q()[k];
@@ -128,7 +134,46 @@ void gradcheck(bool dueling, size_t atoms = 1) {
 TEST(Dqn, GradientsMatchFiniteDifferences) {
   gradcheck(false);
   gradcheck(true);
-  gradcheck(true, 5);  // a dueling C51 head: the combination is made atom by atom
+  gradcheck(true, 5);         // a dueling C51 head: the combination is made atom by atom
+  gradcheck(false, 1, true);  // noisy layers: d/dmu and d/dsigma
+  gradcheck(true, 3, true);
+}
+
+TEST(Dqn, NoisyWeightsAreMuPlusSigmaTimesFactorisedNoise) {
+  QNetSpec s;
+  s.inputs = 2;
+  s.actions = 3;
+  s.hidden = {};
+  s.noisy = true;
+  s.noisy_sigma0 = 0.5;
+  QNetwork net(s, 1, 1, 4, "q");
+  auto blocks = net.params();  // mu, sigma of the one 2 -> 3 layer
+  ASSERT_EQ(blocks.size(), 2u);
+  ASSERT_EQ(blocks[0].size(), 2u * 3 + 3);
+  for (float sigma : blocks[1]) EXPECT_FLOAT_EQ(sigma, 0.5f / std::sqrt(2.0f));
+  for (size_t k = 0; k < blocks[0].size(); ++k) blocks[0][k] = 0.1f * static_cast<float>(k);
+  RngStream rng(9, StreamPurpose::Test, 0), copy = rng;
+  net.draw_noise(rng);
+  auto f = [](double x) { return static_cast<float>(x < 0 ? -std::sqrt(-x) : std::sqrt(x)); };
+  float e_in[2], e_out[3];
+  for (float& e : e_in) e = f(copy.normal());
+  for (float& e : e_out) e = f(copy.normal());
+  // Q = x W + b for x = (1, 0) and (0, 1): rows of W plus b.
+  ThreadPool pool(1);
+  for (size_t i = 0; i < 2; ++i) {
+    const float x[2] = {i == 0 ? 1.0f : 0.0f, i == 1 ? 1.0f : 0.0f};
+    net.forward(pool, x, 1);
+    for (size_t o = 0; o < 3; ++o) {
+      const float w = blocks[0][i * 3 + o] + blocks[1][i * 3 + o] * (e_in[i] * e_out[o]);
+      const float b = blocks[0][6 + o] + blocks[1][6 + o] * e_out[o];
+      EXPECT_FLOAT_EQ(net.q()[o], w + b) << i << " " << o;
+    }
+  }
+  net.mean_weights();  // without noise: Q = x mu_W + mu_b
+  const float x[2] = {1.0f, 1.0f};
+  net.forward(pool, x, 1);
+  for (size_t o = 0; o < 3; ++o)
+    EXPECT_FLOAT_EQ(net.q()[o], blocks[0][o] + blocks[0][3 + o] + blocks[0][6 + o]);
 }
 
 // Rainbow's parts but C51 and noisy nets: Double, dueling, 3-step returns,
@@ -190,8 +235,10 @@ TEST(Dqn, SameBitsForAnyThreadCountAndAfterAResumeFromAFullPrioritisedReplay) {
   EXPECT_EQ(resumed.digest(), want[5]);
   EXPECT_EQ(chain(resumed, 100), std::vector<StateDigest>(want.begin() + 6, want.end()));
   EXPECT_EQ(resumed.param_digest(), reference.param_digest());
-  // C51 (with the same parts): the same bits on 1 and 2 threads too.
+  // Rainbow's six parts (C51 and noisy nets too): the same bits on 1 and 2 threads.
   DqnConfig c51 = c;
+  c51.net.noisy = true;
+  c51.epsilon_start = c51.epsilon_end = 0;  // the noise explores
   c51.distributional = true;
   c51.atoms = 11;
   c51.v_min = 0;

@@ -80,7 +80,7 @@ int print_result(const runner::SessionResult& r) {
               static_cast<unsigned long long>(r.steps),
               static_cast<unsigned long long>(r.session_steps), r.session_seconds,
               static_cast<double>(r.session_steps) / r.session_seconds);
-  std::printf("  %llu checkpoints (every %llu updates) took %.3f s, %.2f%% of the session\n",
+  std::printf("  %llu checkpoints (every %llu iterations) took %.3f s, %.2f%% of the session\n",
               static_cast<unsigned long long>(r.checkpoints),
               static_cast<unsigned long long>(r.checkpoint_every), r.checkpoint_seconds,
               100.0 * r.checkpoint_seconds / r.session_seconds);

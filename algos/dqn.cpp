@@ -156,15 +156,26 @@ void c51_project(std::span<const float> next_probs, std::span<const float> suppo
   }
 }
 
-void softmax_rows(std::span<const float> logits, size_t atoms, std::span<float> probs) {
-  for (size_t r = 0; r * atoms < logits.size(); ++r) {
-    const float* x = &logits[r * atoms];
-    const float top = *std::max_element(x, x + atoms);
-    double sum = 0;
-    for (size_t z = 0; z < atoms; ++z) sum += std::exp(static_cast<double>(x[z] - top));
-    for (size_t z = 0; z < atoms; ++z)
-      probs[r * atoms + z] = static_cast<float>(std::exp(static_cast<double>(x[z] - top)) / sum);
+namespace {
+
+// One row's softmax into `probs` (exp in float: one call per atom, the
+// largest logit subtracted first); returns the row's log-sum-exp.
+double softmax_row(const float* x, size_t atoms, float* probs) {
+  const float top = *std::max_element(x, x + atoms);
+  double sum = 0;
+  for (size_t z = 0; z < atoms; ++z) {
+    probs[z] = std::exp(x[z] - top);
+    sum += probs[z];
   }
+  for (size_t z = 0; z < atoms; ++z) probs[z] = static_cast<float>(probs[z] / sum);
+  return std::log(sum) + top;
+}
+
+}  // namespace
+
+void softmax_rows(std::span<const float> logits, size_t atoms, std::span<float> probs) {
+  for (size_t r = 0; r * atoms < logits.size(); ++r)
+    softmax_row(&logits[r * atoms], atoms, &probs[r * atoms]);
 }
 
 void expected_values(std::span<const float> logits, std::span<const float> support,
@@ -175,9 +186,9 @@ void expected_values(std::span<const float> logits, std::span<const float> suppo
     const float top = *std::max_element(x, x + Z);
     double sum = 0, weighted = 0;
     for (size_t z = 0; z < Z; ++z) {
-      const double e = std::exp(static_cast<double>(x[z] - top));
+      const float e = std::exp(x[z] - top);
       sum += e;
-      weighted += e * support[z];
+      weighted += static_cast<double>(e) * support[z];
     }
     values[r] = static_cast<float>(weighted / sum);
   }
@@ -436,12 +447,8 @@ double DqnTrainer::c51_loss() {
   for (size_t b = 0; b < B; ++b) {
     const size_t row = b * A + static_cast<size_t>(batch_.actions[b]);
     const std::span<const float> x = logits.subspan(row * Z, Z);
-    softmax_rows(x, Z, std::span<float>(probs_).subspan(b * Z, Z));
-    const float top = *std::max_element(x.begin(), x.end());
-    double sum = 0, q = 0;
-    for (size_t z = 0; z < Z; ++z) sum += std::exp(static_cast<double>(x[z] - top));
-    const double log_sum = std::log(sum) + top;
-    double ce = 0;
+    const double log_sum = softmax_row(x.data(), Z, &probs_[b * Z]);
+    double ce = 0, q = 0;
     for (size_t z = 0; z < Z; ++z) {
       ce -= static_cast<double>(target_probs_[b * Z + z]) * (x[z] - log_sum);
       q += static_cast<double>(probs_[b * Z + z]) * support_[z];

@@ -111,7 +111,7 @@ TEST(Pinned, DqnRuns) {
     rainbow.push_back(key);
   const Pin pins[] = {
       {"dqn/cartpole_cleanrl.toml", short_run, "a7fe4787d53a038996deddd9abf556bf"},
-      {"dqn/cartpole_cleanrl.toml", rainbow, "431d11b0a267b62c7ec2c806001958f3"},
+      {"dqn/cartpole_cleanrl.toml", rainbow, "d829050c31cf80a49990f6fcae081ae9"},
   };
   for (const Pin& pin : pins)
     for (int threads : {1, 2}) {

@@ -102,6 +102,33 @@ class AlgorithmConfig {
                                        ActorUse use) const = 0;
 };
 
+// The algorithm's validate(Config), found where Config is declared (ADL).
+template <class Config>
+void validate_config(const Config& config) {
+  validate(config);
+}
+
+// The AlgorithmConfig of a config struct with visit_fields and validate, a
+// TrainerT built from (config, pool) and an ActorT from (config, pool,
+// instances, seed, use): what most registry entries need.
+template <class Config, class TrainerT, class ActorT>
+class ConfigOf final : public AlgorithmConfig {
+ public:
+  void visit(config::FieldVisitor& visitor) override { visit_fields(visitor, config_); }
+  void validate() const override { validate_config(config_); }
+  uint64_t seed() const override { return config_.seed; }
+  std::unique_ptr<Trainer> trainer(ThreadPool& pool) const override {
+    return std::make_unique<TrainerT>(config_, pool);
+  }
+  std::unique_ptr<Actor> actor(ThreadPool& pool, size_t instances, uint64_t seed,
+                               ActorUse use) const override {
+    return std::make_unique<ActorT>(config_, pool, instances, seed, use);
+  }
+
+ private:
+  Config config_;
+};
+
 struct Algorithm {
   const char* name;     // the config's `algo`
   const char* summary;  // one line, for `lockstep train --help-config`

@@ -531,27 +531,10 @@ class DqnActor final : public Actor {
   std::vector<float> support_, values_;
 };
 
-class DqnAlgorithmConfig final : public AlgorithmConfig {
- public:
-  void visit(config::FieldVisitor& visitor) override { visit_fields(visitor, config_); }
-  void validate() const override { algos::validate(config_); }
-  uint64_t seed() const override { return config_.seed; }
-  std::unique_ptr<Trainer> trainer(ThreadPool& pool) const override {
-    return std::make_unique<DqnTrainer>(config_, pool);
-  }
-  std::unique_ptr<Actor> actor(ThreadPool& pool, size_t instances, uint64_t seed,
-                               ActorUse use) const override {
-    return std::make_unique<DqnActor>(config_, pool, instances, seed, use);
-  }
-
- private:
-  DqnConfig config_;
-};
-
 }  // namespace
 
 std::unique_ptr<AlgorithmConfig> new_dqn_config() {
-  return std::make_unique<DqnAlgorithmConfig>();
+  return std::make_unique<ConfigOf<DqnConfig, DqnTrainer, DqnActor>>();
 }
 
 }  // namespace lockstep::algos

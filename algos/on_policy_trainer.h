@@ -89,12 +89,6 @@ class OnPolicyActor final : public Actor {
   ActorCritic agent_;
 };
 
-// The algorithm's validate(Config), found where Config is declared (ADL).
-template <class Config>
-void validate_config(const Config& config) {
-  validate(config);
-}
-
 template <class Algo, class Config>
 class OnPolicyAlgorithmConfig final : public AlgorithmConfig {
  public:

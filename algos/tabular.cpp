@@ -608,27 +608,10 @@ class TabularActor final : public Actor {
   std::vector<RngStream> streams_;
 };
 
-class TabularAlgorithmConfig final : public AlgorithmConfig {
- public:
-  void visit(config::FieldVisitor& visitor) override { visit_fields(visitor, config_); }
-  void validate() const override { algos::validate(config_); }
-  uint64_t seed() const override { return config_.seed; }
-  std::unique_ptr<Trainer> trainer(ThreadPool& pool) const override {
-    return std::make_unique<TabularTrainer>(config_, pool);
-  }
-  std::unique_ptr<Actor> actor(ThreadPool& pool, size_t instances, uint64_t seed,
-                               ActorUse use) const override {
-    return std::make_unique<TabularActor>(config_, pool, instances, seed, use);
-  }
-
- private:
-  TabularConfig config_;
-};
-
 }  // namespace
 
 std::unique_ptr<AlgorithmConfig> new_tabular_config() {
-  return std::make_unique<TabularAlgorithmConfig>();
+  return std::make_unique<ConfigOf<TabularConfig, TabularTrainer, TabularActor>>();
 }
 
 }  // namespace lockstep::algos

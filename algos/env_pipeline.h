@@ -60,7 +60,7 @@ void visit_fields(V& v, EnvConfig& c) {
   v("env.obs_clip", c.obs_clip, "normalised observations are clipped to +-this", positive);
   v("env.reward_clip", c.reward_clip, "normalised rewards are clipped to +-this", positive);
   v("env.bootstrap_truncated", c.bootstrap_truncated,
-    "add gamma V(final observation) at a time limit (false: CleanRL's termination)");
+    "bootstrap a time limit from the final observation (false: a termination, as CleanRL's PPO)");
   v("wrappers.action_every", c.action_every, "hold each action for this many steps", at_least(1));
   v("wrappers.action_noise", c.action_noise, "the book's random-walk noise added to actions",
     non_negative);

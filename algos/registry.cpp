@@ -37,7 +37,9 @@ const Algorithm kAlgorithms[] = {
        return on_policy<A2c, A2cConfig>({"lr", "policy_loss", "value_loss", "entropy", "grad_norm"},
                                         &a2c_metrics);
      }},
-    {"dqn", "batched DQN: Double, dueling, n-step, prioritised replay (CleanRL's dqn.py semantics)",
+    {"dqn",
+     "batched DQN (CleanRL's dqn.py semantics) and Rainbow's parts: Double, dueling, n-step, "
+     "prioritised replay, C51, noisy nets",
      &new_dqn_config},
     {"tabular", "the book's tabular TD methods, batched over independent agents",
      &new_tabular_config},

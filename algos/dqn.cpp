@@ -221,6 +221,8 @@ DqnTrainer::DqnTrainer(const DqnConfig& c, ThreadPool& pool)
   const size_t n = c.env.num_envs, d = env_.spec().observation_space.flat_size(),
                A = online_.actions(), B = c.batch_size;
   target_.track(online_, 1.0f);
+  params_ = online_.params();  // spans into buffers that never move
+  grads_ = online_.grads();
   obs_before_.resize(n * d);
   next_obs_.resize(n * d);
   actions_.resize(n);
@@ -375,7 +377,7 @@ void DqnTrainer::update() {
   }
   {
     PhaseTimer timer(times_.optimizer);
-    grad_norm_ = optimizer_.step(online_.params(), online_.grads(), u);
+    grad_norm_ = optimizer_.step(params_, grads_, u);
   }
   if (config_.prioritized) replay_.update_priorities(batch_.rows, td_);
   double q_sum = 0;

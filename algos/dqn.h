@@ -182,6 +182,7 @@ class DqnTrainer final : public Trainer {
   // {iteration, environment steps, gradient steps, episodes}
   std::vector<uint64_t> counters_{0, 0, 0, 0};
   std::vector<BufferView> state_;
+  std::vector<std::span<float>> params_, grads_;  // the online net's blocks
   // Scratch, preallocated.
   std::vector<float> obs_before_, next_obs_, targets_, chosen_, d_q_, td_, online_next_;
   std::vector<float> support_, values_, probs_, target_probs_;  // C51

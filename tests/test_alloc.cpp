@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "algos/a2c.h"
+#include "algos/dqn.h"
 #include "algos/ppo.h"
 #include "algos/tabular.h"
 #include "engine/thread_pool.h"
@@ -197,5 +198,42 @@ TEST(Allocation, TabularIterationsAllocateNothing) {
       trainer.digest();
       EXPECT_EQ(g_allocations.load() - after_iterations, 0) << "digest";
       EXPECT_EQ(g_allocations.load() - before, 0) << method << ", " << threads << " threads";
+    }
+}
+
+// DQN iterations (acting, replay, updates with every variant, target copies)
+// allocate nothing once running: counted over iterations 3-5.
+TEST(Allocation, DqnIterationsAllocateNothing) {
+  for (bool rainbow : {false, true})
+    for (int threads : {1, 2}) {
+      algos::DqnConfig c;
+      c.env.env_id = "CartPole-v1";
+      c.env.num_envs = 4;
+      c.env.shard_size = 16;
+      c.total_steps = 4000;
+      c.net.hidden = {32};
+      c.buffer_size = 800;
+      c.batch_size = 32;
+      c.learning_starts = 100;
+      c.train_every = 4;
+      c.target_every = 40;
+      c.iteration_steps = 400;
+      if (rainbow) {
+        c.double_q = c.net.dueling = c.net.noisy = c.prioritized = c.distributional = true;
+        c.net.stream_hidden = {16};
+        c.n_step = 3;
+        c.atoms = 11;
+        c.v_min = 0;
+        c.v_max = 50;
+      }
+      ThreadPool pool(threads);
+      algos::DqnTrainer trainer(c, pool);
+      trainer.iterate();
+      trainer.iterate();
+      const long before = g_allocations.load();
+      for (int k = 0; k < 3; ++k) trainer.iterate();
+      trainer.digest();
+      EXPECT_EQ(g_allocations.load() - before, 0)
+          << (rainbow ? "rainbow parts, " : "dqn, ") << threads << " threads";
     }
 }

@@ -91,6 +91,20 @@ struct BenchTrainOptions {
 };
 int bench_train_command(const BenchTrainOptions& options);
 
+// bench_replay.cpp: `bench replay`, replay storage alone.
+struct BenchReplayOptions {
+  size_t rows = 1'000'000;
+  size_t instances = 1;
+  size_t obs_dim = 4;  // floats an observation
+  size_t n_step = 1;
+  bool prioritized = false;
+  size_t batch = 32;
+  double seconds = 1.0;
+  uint64_t seed = 0;
+  bool json = false;
+};
+int bench_replay_command(const BenchReplayOptions& options);
+
 // inspect_cmd.cpp: a lockstep HDF5 file's attributes and datasets.
 int inspect_command(const std::string& path);
 

@@ -229,6 +229,25 @@ int run(int argc, char** argv) {
       ->check(whole(1, 1000000));
   bench_train->add_flag("--json", bench_train_options.json, "print one JSON object");
 
+  BenchReplayOptions replay_options;
+  auto* bench_replay = bench->add_subcommand(
+      "replay", "replay storage alone: fill, then batch draws per second and memory");
+  bench_replay->add_option("--rows", replay_options.rows, "rows held")
+      ->check(whole(2, uint64_t{1} << 32));
+  bench_replay->add_option("--instances", replay_options.instances, "rows a step")
+      ->check(whole(1, kMaxInstances));
+  bench_replay->add_option("--obs-dim", replay_options.obs_dim, "floats an observation")
+      ->check(whole(1, 1 << 20));
+  bench_replay->add_option("--n-step", replay_options.n_step, "steps a return")
+      ->check(whole(1, 1000));
+  bench_replay->add_flag("--prioritized", replay_options.prioritized,
+                         "prioritised draws and a priority update after each");
+  bench_replay->add_option("--batch", replay_options.batch, "rows a draw")
+      ->check(whole(1, 1 << 20));
+  bench_replay->add_option("--seconds", replay_options.seconds, "time drawing")
+      ->check(seconds(0.001, 3600));
+  bench_replay->add_flag("--json", replay_options.json, "print one JSON object");
+
   EvalOptions eval_options;
   auto* eval = app.add_subcommand("eval", "evaluate a trained policy on fresh seeds");
   eval->add_option("RUN_DIR", eval_options.run_dir, "run folder")->required();
@@ -286,6 +305,7 @@ int run(int argc, char** argv) {
   if (*inspect) return inspect_command(inspect_path);
   if (*export_cmd) return export_command(export_options);
   if (*bench_train) return bench_train_command(bench_train_options);
+  if (*bench_replay) return bench_replay_command(replay_options);
   if (*show) return show_command(show_dir, show_agent, show_json, show_values);
   if (*bench_kernels) return bench_kernels_command(kernel_threads, kernel_seconds, kernel_json);
   if (*bench_env) {

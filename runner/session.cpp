@@ -4,6 +4,7 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstring>
 #include <exception>
 #include <set>
 #include <sstream>
@@ -273,23 +274,28 @@ SessionResult run(algos::Trainer& trainer, const RunInfo& info, RunLog& log, Sta
     if (writer.joinable()) writer.join();
     if (writer_error) std::rethrow_exception(std::exchange(writer_error, nullptr));
   };
+  // One snapshot for the session, reused: the writer is done with it when the
+  // next checkpoint starts, and copying into pages already mapped costs a
+  // memcpy, not a page fault per 4 KiB (a 1M-row replay is 40+ MB).
+  struct Snapshot {
+    std::vector<std::vector<uint8_t>> bytes;
+    std::vector<BufferView> views;
+    RunLog log;
+    uint64_t update = 0, steps = 0;
+  };
+  auto snap = std::make_shared<Snapshot>();
   auto checkpoint = [&] {
     const auto begin = Clock::now();
     wait_for_writer();
-    struct Snapshot {
-      std::vector<std::vector<uint8_t>> bytes;
-      std::vector<BufferView> views;
-      RunLog log;
-      uint64_t update, steps;
-    };
-    auto snap = std::make_shared<Snapshot>();
-    for (const BufferView& b : state) {
-      const auto* p = static_cast<const uint8_t*>(b.data);
-      snap->bytes.emplace_back(p, p + b.count * dtype_size(b.dtype));
-      BufferView copy = b;
-      copy.data = snap->bytes.back().data();
-      snap->views.push_back(copy);
-    }
+    if (snap->views.empty())
+      for (const BufferView& b : state) {
+        snap->bytes.emplace_back(b.count * dtype_size(b.dtype));
+        BufferView copy = b;
+        copy.data = snap->bytes.back().data();
+        snap->views.push_back(copy);
+      }
+    for (size_t k = 0; k < state.size(); ++k)
+      std::memcpy(snap->bytes[k].data(), state[k].data, snap->bytes[k].size());
     snap->log = log;
     snap->update = trainer.iteration();
     snap->steps = trainer.steps();

@@ -34,9 +34,11 @@ int32_t greedy(const float* q, size_t actions) {
   return static_cast<int32_t>(best);
 }
 
+// CleanRL's linear_schedule: slope t + start, never past the end value.
 double linear(double from, double to, uint64_t step, uint64_t steps) {
-  const double frac = std::min(1.0, static_cast<double>(step) / static_cast<double>(steps));
-  return from + (to - from) * frac;
+  const double slope = (to - from) / static_cast<double>(steps);
+  const double value = slope * static_cast<double>(step) + from;
+  return to < from ? std::max(value, to) : std::min(value, to);
 }
 
 ReplaySpec replay_spec(const DqnConfig& c, const EnvSpec& spec) {

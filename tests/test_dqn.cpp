@@ -26,6 +26,27 @@ TEST(Dqn, TargetsTakeTheTargetNetsMaxOrTheOnlineNetsChoice) {
   EXPECT_EQ(y, (std::vector<float>{1 + 0.5f * 1, 2}));
 }
 
+TEST(Dqn, EpsilonSchedulesAreLinearInOneOrTwoPieces) {
+  DqnConfig c;  // CleanRL: 1 -> 0.05 over 250,000 steps, then flat
+  c.epsilon_start = 1.0;
+  c.epsilon_end = 0.05;
+  c.epsilon_decay_steps = 250000;
+  EXPECT_DOUBLE_EQ(c.epsilon_at(0), 1.0);
+  EXPECT_DOUBLE_EQ(c.epsilon_at(125000), 0.525);
+  EXPECT_NEAR(c.epsilon_at(250000), 0.05, 1e-15);  // slope t + start: CleanRL's rounding
+  EXPECT_EQ(c.epsilon_at(400000), 0.05);           // then the end value exactly
+  // The book's: 1 -> 0.1 over 1M steps, then 0.1 -> 0.01 over the next 1M.
+  c.epsilon_mid = 0.1;
+  c.epsilon_end = 0.01;
+  c.epsilon_decay_steps = 1000000;
+  c.epsilon_decay2_steps = 1000000;
+  EXPECT_DOUBLE_EQ(c.epsilon_at(500000), 0.55);
+  EXPECT_NEAR(c.epsilon_at(1000000), 0.1, 1e-15);
+  EXPECT_NEAR(c.epsilon_at(1500000), 0.055, 1e-12);
+  EXPECT_NEAR(c.epsilon_at(2000000), 0.01, 1e-15);
+  EXPECT_EQ(c.epsilon_at(5000000), 0.01);
+}
+
 TEST(Dqn, C51ProjectsTheShiftedDistributionOntoTheSupport) {
   const std::vector<float> support = {-1, 0, 1};
   // Row 0: p = (0.2, 0.5, 0.3) moved to 0.5 + z = (-0.5, 0.5, 1.5 -> 1): the

@@ -128,6 +128,8 @@ TabularTrainer::TabularTrainer(const TabularConfig& config, ThreadPool& pool)
   num_actions_ = static_cast<size_t>(env_->spec().action_space.n);
   const size_t S = num_states_, A = num_actions_;
   const Method method = parse_method(config_.method);
+  method_ = static_cast<uint8_t>(method);
+  replacing_ = config_.traces == "replacing";
   per_iteration_ = config_.iteration_episodes();
   (is_prediction(method) ? v_ : q_).assign(is_prediction(method) ? K * S : K * S * A, 0.0);
   traces_.assign(method == Method::SarsaLambda ? K * S * A
@@ -266,8 +268,8 @@ uint64_t TabularTrainer::total_value_updates() const {
 // One lockstep step of every agent: its TD update and its next action.
 void TabularTrainer::step_agents() {
   const size_t S = num_states_, A = num_actions_;
-  const Method method = parse_method(config_.method);
-  const bool replacing = config_.traces == "replacing";
+  const auto method = static_cast<Method>(method_);
+  const bool replacing = replacing_;
   const auto obs = env_->observations();
   const auto final_obs = env_->final_observations();
   pool_.for_each_shard(config_.agents, config_.shard_size, [&](size_t, size_t begin, size_t end) {

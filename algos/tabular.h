@@ -182,6 +182,8 @@ class TabularTrainer final : public Trainer {
   static constexpr size_t kRecent = 100;  // each agent's last 100 returns, a ring
 
   const TabularConfig config_;
+  uint8_t method_ = 0;      // the config's method, parsed once (tabular.cpp's Method)
+  bool replacing_ = false;  // replacing traces
   ThreadPool& pool_;
   std::unique_ptr<VectorEnv> env_;
   size_t num_states_ = 0, num_actions_ = 0;

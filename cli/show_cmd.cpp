@@ -131,17 +131,12 @@ void write_pictures(const fs::path& run, const algos::TabularConfig& c,
 
 int show_command(const std::string& run_dir, size_t agent, bool json, bool values) {
   const fs::path run(run_dir);
-  const runner::StoredRun stored = runner::open_run(run);
-  if (stored.algo != "tabular")
-    throw InputError(run_dir + ": show draws tabular runs; this one is " + stored.algo);
-  // The run's own config, read as tabular's (algos/tabular.h).
-  io::Config config = io::Config::parse(stored.config_text, stored.config.source());
-  std::string algo;
-  config.get("algo", algo);
-  algos::TabularConfig c;
-  io::ConfigReader reader(config);
-  visit_fields(reader, c);
-  config.finish();
+  // The run's own config, read once, as tabular's (algos/tabular.h).
+  const std::string text = runner::stored_config(run);
+  const std::string source = runner::stored_config_source(run);
+  // (A run of another algorithm: "...: not a tabular config".)
+  const algos::TabularConfig c =
+      runner::read_config_as<algos::TabularConfig>(text, source, "tabular");
   const EnvSpec& spec = envs::find_env(c.env_id).spec;
   algos::TabularResult result;
   result.num_states = static_cast<size_t>(spec.observation_space.n);

@@ -101,7 +101,7 @@ hid_t group_properties() {
 
 H5Writer::H5Writer(std::string path, bool durable, bool digests)
     : path_(std::move(path)),
-      tmp_(temporary_beside(path_).string()),
+      tmp_(create_temporary_beside(path_).string()),  // new and empty: ours to truncate
       durable_(durable),
       digests_(digests) {
   quiet();
@@ -111,7 +111,10 @@ H5Writer::H5Writer(std::string path, bool durable, bool digests)
   H5Pset_sieve_buf_size(fapl, 0);
   file_ = H5Fcreate(tmp_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl);
   H5Pclose(fapl);
-  if (file_ < 0) raise(tmp_ + ": cannot create HDF5 file (is the folder writable?)");
+  if (file_ < 0) {
+    std::remove(tmp_.c_str());  // the empty file create_temporary_beside made
+    raise(tmp_ + ": cannot create HDF5 file (is the folder writable?)");
+  }
 }
 
 H5Writer::~H5Writer() {

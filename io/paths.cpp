@@ -75,22 +75,45 @@ bool is_temporary_name(const std::string& name, long* pid) {
   return true;
 }
 
-void write_file_atomic(const fs::path& path, const std::string& text) {
-  const fs::path tmp = temporary_beside(path);
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    out << text;
-    if (!out.flush()) {
-      out.close();
-      std::error_code ignored;
-      fs::remove(tmp, ignored);  // our own temporary
-      throw InputError(path.string() + ": cannot write (disk full, or the folder not writable?)");
+fs::path create_temporary_beside(const fs::path& path, int* fd_out) {
+  // A name can exist already only if a process with this pid left it behind:
+  // then take the next one, never that file.
+  for (int attempt = 0; attempt < 1000; ++attempt) {
+    const fs::path tmp = temporary_beside(path);
+    const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+    if (fd >= 0) {
+      if (fd_out)
+        *fd_out = fd;
+      else
+        ::close(fd);
+      return tmp;
     }
+    if (errno != EEXIST)
+      throw InputError(tmp.string() + ": cannot create (" + std::strerror(errno) +
+                       "; is the folder writable?)");
+  }
+  throw InputError(path.string() + ": no free temporary name beside it");
+}
+
+void write_file_atomic(const fs::path& path, const std::string& text) {
+  int fd = -1;
+  const fs::path tmp = create_temporary_beside(path, &fd);
+  size_t written = 0;
+  while (written < text.size()) {
+    const ssize_t n = ::write(fd, text.data() + written, text.size() - written);
+    if (n <= 0) break;
+    written += static_cast<size_t>(n);
+  }
+  const bool ok = written == text.size() && ::close(fd) == 0;
+  if (!ok) {
+    std::error_code ignored;
+    fs::remove(tmp, ignored);  // the temporary created above
+    throw InputError(path.string() + ": cannot write (disk full, or the folder not writable?)");
   }
   std::error_code error;
   fs::rename(tmp, path, error);
   if (error) {
-    fs::remove(tmp, error);  // our own temporary
+    fs::remove(tmp, error);  // the temporary created above
     throw InputError(path.string() + ": cannot rename the written file into place");
   }
 }

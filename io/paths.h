@@ -15,6 +15,11 @@ void refuse_protected(const std::filesystem::path& path, const std::string& what
 
 // "<path>.tmp-<pid>-<n>": beside `path`, unique to this process and call.
 std::filesystem::path temporary_beside(const std::filesystem::path& path);
+// A new, empty temporary file beside `path`, created exclusively (O_EXCL): the
+// name is one no file had, so removing it later removes only what lockstep
+// made. Returns its path; `fd` (if given) gets the open descriptor, which the
+// caller closes; otherwise it is closed here.
+std::filesystem::path create_temporary_beside(const std::filesystem::path& path, int* fd = nullptr);
 // Is `name` a temporary name lockstep makes (".tmp-<pid>-<n>" at its end)?
 // `pid` receives the process that made it.
 bool is_temporary_name(const std::string& name, long* pid = nullptr);

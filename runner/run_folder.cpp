@@ -145,18 +145,26 @@ void require_replaceable_file(const fs::path& file, const std::string& kind,
 }
 
 void remove_stale_temporaries(const fs::path& dir) {
-  auto sweep = [](const fs::path& folder) {
+  // Only temporaries of the files a session writes there (run.h5,
+  // config.toml, summary.json; checkpoints/step_N.h5), whose process is gone.
+  auto sweep = [](const fs::path& folder, bool checkpoints) {
     std::error_code error;
     for (const auto& e : fs::directory_iterator(folder, error)) {
+      const std::string name = e.path().filename().string();
       long pid = 0;
-      if (!is_file(e) || !io::is_temporary_name(e.path().filename().string(), &pid)) continue;
+      if (!is_file(e) || !io::is_temporary_name(name, &pid)) continue;
+      const std::string base = name.substr(0, name.rfind(".tmp-"));
+      const bool ours = checkpoints
+                            ? numbered(base, "step_", ".h5")
+                            : base == "run.h5" || base == "config.toml" || base == "summary.json";
+      if (!ours) continue;
       if (pid > 0 && (::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM))
         continue;                   // its writer still runs
       fs::remove(e.path(), error);  // a temporary lockstep made, whose process is gone
     }
   };
-  sweep(dir);
-  if (fs::is_directory(dir / "checkpoints")) sweep(dir / "checkpoints");
+  sweep(dir, false);
+  if (fs::is_directory(dir / "checkpoints")) sweep(dir / "checkpoints", true);
 }
 
 OutputFolder::OutputFolder(fs::path final_path, bool replace, bool lock,

@@ -77,12 +77,20 @@ std::string resolved_config_text(const std::string& algo, algos::AlgorithmConfig
          ": every key, with its default where the config gave none\n" + writer.text();
 }
 
-StoredRun open_run(const fs::path& dir) {
+std::string stored_config(const fs::path& dir) {
   if (!fs::is_directory(dir)) throw InputError(dir.string() + ": no such run folder");
   const io::H5Reader file((dir / "run.h5").string());
   if (file_kind(file) != "lockstep run") throw InputError(file.path() + ": not a run file");
-  std::string text = file.attribute("config");
-  io::Config config = io::Config::parse(text, file.path() + " (stored config)");
+  return file.attribute("config");
+}
+
+std::string stored_config_source(const fs::path& dir) {
+  return (dir / "run.h5").string() + " (stored config)";
+}
+
+StoredRun open_run(const fs::path& dir) {
+  std::string text = stored_config(dir);
+  io::Config config = io::Config::parse(text, stored_config_source(dir));
   std::string algo = read_algo(config);
   auto algorithm = read_algorithm_config(config, algo);
   return {dir, std::move(text), std::move(config), std::move(algo), std::move(algorithm)};

@@ -64,6 +64,10 @@ struct StoredRun {
   std::unique_ptr<algos::AlgorithmConfig> algorithm;
 };
 StoredRun open_run(const std::filesystem::path& dir);
+// The run's stored config text alone (run.h5 checked), and the name its
+// errors give, for a command that reads it as its algorithm's own struct.
+std::string stored_config(const std::filesystem::path& dir);
+std::string stored_config_source(const std::filesystem::path& dir);
 
 // The trainer of `config`, errors naming the config's file.
 std::unique_ptr<algos::Trainer> make_trainer(const algos::AlgorithmConfig& config,

@@ -8,6 +8,10 @@
 
 #include "engine/error.h"
 #include "io/paths.h"
+#include "runner/run_folder.h"
+
+#include <fstream>
+#include <string>
 
 namespace lockstep {
 namespace {
@@ -71,6 +75,46 @@ TEST(Paths, ASecondLockOnAFolderIsRefusedUntilTheFirstIsDropped) {
   EXPECT_NO_THROW(io::FolderLock again(dir));
   fs::remove(dir / io::FolderLock::kFileName);
   fs::remove(dir);
+}
+
+}  // namespace
+}  // namespace lockstep
+
+namespace lockstep {
+namespace {
+
+// A temporary is created exclusively: a file already at the next name (left
+// by an earlier process with this pid) is skipped and never truncated.
+TEST(Paths, TemporariesAreCreatedExclusivelyAndStaleSweepsTakeOnlyOurs) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("lockstep_tmp_" + std::to_string(::getpid()));
+  fs::create_directories(dir / "checkpoints");
+  const fs::path target = dir / "run.h5";
+  const std::string probe = io::temporary_beside(target).string();  // counter k
+  const std::string prefix = probe.substr(0, probe.rfind('-') + 1);
+  const long k = std::stol(probe.substr(probe.rfind('-') + 1));
+  const fs::path taken = prefix + std::to_string(k + 1);
+  std::ofstream(taken) << "someone's";
+  const fs::path made = io::create_temporary_beside(target);
+  EXPECT_NE(made, taken);
+  EXPECT_EQ(fs::file_size(made), 0u);
+  std::ifstream in(taken);
+  std::string text;
+  in >> text;
+  EXPECT_EQ(text, "someone's");
+  // The sweep of a run folder: only temporaries of the files a session
+  // writes, of a process that is gone (pid 4194304 is above Linux's pid_max).
+  for (const char* name :
+       {"run.h5.tmp-4194304-1", "notes.txt.tmp-4194304-1", "checkpoints/step_10.h5.tmp-4194304-2",
+        "checkpoints/mine.h5.tmp-4194304-3"})
+    std::ofstream(dir / name) << "x";
+  runner::remove_stale_temporaries(dir);
+  EXPECT_FALSE(fs::exists(dir / "run.h5.tmp-4194304-1"));
+  EXPECT_FALSE(fs::exists(dir / "checkpoints/step_10.h5.tmp-4194304-2"));
+  EXPECT_TRUE(fs::exists(dir / "notes.txt.tmp-4194304-1"));
+  EXPECT_TRUE(fs::exists(dir / "checkpoints/mine.h5.tmp-4194304-3"));
+  EXPECT_TRUE(fs::exists(taken));  // this process is alive: its names are left alone
+  fs::remove_all(dir);
 }
 
 }  // namespace

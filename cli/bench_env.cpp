@@ -24,7 +24,9 @@ BenchEnvResult run_bench_env(const BenchEnvConfig& config) {
   options.num_envs = config.num_envs;
   options.shard_size = config.shard_size;
   options.physics = config.physics;
+  options.float_observations = false;  // uint8 envs: their own bytes only
   auto env = envs::make_vector_env(config.env_id, options, pool);
+  const bool bytes = env->observation_dtype() == Dtype::UInt8;
   const Space& action_space = env->spec().action_space;
   const size_t num_actions = env->num_envs() * env->action_dim();
   // Shards on different threads draw these side by side: SoaArray, like the env's own arrays.
@@ -38,7 +40,10 @@ BenchEnvResult run_bench_env(const BenchEnvConfig& config) {
   result.threads = pool.threads();
 
   env->reset(config.seed);
-  hasher.update(env->observations());
+  if (bytes)
+    hasher.update(env->observations_u8());
+  else
+    hasher.update(env->observations());
   for (size_t t = 0; t < config.steps; ++t) {
     const auto start = Clock::now();
     Clock::time_point drawn;
@@ -71,13 +76,19 @@ BenchEnvResult run_bench_env(const BenchEnvConfig& config) {
 
     result.episodes += env->finished_episodes().size();
     if (config.digest) {
-      hasher.update(env->observations());
+      if (bytes)
+        hasher.update(env->observations_u8());
+      else
+        hasher.update(env->observations());
       hasher.update(env->rewards());
       hasher.update(env->terminated());
       hasher.update(env->truncated());
       const size_t obs_dim = env->obs_dim();
       for (const EpisodeEnd& end : env->finished_episodes()) {
-        hasher.update(env->final_observations().subspan(end.instance * obs_dim, obs_dim));
+        if (bytes)
+          hasher.update(env->final_observations_u8().subspan(end.instance * obs_dim, obs_dim));
+        else
+          hasher.update(env->final_observations().subspan(end.instance * obs_dim, obs_dim));
         hasher.update(&end.instance, sizeof end.instance);
         hasher.update(&end.length, sizeof end.length);
         hasher.update(&end.episode_return, sizeof end.episode_return);
@@ -91,6 +102,8 @@ BenchEnvResult run_bench_env(const BenchEnvConfig& config) {
   result.steps_per_s = total_steps / result.seconds;
   result.ns_per_step = result.seconds * 1e9 / total_steps;
   result.steps_per_s_with_actions = total_steps / (result.seconds + result.action_seconds);
+  result.obs_bytes_per_step =
+      static_cast<double>(env->obs_dim() * dtype_size(env->observation_dtype()));
   result.digest = hasher.finish();
   return result;
 }
@@ -130,14 +143,15 @@ int bench_env_command(const BenchEnvConfig& config, int repeat, double warmup_se
         "\"shard_size\": %zu, \"seed\": %llu, \"repeat\": %d, \"warmup_runs\": %d, "
         "\"steps_per_s\": %.1f, "
         "\"steps_per_s_min\": %.1f, \"steps_per_s_max\": %.1f, \"ns_per_step\": %.3f, "
-        "\"steps_per_s_with_actions\": %.1f, \"episodes\": %llu, \"seconds\": %.4f, \"digest\": "
+        "\"steps_per_s_with_actions\": %.1f, \"obs_bytes_per_step\": %.0f, "
+        "\"obs_gbytes_per_s\": %.3f, \"episodes\": %llu, \"seconds\": %.4f, \"digest\": "
         "%s, "
         "\"load_avg\": \"%s\"}\n",
         config.env_id.c_str(), physics, config.num_envs, r.threads, config.steps, config.shard_size,
         static_cast<unsigned long long>(config.seed), repeat, warmup_runs, r.steps_per_s, min_sps,
-        max_sps, r.ns_per_step, r.steps_per_s_with_actions,
-        static_cast<unsigned long long>(r.episodes), r.seconds, digest.c_str(),
-        load_average().c_str());
+        max_sps, r.ns_per_step, r.steps_per_s_with_actions, r.obs_bytes_per_step,
+        r.steps_per_s * r.obs_bytes_per_step * 1e-9, static_cast<unsigned long long>(r.episodes),
+        r.seconds, digest.c_str(), load_average().c_str());
   } else {
     std::printf(
         "%s (%s physics): %zu instances x %zu steps on %d threads, shard %zu, median of %d "
@@ -148,6 +162,8 @@ int bench_env_command(const BenchEnvConfig& config, int repeat, double warmup_se
         "  %.3g steps/s (min %.3g, max %.3g), %.2f ns/step in VectorEnv::step; %.3g steps/s with "
         "action drawing\n",
         r.steps_per_s, min_sps, max_sps, r.ns_per_step, r.steps_per_s_with_actions);
+    std::printf("  observations: %.0f bytes a step, %.3g GB/s written\n", r.obs_bytes_per_step,
+                r.steps_per_s * r.obs_bytes_per_step * 1e-9);
     std::printf("  %llu episodes finished, digest %s   (load average %s)\n",
                 static_cast<unsigned long long>(r.episodes), digest.c_str(),
                 load_average().c_str());

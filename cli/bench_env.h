@@ -29,6 +29,7 @@ struct BenchEnvResult {
   double ns_per_step = 0;
   double steps_per_s_with_actions = 0;
   uint64_t episodes = 0;
+  double obs_bytes_per_step = 0;  // observation bytes one instance step writes
   Digest128 digest;
   int threads = 0;
 };

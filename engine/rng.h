@@ -32,6 +32,9 @@ enum class StreamPurpose : uint32_t {
   ReplaySample = 11,   // which replay rows a gradient step trains on, index = the update
   Explore = 12,        // epsilon-greedy exploration of off-policy learners, index = instance
   NoisyNet = 13,       // noisy layers' noise: index 0 acting, 1 online update, 2 target update
+  EnvStep = 14,        // draws inside an env step (sticky actions), index = env instance
+  EvalStep = 15,       // ... of `lockstep eval`'s environments
+  ExportStep = 16,     // ... of `lockstep export`'s
   Test = 0xFFFF,       // unit tests
 };
 

@@ -15,6 +15,15 @@
 //     void step(size_t begin, size_t end, const Action* actions, float* obs,
 //               double* reward, uint8_t* terminated);    // arrays: all rows
 //   };
+//
+// A kernel may also declare
+//     using Obs = uint8_t;                 // observations as uint8 (the spec's dtype)
+//     static constexpr bool kStepDraws = true;
+// and then takes a last argument `StepDraws& draws` in step: draws made inside
+// a step (MinAtar's sticky actions) come from each instance's own stream,
+// whose position is part of the env state. Kernels write their reset and step
+// as templates over the draw source, so a golden replay can feed recorded
+// draws in its place.
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -28,25 +37,68 @@
 
 namespace lockstep {
 
+// Instance i's in-step draws: the stream (seed, purpose, i), at the word
+// counter[i]. A value depends on those alone, never on the thread or shard.
+struct StepDraws {
+  uint64_t seed = 0;
+  StreamPurpose purpose = StreamPurpose::EnvStep;
+  uint64_t* counter = nullptr;
+
+  uint32_t next_u32(size_t i) {
+    const uint64_t c = counter[i]++;
+    return philox_block(seed, static_cast<uint32_t>(purpose), static_cast<uint32_t>(i),
+                        c >> 2)[c & 3];
+  }
+  // True with probability p, from one 32-bit word (p = 0: never; p = 1: always).
+  bool chance(size_t i, double p) { return static_cast<double>(next_u32(i)) < p * 0x1p32; }
+};
+
+namespace detail {
+template <class K>
+concept HasObsType = requires {
+  typename K::Obs;
+};
+template <class K>
+struct ObsOf {
+  using type = float;
+};
+template <HasObsType K>
+struct ObsOf<K> {
+  using type = typename K::Obs;
+};
+template <class K>
+concept HasStepDraws = requires {
+  K::kStepDraws;
+};
+}  // namespace detail
+
 template <class Kernel>
 class SoaVectorEnv final : public VectorEnv {
   using Action = typename Kernel::Action;
+  using Obs = typename detail::ObsOf<Kernel>::type;
   static constexpr bool kDiscrete = std::is_same_v<Action, int32_t>;
+  static constexpr bool kUInt8 = std::is_same_v<Obs, uint8_t>;
+  static constexpr bool kStepDraws = detail::HasStepDraws<Kernel>;
 
  public:
   SoaVectorEnv(EnvSpec spec, const VectorEnvOptions& options, ThreadPool& pool)
-      : VectorEnv(std::move(spec), options.num_envs, options.max_episode_steps),
+      : VectorEnv(std::move(spec), options.num_envs, options.max_episode_steps,
+                  options.float_observations),
         kernel_(options),
         pool_(pool),
         shard_size_(options.shard_size == 0 ? 256 : options.shard_size),
         seed_(1, 0),
         reset_purpose_(options.reset_purpose),
         reset_counter_(options.num_envs, 0),
+        step_counter_(kStepDraws ? options.num_envs : 0, 0),
         episode_length_(options.num_envs, 0),
         episode_return_(options.num_envs, 0.0),
         ended_(options.num_envs),
         shard_ended_(ThreadPool::shard_count(options.num_envs, shard_size_), 0) {
     if (num_envs_ == 0) throw InputError("num_envs must be at least 1");
+    if (kUInt8 != (observation_dtype() == Dtype::UInt8))
+      throw InputError(spec_.id + ": the kernel's observation type is not the spec's");
+    step_draws_.purpose = step_purpose_for(reset_purpose_);
     kernel_.resize(num_envs_);
   }
 
@@ -57,6 +109,7 @@ class SoaVectorEnv final : public VectorEnv {
     pool_.for_each_shard(num_envs_, shard_size_, [&](size_t, size_t begin, size_t end) {
       for (size_t i = begin; i < end; ++i) {
         reset_counter_[i] = 0;
+        if constexpr (kStepDraws) step_counter_[i] = 0;
         reset_instance(i);
         episode_length_[i] = 0;
         episode_return_[i] = 0.0;
@@ -84,8 +137,14 @@ class SoaVectorEnv final : public VectorEnv {
     views.push_back(view_of("episode_return", episode_return_, StatePart::Environment));
     views.push_back(view_of("reset_seed", seed_, StatePart::Rng));
     views.push_back(view_of("reset_counter", reset_counter_, StatePart::Rng));
-    views.push_back(view_of("observations", observations_, StatePart::Environment,
-                            {num_envs_, observations_.size() / num_envs_}));
+    if constexpr (kStepDraws)
+      views.push_back(view_of("step_counter", step_counter_, StatePart::Rng));
+    if constexpr (kUInt8)
+      views.push_back(
+          view_of("observations_u8", obs_u8_, StatePart::Environment, {num_envs_, obs_dim_}));
+    if (!observations_.empty())
+      views.push_back(
+          view_of("observations", observations_, StatePart::Environment, {num_envs_, obs_dim_}));
     return views;
   }
 
@@ -136,7 +195,15 @@ class SoaVectorEnv final : public VectorEnv {
 
   void step_unchecked(const Action* actions) {
     pool_.for_each_shard(num_envs_, shard_size_, [&](size_t shard, size_t begin, size_t end) {
-      kernel_.step(begin, end, actions, observations_.data(), rewards_.data(), terminated_.data());
+      if constexpr (kStepDraws) {
+        StepDraws draws = step_draws_;
+        draws.seed = seed_[0];
+        draws.counter = step_counter_.data();
+        kernel_.step(begin, end, actions, obs_data(), rewards_.data(), terminated_.data(), draws);
+      } else {
+        kernel_.step(begin, end, actions, obs_data(), rewards_.data(), terminated_.data());
+      }
+      mirror_rows(begin, end);
       count_steps(begin, end);
       // Ended episodes go to this shard's own slice of `ended_`, so no other
       // core touches this shard's per-instance data.
@@ -146,8 +213,11 @@ class SoaVectorEnv final : public VectorEnv {
                            terminated_[i] != 0};
         episode_length_[i] = 0;
         episode_return_[i] = 0.0;
-        std::memcpy(&final_obs_[i * obs_dim_], &observations_[i * obs_dim_],
-                    obs_dim_ * sizeof(float));
+        if (!observations_.empty())
+          std::memcpy(&final_obs_[i * obs_dim_], &observations_[i * obs_dim_],
+                      obs_dim_ * sizeof(float));
+        if constexpr (kUInt8)
+          std::memcpy(&final_obs_u8_[i * obs_dim_], &obs_u8_[i * obs_dim_], obs_dim_);
         reset_instance(i);
       });
       shard_ended_[shard] = static_cast<uint32_t>(ended - begin);
@@ -199,8 +269,26 @@ class SoaVectorEnv final : public VectorEnv {
 
   void reset_instance(size_t i) {
     RngStream rng(seed_[0], reset_purpose_, static_cast<uint32_t>(i), reset_counter_[i]);
-    kernel_.reset(i, rng, observations_.data());
+    kernel_.reset(i, rng, obs_data());
     reset_counter_[i] = rng.counter;
+    mirror_rows(i, i + 1);
+  }
+
+  Obs* obs_data() {
+    if constexpr (kUInt8)
+      return obs_u8_.data();
+    else
+      return observations_.data();
+  }
+
+  // A UInt8 env's float copy of rows [begin, end), while they are in cache.
+  void mirror_rows(size_t begin, size_t end) {
+    if constexpr (kUInt8) {
+      if (observations_.empty()) return;
+      const uint8_t* __restrict from = obs_u8_.data() + begin * obs_dim_;
+      float* __restrict to = observations_.data() + begin * obs_dim_;
+      for (size_t k = 0, n = (end - begin) * obs_dim_; k < n; ++k) to[k] = from[k];
+    }
   }
 
   Kernel kernel_;
@@ -209,6 +297,8 @@ class SoaVectorEnv final : public VectorEnv {
   std::vector<uint64_t> seed_;  // one element, a buffer so it checkpoints like the rest
   StreamPurpose reset_purpose_;
   SoaArray<uint64_t> reset_counter_;  // words consumed from each instance's reset stream
+  SoaArray<uint64_t> step_counter_;   // ... from its in-step stream (kernels with kStepDraws)
+  StepDraws step_draws_;
   SoaArray<int32_t> episode_length_;
   SoaArray<double> episode_return_;
   SoaArray<EpisodeEnd> ended_;         // per shard slice [begin, end): episodes ended this step

@@ -77,6 +77,11 @@ static void number(std::ostringstream& out, double v, Dtype dtype) {
     return;
   }
   char buf[32];
+  if (dtype != Dtype::Float32 && dtype != Dtype::Float64) {  // integer boxes print as NumPy's
+    std::snprintf(buf, sizeof buf, "%.0f", v);
+    out << buf;
+    return;
+  }
   const bool f32 = dtype == Dtype::Float32;
   std::snprintf(buf, sizeof buf, f32 ? "%.8g" : "%.17g",
                 f32 ? static_cast<double>(static_cast<float>(v)) : v);

@@ -2,14 +2,18 @@
 
 namespace lockstep {
 
-VectorEnv::VectorEnv(EnvSpec spec, size_t num_envs, int max_episode_steps)
+VectorEnv::VectorEnv(EnvSpec spec, size_t num_envs, int max_episode_steps,
+                     bool float_observations)
     : spec_(std::move(spec)),
       num_envs_(num_envs),
       obs_dim_(spec_.observation_space.flat_size()),
       action_dim_(spec_.action_space.flat_size()),
       max_episode_steps_(max_episode_steps < 0 ? spec_.max_episode_steps : max_episode_steps),
-      observations_(num_envs * obs_dim_),
-      final_obs_(num_envs * obs_dim_),
+      observations_(observation_dtype() != Dtype::UInt8 || float_observations ? num_envs * obs_dim_
+                                                                               : 0),
+      final_obs_(observations_.size()),
+      obs_u8_(observation_dtype() == Dtype::UInt8 ? num_envs * obs_dim_ : 0),
+      final_obs_u8_(obs_u8_.size()),
       rewards_(num_envs),
       terminated_(num_envs),
       truncated_(num_envs) {

@@ -39,7 +39,28 @@ struct VectorEnvOptions {
   // Grid worlds with obstacles: a custom layout of (x = column, y = row)
   // cells replacing the default one; empty: the default.
   std::vector<std::pair<int, int>> obstacles;
+  // MinAtar: the probability that the previous action is repeated instead of
+  // the agent's (sticky actions), and Space Invaders' difficulty ramp.
+  double sticky_action_prob = 0.1;
+  bool difficulty_ramping = true;
+  // Environments with uint8 observations (MinAtar) also keep a float32 copy
+  // of them, converted in the step's own pass, for learners that read floats;
+  // false: only the uint8 rows (`lockstep bench env`, uint8 replay).
+  bool float_observations = true;
 };
+
+// The stream purpose of draws made inside steps, for a given reset purpose
+// (training's, evaluation's and export's stay apart as their resets do).
+inline StreamPurpose step_purpose_for(StreamPurpose reset) {
+  switch (reset) {
+    case StreamPurpose::EvalReset:
+      return StreamPurpose::EvalStep;
+    case StreamPurpose::ExportReset:
+      return StreamPurpose::ExportStep;
+    default:
+      return StreamPurpose::EnvStep;
+  }
+}
 
 struct EpisodeEnd {
   uint32_t instance;
@@ -75,15 +96,23 @@ class VectorEnv {
   // value per instance, named as Gymnasium's state (for datasets and replays).
   virtual std::vector<BufferView> physics_state() = 0;
 
-  std::span<const float> observations() const { return observations_; }        // [N][obs_dim]
-  std::span<const float> final_observations() const { return final_obs_; }     // rows where done
+  // The observation space's dtype: Float32, or UInt8 (MinAtar's 0/1 grids).
+  Dtype observation_dtype() const { return spec_.observation_space.dtype; }
+  // Float32 observations [N][obs_dim] (for a UInt8 env, its float copy; empty
+  // when the options turned that copy off).
+  std::span<const float> observations() const { return observations_; }
+  std::span<const float> final_observations() const { return final_obs_; }  // rows where done
+  // A UInt8 env's own observations, [N][obs_dim]; empty for Float32 envs.
+  std::span<const uint8_t> observations_u8() const { return obs_u8_; }
+  std::span<const uint8_t> final_observations_u8() const { return final_obs_u8_; }
   std::span<const double> rewards() const { return rewards_; }                 // [N]
   std::span<const uint8_t> terminated() const { return terminated_; }          // [N]
   std::span<const uint8_t> truncated() const { return truncated_; }            // [N]
   std::span<const EpisodeEnd> finished_episodes() const { return finished_; }  // this step
 
  protected:
-  VectorEnv(EnvSpec spec, size_t num_envs, int max_episode_steps);
+  // float_observations: whether a UInt8 env keeps a float copy (Float32 envs always have one).
+  VectorEnv(EnvSpec spec, size_t num_envs, int max_episode_steps, bool float_observations = true);
 
   EnvSpec spec_;
   size_t num_envs_;
@@ -92,6 +121,8 @@ class VectorEnv {
   int max_episode_steps_;
   SoaArray<float> observations_;
   SoaArray<float> final_obs_;
+  SoaArray<uint8_t> obs_u8_;
+  SoaArray<uint8_t> final_obs_u8_;
   SoaArray<double> rewards_;
   SoaArray<uint8_t> terminated_;
   SoaArray<uint8_t> truncated_;

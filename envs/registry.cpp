@@ -12,6 +12,9 @@
 #include "envs/cartpole.h"
 #include "envs/golden_replay.h"
 #include "envs/grid_worlds.h"
+#include "envs/minatar/breakout.h"
+#include "envs/minatar/golden.h"
+#include "envs/minatar/space_invaders.h"
 #include "envs/mountain_car.h"
 #include "envs/mountain_car_continuous.h"
 #include "envs/pendulum.h"
@@ -83,6 +86,39 @@ const std::vector<Entry>& entries() {
     e.push_back(
         entry<BookCliffWalking>(spec("book/CliffWalking", cells, moves, 0, std::nullopt), false));
     e.push_back(entry<BookGridWorld>(spec("book/GridWorld", cells, moves, 0, std::nullopt), false));
+    // MinAtar (github:kenjyoung/MinAtar): 10 x 10 x C grids of 0/1 bytes.
+    // MinAtar itself has no time limit; 10000 steps, as Gym-MinAtar registers
+    // them (a good Breakout player would otherwise never end an episode).
+    // -v1 games are replayed with -v0's kernel: golden files log full actions.
+    const auto grid = [](int channels) {
+      const size_t n = static_cast<size_t>(minatar::kCells * channels);
+      Space s = Space::box(std::vector<double>(n, 0.0), std::vector<double>(n, 1.0), Dtype::UInt8);
+      s.shape = {10, 10, static_cast<size_t>(channels)};
+      return s;
+    };
+    constexpr int kMinAtarLimit = 10000;
+    using minatar::Breakout;
+    using minatar::SpaceInvaders;
+    e.push_back(
+        {{spec("MinAtar/Breakout-v0", grid(4), Space::discrete(6), kMinAtarLimit, std::nullopt),
+          false},
+         &make_env<Breakout<false>>,
+         &minatar::golden::replay<Breakout<false>>});
+    e.push_back(
+        {{spec("MinAtar/Breakout-v1", grid(4), Space::discrete(3), kMinAtarLimit, std::nullopt),
+          false},
+         &make_env<Breakout<true>>,
+         &minatar::golden::replay<Breakout<false>>});
+    e.push_back({{spec("MinAtar/SpaceInvaders-v0", grid(6), Space::discrete(6), kMinAtarLimit,
+                       std::nullopt),
+                  false},
+                 &make_env<SpaceInvaders<false>>,
+                 &minatar::golden::replay<SpaceInvaders<false>>});
+    e.push_back({{spec("MinAtar/SpaceInvaders-v1", grid(6), Space::discrete(4), kMinAtarLimit,
+                       std::nullopt),
+                  false},
+                 &make_env<SpaceInvaders<true>>,
+                 &minatar::golden::replay<SpaceInvaders<false>>});
     return e;
   }();
   return table;

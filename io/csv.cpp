@@ -1,6 +1,9 @@
 #include "io/csv.h"
 
+#include <zlib.h>
+
 #include <fstream>
+#include <memory>
 #include <sstream>
 
 #include "engine/error.h"
@@ -57,9 +60,26 @@ ColumnTable read_table(std::istream& in, const std::string& path) {
   return table;
 }
 
+// A gzip file's whole text (golden files are kept compressed in tests/data).
+std::string read_gzip(const std::string& path) {
+  const std::unique_ptr<gzFile_s, int (*)(gzFile)> file(gzopen(path.c_str(), "rb"), gzclose);
+  if (!file) throw InputError(path + ": cannot open file");
+  std::string text;
+  char buffer[1 << 16];
+  while (true) {
+    const int got = gzread(file.get(), buffer, sizeof buffer);
+    if (got < 0) throw InputError(path + ": not a valid gzip file");
+    if (got == 0) break;
+    text.append(buffer, static_cast<size_t>(got));
+  }
+  return text;
+}
+
 }  // namespace
 
 ColumnTable read_csv(const std::string& path) {
+  if (path.size() > 3 && path.compare(path.size() - 3, 3, ".gz") == 0)
+    return parse_csv(read_gzip(path), path);
   std::ifstream in(path);
   if (!in) throw InputError(path + ": cannot open file");
   return read_table(in, path);

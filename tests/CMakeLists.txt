@@ -1,6 +1,6 @@
 include(GoogleTest)
 
-add_executable(lockstep_tests test_config.cpp test_golden.cpp test_kernels.cpp test_math.cpp test_on_policy.cpp test_paths.cpp
+add_executable(lockstep_tests test_config.cpp test_golden.cpp test_minatar.cpp test_kernels.cpp test_math.cpp test_on_policy.cpp test_paths.cpp
   test_dqn.cpp test_pinned.cpp test_replay.cpp test_rng.cpp test_state.cpp test_tabular.cpp test_vector_env.cpp)
 target_link_libraries(lockstep_tests PRIVATE lockstep_cli lockstep_kernels lockstep_algos GTest::gtest_main)
 target_compile_definitions(lockstep_tests PRIVATE LOCKSTEP_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
@@ -43,6 +43,12 @@ foreach(pair "CartPole-v1:cartpole" "Pendulum-v1:pendulum" "Acrobot-v1:acrobot")
   cli_test(envcheck_fast.${file} 0 " 0 mismatching rows" envcheck ${id} ${DATA}/${file}_transitions.csv --physics fast)
 endforeach()
 # A check that can fail: one perturbed next_x is reported, exit 1.
+cli_test(envcheck.minatar_breakout 0 "17928 rows, 0 mismatching rows"
+         envcheck MinAtar/Breakout-v1 ${DATA}/minatar/breakout_coverage_transitions.csv.gz)
+cli_test(envcheck.minatar_space_invaders 0 "11908 rows, 0 mismatching rows"
+         envcheck MinAtar/SpaceInvaders-v1 ${DATA}/minatar/space_invaders_coverage_transitions.csv.gz)
+cli_test(bad.minatar_wrong_game 2 "missing column 'pre_"
+         envcheck MinAtar/SpaceInvaders-v0 ${DATA}/minatar/breakout_transitions.csv.gz)
 cli_test(envcheck.detects_mismatch 1 "1 mismatching rows" envcheck CartPole-v1 ${DATA}/bad/perturbed.csv)
 
 cli_test(version 0 "isa: x86-64" --version)

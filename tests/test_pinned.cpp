@@ -188,6 +188,10 @@ TEST(Pinned, EveryEnvironmentsBenchDigest) {
       {"CliffWalking-v1", Physics::Exact, "793839d64c46532e9101614c55785fcf"},
       {"book/CliffWalking", Physics::Exact, "b1c788fe90613c9eb61f6c21a53cd4ee"},
       {"book/GridWorld", Physics::Exact, "99edf0b92ad76db7b0da91ef9a5f0bdb"},
+      {"MinAtar/Breakout-v0", Physics::Exact, "a700fcfab6f4b99544dc066fe5f0db61"},
+      {"MinAtar/Breakout-v1", Physics::Exact, "d7fedb485c1db79ded215fc19df0eba1"},
+      {"MinAtar/SpaceInvaders-v0", Physics::Exact, "7f982979523fe53face0c1ac4363b1b2"},
+      {"MinAtar/SpaceInvaders-v1", Physics::Exact, "5bbfb0babc217edb8d91a696891790cf"},
   };
   size_t pinned = 0;
   for (const envs::EnvInfo& info : envs::registered_envs())

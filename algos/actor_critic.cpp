@@ -52,7 +52,7 @@ ActorCritic::ActorCritic(const NetConfig& c, const EnvSpec& spec, size_t max_bat
     throw InputError(spec.id + ": more than 256 actions or action dimensions");
   if (c.critic_out_uniform < 0) throw InputError("key 'net.critic_out_uniform' must be >= 0");
   if (c.actor_out_uniform < 0) throw InputError("key 'net.actor_out_uniform' must be >= 0");
-  if (c.actor_hidden.empty() && c.trunk.empty())
+  if (c.actor_hidden.empty() && c.trunk.empty() && c.conv.empty())
     throw InputError("key 'net.actor_hidden': the actor needs a hidden layer (or a trunk)");
   for (const auto* sizes : {&c.trunk, &c.actor_hidden, &c.critic_hidden})
     for (size_t units : *sizes)
@@ -86,7 +86,24 @@ ActorCritic::ActorCritic(const NetConfig& c, const EnvSpec& spec, size_t max_bat
   };
   const size_t obs_dim = spec.observation_space.flat_size();
   size_t features = obs_dim;
-  if (!c.trunk.empty()) {
+  c.conv.validate(spec.observation_space.shape, spec.id);
+  if (!c.conv.empty()) {
+    // The trunk starts with the convolutions on the observation's image.
+    kernels::NetSpec net;
+    net.name = "trunk";
+    net.input_shape = spec.observation_space.shape;
+    for (size_t l = 0; l < c.conv.filters.size(); ++l)
+      net.layers.push_back(
+          kernels::conv2d(c.conv.filters[l], c.conv.kernels[l], c.conv.strides[l], act));
+    for (size_t units : c.trunk) net.layers.push_back(kernels::dense(units, act));
+    for (auto& layer : net.layers) {
+      layer.weight_init = weights(hidden_gain);
+      layer.bias_init = bias;
+    }
+    trunk_ = std::make_unique<kernels::Network>(std::move(net), max_batch, shard_size, seed);
+    features = trunk_->output_size();
+    d_trunk_.resize(max_batch * features);
+  } else if (!c.trunk.empty()) {
     trunk_ = build("trunk", obs_dim, c.trunk, 0, 1.0f, false);
     features = c.trunk.back();
     d_trunk_.resize(max_batch * features);

@@ -23,8 +23,11 @@ namespace lockstep::algos {
 
 // [net]: the networks' shapes, initialisation and policy head.
 struct NetConfig {
-  // Shared hidden layers feeding both heads; empty: separate actor and critic
-  // networks on the observation (CleanRL's default).
+  // Convolutions on an image observation (MinAtar's grids), the first layers
+  // of the shared trunk.
+  kernels::ConvStack conv;
+  // Shared hidden layers feeding both heads; empty (and no convolutions):
+  // separate actor and critic networks on the observation (CleanRL's default).
   std::vector<size_t> trunk;
   std::vector<size_t> actor_hidden{64, 64};  // after the trunk
   std::vector<size_t> critic_hidden{64, 64};
@@ -49,6 +52,10 @@ struct NetConfig {
 template <class V>
 void visit_fields(V& v, NetConfig& c) {
   using namespace config;
+  v("net.conv_filters", c.conv.filters,
+    "convolutions (NHWC, VALID) on an image observation, first in the shared trunk: filters");
+  v("net.conv_kernels", c.conv.kernels, "... each one's square kernel size");
+  v("net.conv_strides", c.conv.strides, "... each one's stride");
   v("net.trunk", c.trunk, "shared hidden layers feeding both heads; []: separate networks");
   v("net.actor_hidden", c.actor_hidden, "the actor's hidden layers (after the trunk)");
   v("net.critic_hidden", c.critic_hidden, "the critic's hidden layers (after the trunk)");

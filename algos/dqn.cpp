@@ -46,6 +46,13 @@ ReplaySpec replay_spec(const DqnConfig& c, const EnvSpec& spec) {
   r.instances = c.env.num_envs;
   r.capacity = c.buffer_size;
   r.obs_dim = spec.observation_space.flat_size();
+  r.storage = replay_storage_for(spec.observation_space.dtype,
+                                 spec.observation_space.high.empty()
+                                     ? 0.0
+                                     : *std::max_element(spec.observation_space.high.begin(),
+                                                         spec.observation_space.high.end()));
+  r.max_episode_steps =
+      c.env.max_episode_steps >= 0 ? c.env.max_episode_steps : spec.max_episode_steps;
   r.action_dim = 1;
   r.discrete = true;
   r.n_step = c.n_step;
@@ -59,6 +66,7 @@ ReplaySpec replay_spec(const DqnConfig& c, const EnvSpec& spec) {
 QNetSpec net_spec(const DqnConfig& c, const EnvSpec& spec) {
   QNetSpec q = c.net;
   q.inputs = spec.observation_space.flat_size();
+  q.input_shape = spec.observation_space.shape;
   q.actions = static_cast<size_t>(spec.action_space.n);
   q.atoms = c.distributional ? c.atoms : 1;
   return q;
@@ -103,7 +111,8 @@ void validate(const DqnConfig& c) {
                      spec.observation_space.describe());
   if (c.env.normalize_obs || c.env.normalize_reward)
     throw InputError("env.normalize_obs / env.normalize_reward: not supported by dqn");
-  if (c.net.hidden.empty() && c.net.dueling)
+  c.net.conv.validate(spec.observation_space.shape, c.env.env_id);
+  if (c.net.hidden.empty() && c.net.conv.empty() && c.net.dueling)
     throw InputError("net.hidden: a dueling net needs at least one trunk layer");
   const uint64_t slots = c.buffer_size / c.env.num_envs;
   if (slots < c.n_step + 1)
@@ -126,11 +135,15 @@ void validate(const DqnConfig& c) {
     throw InputError("dqn.learning_starts: " + std::to_string(c.learning_starts) +
                      " steps are fewer than one batch (dqn.batch_size " +
                      std::to_string(c.batch_size) + ")");
-  const auto d = static_cast<long double>(spec.observation_space.flat_size());
+  // The first update samples rows whose n steps and the observation after them are stored.
+  if (c.learning_starts < (c.n_step + 1) * c.env.num_envs)
+    throw InputError(
+        "dqn.learning_starts: " + std::to_string(c.learning_starts) +
+        " steps do not complete a row of n_step + 1 = " + std::to_string(c.n_step + 1) +
+        " steps of " + std::to_string(c.env.num_envs) + " instances");
   const auto rows = static_cast<long double>(slots * c.env.num_envs);
   MemoryBudget()
-      .add("the replay", {rows, 2 * 4 * d + 4 + 4 + 2})
-      .add("the priority tree", {c.prioritized ? 2 * 2 * rows : 0, 8})
+      .add("the replay", {rows, static_cast<long double>(replay_spec(c, spec).bytes_per_row())})
       .check("this config (dqn.buffer_size)");
 }
 
@@ -225,8 +238,10 @@ DqnTrainer::DqnTrainer(const DqnConfig& c, ThreadPool& pool)
   target_.track(online_, 1.0f);
   params_ = online_.params();  // spans into buffers that never move
   grads_ = online_.grads();
-  obs_before_.resize(n * d);
-  next_obs_.resize(n * d);
+  if (env_.env().observation_dtype() == Dtype::UInt8)
+    obs_before_u8_.resize(n * d);
+  else
+    obs_before_.resize(n * d);
   actions_.resize(n);
   terminal_.resize(n);
   online_next_.resize(B * online_.outputs());
@@ -317,26 +332,28 @@ void DqnTrainer::act(uint64_t vector_step) {
     for (size_t i = 0; i < n; ++i)
       if (actions_[i] < 0) actions_[i] = greedy(&q[i * A], A);
   }
-  std::copy(obs.begin(), obs.end(), obs_before_.begin());
+  // The observation before the step, in the replay's dtype.
+  const auto obs_u8 = env_.env().observations_u8();
+  if (obs_u8.empty())
+    std::copy(obs.begin(), obs.end(), obs_before_.begin());
+  else
+    std::copy(obs_u8.begin(), obs_u8.end(), obs_before_u8_.begin());
   {
     PhaseTimer timer(times_.env);
     env_.step(std::span<const int32_t>(actions_));
   }
   WrappedVectorEnv& env = env_.env();
   const auto terminated = env.terminated(), truncated = env.truncated();
-  const auto next = env_.observations(), final_obs = env.final_observations();
-  const size_t d = obs.size() / n;
-  std::copy(next.begin(), next.end(), next_obs_.begin());
   for (size_t i = 0; i < n; ++i) {
-    if (terminated[i] || truncated[i]) std::copy_n(&final_obs[i * d], d, &next_obs_[i * d]);
     // A time limit is bootstrapped from its final observation (CleanRL's
     // real_next_obs), unless the config treats it as a termination.
     terminal_[i] = terminated[i] || (truncated[i] && !config_.env.bootstrap_truncated);
   }
   {
     PhaseTimer timer(times_.shuffle);  // the replay's share
-    replay_.add(obs_before_, std::span<const int32_t>(env.executed_int_actions()), env.rewards(),
-                terminal_, truncated, next_obs_);
+    replay_.add(ObsRows{obs_before_, obs_before_u8_},
+                std::span<const int32_t>(env.executed_int_actions()), env.rewards(), terminal_,
+                truncated, ObsRows{env.final_observations(), env.final_observations_u8()});
   }
   counters_[1] += n;
   for (const EpisodeEnd& e : env.finished_episodes()) {

@@ -76,6 +76,10 @@ void visit_fields(V& v, DqnConfig& c) {
   v("total_steps", c.total_steps, "environment steps over all instances",
     between(1, static_cast<double>(uint64_t{1} << 50)));
   v("seed", c.seed, "every random stream's seed");
+  v("net.conv_filters", c.net.conv.filters,
+    "convolutions (NHWC, VALID) on an image observation, first in the Q net: filters");
+  v("net.conv_kernels", c.net.conv.kernels, "... each one's square kernel size");
+  v("net.conv_strides", c.net.conv.strides, "... each one's stride");
   v("net.hidden", c.net.hidden, "the Q net's hidden layers (with dueling: the trunk)");
   v("net.activation", c.net.activation, "hidden activation",
     OneOf{"relu", "tanh", "elu", "sigmoid", "softplus", "identity"});
@@ -184,7 +188,8 @@ class DqnTrainer final : public Trainer {
   std::vector<BufferView> state_;
   std::vector<std::span<float>> params_, grads_;  // the online net's blocks
   // Scratch, preallocated.
-  std::vector<float> obs_before_, next_obs_, targets_, chosen_, d_q_, td_, online_next_;
+  std::vector<uint8_t> obs_before_u8_;  // uint8 envs: the observation before the step
+  std::vector<float> obs_before_, targets_, chosen_, d_q_, td_, online_next_;
   std::vector<float> support_, values_, probs_, target_probs_;  // C51
   std::vector<int32_t> actions_;
   std::vector<uint8_t> terminal_;  // terminated (or truncated, without bootstrap_truncated)

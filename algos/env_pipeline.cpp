@@ -51,6 +51,8 @@ OnPolicyEnv::OnPolicyEnv(const EnvConfig& c, ThreadPool& pool, uint64_t seed, bo
   options.shard_size = c.shard_size;
   options.physics = c.physics == "fast" ? Physics::Fast : Physics::Exact;
   options.max_episode_steps = c.max_episode_steps;
+  options.sticky_action_prob = c.sticky_action_prob;
+  options.difficulty_ramping = c.difficulty_ramping;
   env_ = std::make_unique<WrappedVectorEnv>(envs::make_vector_env(c.env_id, options, pool),
                                             wrapper_options(c, seed, training));
   const size_t n = env_->num_envs(), d = env_->obs_dim();

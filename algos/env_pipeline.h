@@ -23,13 +23,15 @@ namespace lockstep::algos {
 struct EnvConfig {
   std::string env_id = "CartPole-v1";
   size_t num_envs = 8;
-  size_t shard_size = 256;        // env instances and samples per shard (never from --threads)
-  std::string physics = "exact";  // or "fast"
-  int max_episode_steps = -1;     // -1: the env's own limit
-  int action_every = 1;           // wrappers.action_every
-  double action_noise = 0.0;      // wrappers.action_noise
-  bool clip_actions = false;      // wrappers.clip_actions (CleanRL's ClipAction)
-  double reward_scale = 1.0;      // wrappers.reward_scale
+  size_t shard_size = 256;          // env instances and samples per shard (never from --threads)
+  std::string physics = "exact";    // or "fast"
+  int max_episode_steps = -1;       // -1: the env's own limit
+  double sticky_action_prob = 0.1;  // MinAtar: MinAtar's default
+  bool difficulty_ramping = true;   // MinAtar Space Invaders: MinAtar's default
+  int action_every = 1;             // wrappers.action_every
+  double action_noise = 0.0;        // wrappers.action_noise
+  bool clip_actions = false;        // wrappers.clip_actions (CleanRL's ClipAction)
+  double reward_scale = 1.0;        // wrappers.reward_scale
   std::string reward_shaping = "none";
   // CleanRL's continuous-control normalisers (Gymnasium's NormalizeObservation
   // and NormalizeReward, then clipping); their statistics are training state.
@@ -55,6 +57,10 @@ void visit_fields(V& v, EnvConfig& c) {
     OneOf{"exact", "fast"});
   v("env.max_episode_steps", c.max_episode_steps, "time limit; -1: the environment's own",
     at_least(-1));
+  v("env.sticky_action_prob", c.sticky_action_prob,
+    "MinAtar: probability that the previous action repeats instead of the agent's", between(0, 1));
+  v("env.difficulty_ramping", c.difficulty_ramping,
+    "MinAtar: each cleared wave of Space Invaders marches faster");
   v("env.normalize_obs", c.normalize_obs, "Gymnasium's NormalizeObservation (training state)");
   v("env.normalize_reward", c.normalize_reward, "Gymnasium's NormalizeReward (training state)");
   v("env.obs_clip", c.obs_clip, "normalised observations are clipped to +-this", positive);

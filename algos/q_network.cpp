@@ -11,16 +11,16 @@ namespace lockstep::algos {
 namespace {
 
 // Layers of `units` on `inputs` features: hidden ones with the activation,
-// then (outputs > 0) a linear output layer.
+// then (outputs > 0) a linear output layer; with `image`, the spec's
+// convolutions first, on the observation's image.
 kernels::NetSpec layers(const std::string& name, size_t inputs, const std::vector<size_t>& hidden,
-                        size_t outputs, const QNetSpec& q) {
+                        size_t outputs, const QNetSpec& q, bool image = false) {
   kernels::NetSpec net;
   net.name = name;
   net.input_shape = {inputs};
   const kernels::Activation act = kernels::parse_activation(q.activation);
   size_t fan_in = inputs;
-  auto add = [&](size_t units, kernels::Activation activation, bool output) {
-    kernels::LayerSpec layer = kernels::dense(units, activation);
+  auto add = [&](kernels::LayerSpec layer, bool output) {
     const auto bound = static_cast<float>(1.0 / std::sqrt(static_cast<double>(fan_in)));
     if (q.init == "torch") {
       layer.weight_init = {kernels::Init::Uniform, 1.0f, -bound, bound};
@@ -33,10 +33,25 @@ kernels::NetSpec layers(const std::string& name, size_t inputs, const std::vecto
       layer.bias_init = {kernels::Init::Constant, 1.0f, 0.0f, 0.0f};
     }
     net.layers.push_back(layer);
-    fan_in = units;
   };
-  for (size_t units : hidden) add(units, act, false);
-  if (outputs > 0) add(outputs, kernels::Activation::Identity, true);
+  if (image && !q.conv.empty()) {
+    net.input_shape = q.input_shape;
+    size_t h = q.input_shape[0], w = q.input_shape[1], c = q.input_shape[2];
+    for (size_t l = 0; l < q.conv.filters.size(); ++l) {
+      const size_t k = q.conv.kernels[l], stride = q.conv.strides[l];
+      fan_in = k * k * c;
+      add(kernels::conv2d(q.conv.filters[l], k, stride, act), false);
+      h = h >= k ? (h - k) / stride + 1 : 0;  // too small: the Network names the layer
+      w = w >= k ? (w - k) / stride + 1 : 0;
+      c = q.conv.filters[l];
+    }
+    fan_in = h * w * c;
+  }
+  for (size_t units : hidden) {
+    add(kernels::dense(units, act), false);
+    fan_in = units;
+  }
+  if (outputs > 0) add(kernels::dense(outputs, kernels::Activation::Identity), true);
   return net;
 }
 
@@ -47,16 +62,16 @@ NoisyLayers::NoisyLayers(kernels::Network& net, double sigma0) : net_(net) {
   mu_.assign(params.begin(), params.end());
   sigma_.assign(params.size(), 0.0f);
   sigma_grad_.assign(params.size(), 0.0f);
-  size_t fan_in = net.input_size(), eps = 0;
+  size_t eps = 0;
   for (size_t l = 0; l < net.spec().layers.size(); ++l) {
-    const size_t fan_out = net.spec().layers[l].units;
+    if (net.spec().layers[l].kind == kernels::LayerSpec::Kind::Conv2d) continue;  // mu only
+    const size_t fan_in = net.fan_in(l), fan_out = net.spec().layers[l].units;
     layers_.push_back(
         {fan_in, fan_out, net.weight_offset(l), net.bias_offset(l), eps, eps + fan_in});
     const auto s = static_cast<float>(sigma0 / std::sqrt(static_cast<double>(fan_in)));
     std::fill_n(&sigma_[net.weight_offset(l)], fan_in * fan_out, s);
     std::fill_n(&sigma_[net.bias_offset(l)], fan_out, s);
     eps += fan_in + fan_out;
-    fan_in = fan_out;
   }
   eps_.assign(eps, 0.0f);
 }
@@ -77,6 +92,8 @@ void NoisyLayers::mean() {
 // w = mu + sigma f(e_in) f(e_out) (weights fan_in x fan_out, row = input), b = mu + sigma f(e_out).
 void NoisyLayers::apply() {
   const auto w = net_.params();
+  if (layers_.size() != net_.spec().layers.size())  // convolutions: their weights are mu
+    std::copy(mu_.begin(), mu_.end(), w.begin());
   for (const Layer& l : layers_) {
     for (size_t i = 0; i < l.fan_in; ++i)
       for (size_t o = 0; o < l.fan_out; ++o) {
@@ -107,15 +124,17 @@ QNetwork::QNetwork(const QNetSpec& spec, size_t max_batch, size_t shard_size, ui
   const size_t Z = spec_.atoms;
   if (!spec_.dueling) {
     trunk_ = std::make_unique<kernels::Network>(
-        layers(name, spec_.inputs, spec_.hidden, spec_.actions * Z, spec_), max_batch, shard_size,
-        seed);
+        layers(name, spec_.inputs, spec_.hidden, spec_.actions * Z, spec_, true), max_batch,
+        shard_size, seed);
     if (spec_.noisy) noisy_.emplace_back(*trunk_, spec_.noisy_sigma0);
     return;
   }
-  if (spec_.hidden.empty()) throw std::logic_error("a dueling net needs a trunk");
-  const size_t features = spec_.hidden.back();
+  if (spec_.hidden.empty() && spec_.conv.empty())
+    throw std::logic_error("a dueling net needs a trunk");
   trunk_ = std::make_unique<kernels::Network>(
-      layers(name + "/trunk", spec_.inputs, spec_.hidden, 0, spec_), max_batch, shard_size, seed);
+      layers(name + "/trunk", spec_.inputs, spec_.hidden, 0, spec_, true), max_batch, shard_size,
+      seed);
+  const size_t features = trunk_->output_size();
   value_ = std::make_unique<kernels::Network>(
       layers(name + "/value", features, spec_.stream_hidden, Z, spec_), max_batch, shard_size,
       seed);

@@ -21,6 +21,8 @@ namespace lockstep::algos {
 
 struct QNetSpec {
   size_t inputs = 0, actions = 0;
+  std::vector<size_t> input_shape;      // the observation's; an image for convolutions
+  kernels::ConvStack conv;              // convolutions first (MinAtar: 16 filters 3x3 stride 1)
   std::vector<size_t> hidden{120, 84};  // the trunk (all of the net without dueling)
   std::string activation = "relu";
   // torch: PyTorch's nn.Linear default, weights and biases U(-1/sqrt(fan_in),
@@ -38,7 +40,7 @@ struct QNetSpec {
   double noisy_sigma0 = 0.5;
 };
 
-// One network's noisy layers, by reparametrisation: the network's own
+// One network's noisy (linear) layers, by reparametrisation: the network's own
 // parameters hold mu + sigma * noise for the current draw, so its forward and
 // backward run unchanged; d/dmu is the network's gradient and d/dsigma that
 // gradient times the noise.

@@ -1,6 +1,6 @@
 // `lockstep bench replay`: replay storage on its own. Fills a buffer of
-// `rows` rows of `obs_dim` float observations (N instances a step, random
-// contents), then times batch draws (uniform, or prioritised with a
+// `rows` rows of `obs_dim`-value observations (float32, bytes or bits; N
+// instances a step, random contents), then times batch draws (uniform, or prioritised with a
 // priority update after each draw) and reports rows per second, the memory
 // the buffer holds and the machine's memory-copy bandwidth beside it.
 #include <chrono>
@@ -45,32 +45,39 @@ int bench_replay_command(const BenchReplayOptions& o) {
   spec.instances = o.instances;
   spec.capacity = o.rows;
   spec.obs_dim = o.obs_dim;
+  spec.storage = o.storage == "bits"    ? ReplaySpec::Storage::Bits
+                 : o.storage == "bytes" ? ReplaySpec::Storage::Bytes
+                                        : ReplaySpec::Storage::Float32;
   spec.n_step = o.n_step;
   spec.prioritized = o.prioritized;
   if (spec.slots() < spec.n_step + 1)
     throw InputError("--rows: fewer than n_step + 1 steps of --instances rows");
   const auto rows = static_cast<long double>(spec.slots() * spec.instances);
   MemoryBudget()
-      .add("the replay", {rows, 2 * 4 * static_cast<long double>(o.obs_dim) + 10})
-      .add("the priority tree", {o.prioritized ? 4 * rows : 0, 8})
+      .add("the replay", {rows, static_cast<long double>(spec.bytes_per_row())})
       .check("bench replay (--rows)");
   ReplayBuffer replay(spec);
   const size_t n = o.instances, d = o.obs_dim;
-  std::vector<float> obs(n * d), next(n * d);
+  const bool floats = spec.storage == ReplaySpec::Storage::Float32;
+  std::vector<float> obs(floats ? n * d : 0);
+  std::vector<uint8_t> obs_u8(floats ? 0 : n * d);
   std::vector<int32_t> actions(n);
   std::vector<double> rewards(n);
   std::vector<uint8_t> terminated(n), truncated(n);
   RngStream rng(o.seed, StreamPurpose::BenchActions, 0);
   const auto fill_start = Clock::now();
   for (size_t step = 0; step < spec.slots(); ++step) {
-    for (size_t i = 0; i < n * d; ++i) next[i] = rng.uniform_float();
+    for (float& v : obs) v = rng.uniform_float();
+    // Grids: one cell in eight set; frames: any byte.
+    for (uint8_t& v : obs_u8)
+      v = static_cast<uint8_t>(spec.storage == ReplaySpec::Storage::Bits ? rng.uniform_int(8) == 0
+                                                                         : rng.next_u32() & 255);
     for (size_t i = 0; i < n; ++i) {
       actions[i] = static_cast<int32_t>(rng.uniform_int(2));
       rewards[i] = 1.0;
       terminated[i] = rng.uniform_int(200) == 0;
     }
-    replay.add(obs, actions, rewards, terminated, truncated, next);
-    std::swap(obs, next);
+    replay.add(ObsRows{obs, obs_u8}, actions, rewards, terminated, truncated, ObsRows{obs, obs_u8});
   }
   const double fill_seconds = seconds_since(fill_start);
   size_t bytes = 0;
@@ -88,22 +95,26 @@ int bench_replay_command(const BenchReplayOptions& o) {
   }
   const double sample_seconds = seconds_since(sample_start);
   const double rows_per_s = static_cast<double>(draws * o.batch) / sample_seconds;
-  // What a sampled row moves: its observation, next observation and scalars.
-  const double row_bytes = 2.0 * 4.0 * static_cast<double>(d) + 16.0;
+  // What a sampled row moves: its observation and next observation as stored,
+  // and its scalars.
+  const double row_bytes = 2.0 * static_cast<double>(spec.obs_bytes()) + 16.0;
   const double bandwidth = copy_bandwidth();
   if (o.json) {
     std::printf(
-        "{\"rows\": %zu, \"instances\": %zu, \"obs_dim\": %zu, \"n_step\": %zu, "
+        "{\"rows\": %zu, \"instances\": %zu, \"obs_dim\": %zu, \"storage\": \"%s\", "
+        "\"n_step\": %zu, "
         "\"prioritized\": %s, \"batch\": %zu, \"bytes\": %zu, \"fill_rows_per_s\": %.1f, "
         "\"sampled_rows_per_s\": %.1f, \"sampled_bytes_per_s\": %.1f, "
         "\"memcpy_bytes_per_s\": %.1f, \"load_avg\": \"%s\"}\n",
-        spec.slots() * n, n, d, o.n_step, o.prioritized ? "true" : "false", o.batch, bytes,
-        static_cast<double>(spec.slots() * n) / fill_seconds, rows_per_s, rows_per_s * row_bytes,
-        bandwidth, load_average().c_str());
+        spec.slots() * n, n, d, o.storage.c_str(), o.n_step, o.prioritized ? "true" : "false",
+        o.batch, bytes, static_cast<double>(spec.slots() * n) / fill_seconds, rows_per_s,
+        rows_per_s * row_bytes, bandwidth, load_average().c_str());
     return 0;
   }
-  std::printf("replay of %zu rows (%zu instances x %zu slots), %zu floats an observation, %s\n",
-              spec.slots() * n, n, spec.slots(), d, o.prioritized ? "prioritised" : "uniform");
+  std::printf(
+      "replay of %zu rows (%zu instances x %zu slots), %zu values an observation as %s, %s\n",
+      spec.slots() * n, n, spec.slots(), d, o.storage.c_str(),
+      o.prioritized ? "prioritised" : "uniform");
   std::printf("  %.1f MiB held; filled at %.3g rows/s\n", static_cast<double>(bytes) / 1048576.0,
               static_cast<double>(spec.slots() * n) / fill_seconds);
   std::printf(

@@ -95,7 +95,8 @@ int bench_train_command(const BenchTrainOptions& options);
 struct BenchReplayOptions {
   size_t rows = 1'000'000;
   size_t instances = 1;
-  size_t obs_dim = 4;  // floats an observation
+  size_t obs_dim = 4;               // values an observation
+  std::string storage = "float32";  // float32, bytes or bits (0/1 grids: MinAtar)
   size_t n_step = 1;
   bool prioritized = false;
   size_t batch = 32;

@@ -236,8 +236,12 @@ int run(int argc, char** argv) {
       ->check(whole(2, uint64_t{1} << 32));
   bench_replay->add_option("--instances", replay_options.instances, "rows a step")
       ->check(whole(1, kMaxInstances));
-  bench_replay->add_option("--obs-dim", replay_options.obs_dim, "floats an observation")
+  bench_replay->add_option("--obs-dim", replay_options.obs_dim, "values an observation")
       ->check(whole(1, 1 << 20));
+  bench_replay
+      ->add_option("--storage", replay_options.storage,
+                   "float32, bytes (uint8 frames) or bits (0/1 grids: MinAtar's 10x10xC)")
+      ->check(CLI::IsMember({"float32", "bytes", "bits"}));
   bench_replay->add_option("--n-step", replay_options.n_step, "steps a return")
       ->check(whole(1, 1000));
   bench_replay->add_flag("--prioritized", replay_options.prioritized,

@@ -2,12 +2,42 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <stdexcept>
 
 #include "engine/digest.h"
 #include "engine/rng.h"
 
 namespace lockstep {
+
+size_t ReplaySpec::obs_bytes() const {
+  switch (storage) {
+    case Storage::Float32:
+      return obs_dim * sizeof(float);
+    case Storage::Bytes:
+      return obs_dim;
+    case Storage::Bits:
+      return (obs_dim + 7) / 8;
+  }
+  return 0;
+}
+
+size_t ReplaySpec::final_slots() const {
+  return max_episode_steps > 0 ? slots() / static_cast<size_t>(max_episode_steps) + 2 : 1;
+}
+
+double ReplaySpec::bytes_per_row() const {
+  const double per_row = static_cast<double>(obs_bytes()) +
+                         (discrete ? 4.0 : 4.0 * static_cast<double>(action_dim)) + 4 + 1 + 1 + 4;
+  const double finals = static_cast<double>(final_slots() * obs_bytes()) /
+                        static_cast<double>(std::max<size_t>(slots(), 1));
+  return per_row + finals + (prioritized ? 2 * 2 * sizeof(double) : 0);
+}
+
+ReplaySpec::Storage replay_storage_for(Dtype dtype, double high) {
+  if (dtype != Dtype::UInt8) return ReplaySpec::Storage::Float32;
+  return high <= 1.0 ? ReplaySpec::Storage::Bits : ReplaySpec::Storage::Bytes;
+}
 
 ReplayBatch::ReplayBatch(const ReplaySpec& spec, size_t batch)
     : rows(batch),
@@ -22,12 +52,16 @@ ReplayBatch::ReplayBatch(const ReplaySpec& spec, size_t batch)
 ReplayBuffer::ReplayBuffer(const ReplaySpec& spec)
     : spec_(spec),
       slots_(spec.slots()),
+      obs_bytes_(spec.obs_bytes()),
+      final_slots_(spec.final_slots()),
       tree_(spec.prioritized ? spec.slots() * spec.instances : 1) {
   if (slots_ < spec_.n_step + 1)
     throw std::logic_error("replay: fewer slots than the n-step window");
   const size_t rows = slots_ * spec_.instances;
-  obs_.assign(rows * spec_.obs_dim, 0.0f);
-  next_obs_.assign(rows * spec_.obs_dim, 0.0f);
+  obs_.assign(rows * obs_bytes_, 0);
+  final_obs_.assign(spec_.instances * final_slots_ * obs_bytes_, 0);
+  final_index_.assign(rows, 0);
+  final_count_.assign(spec_.instances, 0);
   if (spec_.discrete)
     actions_.assign(rows, 0);
   else
@@ -43,55 +77,99 @@ size_t ReplayBuffer::slot_after_oldest(size_t age) const {
 }
 
 size_t ReplayBuffer::sampleable_rows() const {
-  const size_t complete = filled() >= spec_.n_step ? filled() - (spec_.n_step - 1) : 0;
+  const size_t complete = filled() > spec_.n_step ? filled() - spec_.n_step : 0;
   return complete * spec_.instances;
 }
 
-void ReplayBuffer::add(std::span<const float> obs, std::span<const int32_t> actions,
-                       std::span<const double> rewards, std::span<const uint8_t> terminated,
-                       std::span<const uint8_t> truncated, std::span<const float> next_obs) {
-  add_impl(obs, actions, actions_, rewards, terminated, truncated, next_obs);
+void ReplayBuffer::encode(const ObsRows& rows, size_t row, uint8_t* to) const {
+  const size_t d = spec_.obs_dim;
+  switch (spec_.storage) {
+    case ReplaySpec::Storage::Float32:
+      std::memcpy(to, rows.floats.data() + row * d, d * sizeof(float));
+      return;
+    case ReplaySpec::Storage::Bytes:
+      std::memcpy(to, rows.bytes.data() + row * d, d);
+      return;
+    case ReplaySpec::Storage::Bits: {
+      const uint8_t* from = rows.bytes.data() + row * d;
+      std::memset(to, 0, obs_bytes_);
+      for (size_t k = 0; k < d; ++k) to[k >> 3] |= static_cast<uint8_t>((from[k] != 0) << (k & 7));
+      return;
+    }
+  }
 }
 
-void ReplayBuffer::add(std::span<const float> obs, std::span<const float> actions,
+void ReplayBuffer::decode(const uint8_t* from, float* to) const {
+  const size_t d = spec_.obs_dim;
+  switch (spec_.storage) {
+    case ReplaySpec::Storage::Float32:
+      std::memcpy(to, from, d * sizeof(float));
+      return;
+    case ReplaySpec::Storage::Bytes:
+      for (size_t k = 0; k < d; ++k) to[k] = from[k];
+      return;
+    case ReplaySpec::Storage::Bits:
+      for (size_t k = 0; k < d; ++k) to[k] = static_cast<float>((from[k >> 3] >> (k & 7)) & 1);
+      return;
+  }
+}
+
+void ReplayBuffer::add(ObsRows obs, std::span<const int32_t> actions,
                        std::span<const double> rewards, std::span<const uint8_t> terminated,
-                       std::span<const uint8_t> truncated, std::span<const float> next_obs) {
-  add_impl(obs, actions, float_actions_, rewards, terminated, truncated, next_obs);
+                       std::span<const uint8_t> truncated, ObsRows final_obs) {
+  add_impl(obs, actions, actions_, rewards, terminated, truncated, final_obs);
+}
+
+void ReplayBuffer::add(ObsRows obs, std::span<const float> actions, std::span<const double> rewards,
+                       std::span<const uint8_t> terminated, std::span<const uint8_t> truncated,
+                       ObsRows final_obs) {
+  add_impl(obs, actions, float_actions_, rewards, terminated, truncated, final_obs);
 }
 
 template <class Action>
-void ReplayBuffer::add_impl(std::span<const float> obs, std::span<const Action> actions,
+void ReplayBuffer::add_impl(ObsRows obs, std::span<const Action> actions,
                             std::vector<Action>& stored, std::span<const double> rewards,
                             std::span<const uint8_t> terminated, std::span<const uint8_t> truncated,
-                            std::span<const float> next_obs) {
-  const size_t n = spec_.instances, d = spec_.obs_dim, width = actions.size() / n;
+                            ObsRows final_obs) {
+  const size_t n = spec_.instances, width = actions.size() / n;
+  const bool floats = spec_.storage == ReplaySpec::Storage::Float32;
+  if ((floats ? obs.floats.size() : obs.bytes.size()) != n * spec_.obs_dim)
+    throw std::logic_error("replay: observations of the wrong kind or size");
   const size_t slot = head();
   const size_t row0 = slot * n;
-  std::copy(obs.begin(), obs.end(), obs_.begin() + static_cast<long>(row0 * d));
-  std::copy(next_obs.begin(), next_obs.end(), next_obs_.begin() + static_cast<long>(row0 * d));
+  Hasher h;
+  h.update(digest_);
+  for (size_t i = 0; i < n; ++i) encode(obs, i, &obs_[(row0 + i) * obs_bytes_]);
+  h.update(&obs_[row0 * obs_bytes_], n * obs_bytes_);
   std::copy(actions.begin(), actions.end(), stored.begin() + static_cast<long>(row0 * width));
   for (size_t i = 0; i < n; ++i) {
     rewards_[row0 + i] = static_cast<float>(rewards[i]);
     terminated_[row0 + i] = terminated[i];
     truncated_[row0 + i] = truncated[i];
+    if (truncated[i] && !terminated[i]) {
+      // The final observation goes to the lane's ring (a bootstrap needs it).
+      if (spec_.max_episode_steps <= 0)
+        throw std::logic_error("replay: a truncation without a time limit");
+      const auto entry = static_cast<uint32_t>(final_count_[i]++ % final_slots_);
+      uint8_t* to = &final_obs_[(i * final_slots_ + entry) * obs_bytes_];
+      encode(final_obs, i, to);
+      final_index_[row0 + i] = entry;
+      h.update(to, obs_bytes_);
+    }
   }
   counters_[0] = (slot + 1) % slots_;
   counters_[1] = std::min<uint64_t>(counters_[1] + 1, slots_);
   // The running digest: the previous one and every field of the new slot.
-  Hasher h;
-  h.update(digest_);
-  h.update(obs);
   h.update(actions);
   h.update(rewards);
   h.update(terminated);
   h.update(truncated);
-  h.update(next_obs);
   if (spec_.prioritized) {
-    // The overwritten rows leave the tree; the slot whose n steps are now all
-    // stored enters it at the largest priority so far.
+    // The overwritten rows leave the tree; the slot whose n steps and the
+    // observation after them are now stored enters it at the largest priority so far.
     for (size_t i = 0; i < n; ++i) tree_.set(row0 + i, 0.0);
-    if (filled() >= spec_.n_step) {
-      const size_t ready = (slot + slots_ - (spec_.n_step - 1)) % slots_;
+    if (filled() > spec_.n_step) {
+      const size_t ready = (slot + slots_ - spec_.n_step) % slots_;
       for (size_t i = 0; i < n; ++i) tree_.set(ready * n + i, max_priority_[0]);
       h.update(&max_priority_[0], sizeof(double));
     }
@@ -104,7 +182,7 @@ void ReplayBuffer::gather(size_t slot, size_t instance, size_t b, ReplayBatch& o
   const size_t n = spec_.instances, d = spec_.obs_dim;
   const size_t row = slot * n + instance;
   out.rows[b] = row;
-  std::copy_n(&obs_[row * d], d, &out.obs[b * d]);
+  decode(&obs_[row * obs_bytes_], &out.obs[b * d]);
   if (spec_.discrete)
     out.actions[b] = actions_[row];
   else
@@ -112,22 +190,31 @@ void ReplayBuffer::gather(size_t slot, size_t instance, size_t b, ReplayBatch& o
                 &out.float_actions[b * spec_.action_dim]);
   // The n-step return along the instance's lane, to the end of its episode.
   double ret = 0, discount = 1;
-  size_t last = row;
-  bool bootstrap = true;
+  size_t last_slot = slot;
+  bool bootstrap = true, truncated = false;
   for (size_t k = 0; k < spec_.n_step; ++k) {
-    const size_t r = ((slot + k) % slots_) * n + instance;
+    last_slot = (slot + k) % slots_;
+    const size_t r = last_slot * n + instance;
     ret += discount * rewards_[r];
     discount *= spec_.gamma;
-    last = r;
     if (terminated_[r]) {
       bootstrap = false;
       break;
     }
-    if (truncated_[r]) break;  // bootstrapped from the final observation
+    if (truncated_[r]) {  // bootstrapped from the final observation
+      truncated = true;
+      break;
+    }
   }
   out.returns[b] = static_cast<float>(ret);
   out.discounts[b] = bootstrap ? static_cast<float>(discount) : 0.0f;
-  std::copy_n(&next_obs_[last * d], d, &out.next_obs[b * d]);
+  // After a termination the next slot's observation (the new episode's first)
+  // is decoded too: its discount is 0, so it never counts.
+  const uint8_t* next =
+      truncated ? &final_obs_[(instance * final_slots_ + final_index_[last_slot * n + instance]) *
+                              obs_bytes_]
+                : &obs_[(((last_slot + 1) % slots_) * n + instance) * obs_bytes_];
+  decode(next, &out.next_obs[b * d]);
 }
 
 void ReplayBuffer::sample(uint64_t seed, uint64_t update, size_t batch, double beta,
@@ -180,10 +267,11 @@ void ReplayBuffer::update_priorities(std::span<const uint64_t> rows,
 }
 
 std::vector<BufferView> ReplayBuffer::state_buffers() {
-  const uint64_t s = slots_, n = spec_.instances, d = spec_.obs_dim;
+  const uint64_t s = slots_, n = spec_.instances, b = obs_bytes_, f = final_slots_;
   std::vector<BufferView> views = {
-      view_of("replay_obs", obs_, StatePart::Replay, {s, n, d}),
-      view_of("replay_next_obs", next_obs_, StatePart::Replay, {s, n, d}),
+      view_of("replay_obs", obs_, StatePart::Replay, {s, n, b}),
+      view_of("replay_final_obs", final_obs_, StatePart::Replay, {n, f, b}),
+      view_of("replay_final_index", final_index_, StatePart::Replay, {s, n}),
       spec_.discrete
           ? view_of("replay_actions", actions_, StatePart::Replay, {s, n})
           : view_of("replay_actions", float_actions_, StatePart::Replay, {s, n, spec_.action_dim}),
@@ -197,6 +285,7 @@ std::vector<BufferView> ReplayBuffer::state_buffers() {
   }
   for (BufferView& v : views) v.running_digest = digest_.data();
   views.push_back(view_of("replay_counters", counters_, StatePart::Rng));
+  views.push_back(view_of("replay_final_count", final_count_, StatePart::Rng));
   views.push_back(view_of("replay_digest", digest_, StatePart::Replay));
   return views;
 }

@@ -3,11 +3,20 @@
 //
 // A ring of slots, one slot per vector step of N instances: the row of
 // instance i at slot t is (observation, action, reward, terminated,
-// truncated, next observation), each field an array of its own
-// [slots x instances (x width)]. An instance's consecutive steps are
-// consecutive slots, so an n-step return reads along the instance's lane,
-// stopping at the end of an episode: a terminated step ends the return with
-// no bootstrap, a truncated one bootstraps from its final observation.
+// truncated), each field an array of its own [slots x instances (x width)].
+// An instance's consecutive steps are consecutive slots, so an n-step return
+// reads along the instance's lane, stopping at the end of an episode: a
+// terminated step ends the return with no bootstrap, a truncated one
+// bootstraps from its final observation.
+//
+// Observations are stored once: the observation after step t is the one
+// before step t + 1, in the next slot. Only a truncated step needs another
+// (its final observation); those go to a small ring per lane, of
+// slots / time limit + 2 entries (a lane cannot truncate more often), and the
+// row keeps its index there. Rows are sampleable once the slot after their n
+// steps is stored. Observations keep their dtype: float32, bytes, or bits
+// for 0/1 grids (MinAtar's 400-cell frames are 50 bytes); a batch decodes
+// them to float32.
 //
 // Sampling is a pure function of (seed, update) and the stored rows: the
 // indices come from the Philox stream (seed, ReplaySample, update), so a batch
@@ -25,16 +34,20 @@
 #include <span>
 #include <vector>
 
+#include "engine/spaces.h"
 #include "engine/state.h"
 #include "engine/sum_tree.h"
 
 namespace lockstep {
 
 struct ReplaySpec {
+  enum class Storage : uint8_t { Float32, Bytes, Bits };
   size_t instances = 1;
   size_t capacity = 0;  // rows over all instances; whole slots of `instances` rows
   size_t obs_dim = 0;
-  size_t action_dim = 1;  // 1 for a discrete action
+  Storage storage = Storage::Float32;  // Bytes and Bits take uint8 observations
+  int max_episode_steps = 0;           // the env's time limit (0: none, so no truncations)
+  size_t action_dim = 1;               // 1 for a discrete action
   bool discrete = true;
   size_t n_step = 1;    // steps per return (1: one-step TD)
   double gamma = 0.99;  // the n-step return's discount
@@ -42,6 +55,19 @@ struct ReplaySpec {
   double alpha = 0.6;          // priority exponent
   double priority_eps = 1e-6;  // added to |TD error|
   size_t slots() const { return capacity / instances; }
+  size_t obs_bytes() const;      // one stored observation
+  size_t final_slots() const;    // entries of each lane's final-observation ring
+  double bytes_per_row() const;  // the buffer's memory over its rows
+};
+
+// The storage that keeps an observation space's values: bits for a uint8 box
+// of 0/1, bytes for other uint8 boxes, float32 otherwise.
+ReplaySpec::Storage replay_storage_for(Dtype dtype, double high);
+
+// One vector step's observations: float32 rows, or uint8 rows (Bytes, Bits).
+struct ObsRows {
+  std::span<const float> floats;
+  std::span<const uint8_t> bytes;
 };
 
 // A sampled batch, preallocated for `batch` rows.
@@ -63,18 +89,31 @@ class ReplayBuffer {
   explicit ReplayBuffer(const ReplaySpec& spec);
   const ReplaySpec& spec() const { return spec_; }
 
-  // One vector step: every instance's row. `next_obs` is the observation after
-  // the step, the final one where an episode ended.
+  // One vector step: every instance's row. `final_obs` holds the final
+  // observation of the rows truncated (and not terminated) by this step,
+  // [N][obs_dim] (other rows unread); the observation after every other row
+  // is the next step's `obs`.
+  void add(ObsRows obs, std::span<const int32_t> actions, std::span<const double> rewards,
+           std::span<const uint8_t> terminated, std::span<const uint8_t> truncated,
+           ObsRows final_obs);
+  void add(ObsRows obs, std::span<const float> actions, std::span<const double> rewards,
+           std::span<const uint8_t> terminated, std::span<const uint8_t> truncated,
+           ObsRows final_obs);
+  // Float rows (the tests' and benchmarks' shorthand).
   void add(std::span<const float> obs, std::span<const int32_t> actions,
            std::span<const double> rewards, std::span<const uint8_t> terminated,
-           std::span<const uint8_t> truncated, std::span<const float> next_obs);
+           std::span<const uint8_t> truncated, std::span<const float> final_obs) {
+    add(ObsRows{obs, {}}, actions, rewards, terminated, truncated, ObsRows{final_obs, {}});
+  }
   void add(std::span<const float> obs, std::span<const float> actions,
            std::span<const double> rewards, std::span<const uint8_t> terminated,
-           std::span<const uint8_t> truncated, std::span<const float> next_obs);
+           std::span<const uint8_t> truncated, std::span<const float> final_obs) {
+    add(ObsRows{obs, {}}, actions, rewards, terminated, truncated, ObsRows{final_obs, {}});
+  }
 
   size_t rows() const { return filled() * spec_.instances; }  // stored
-  // Rows a batch can hold: the stored ones whose n steps are all stored (the
-  // newest n - 1 slots wait for theirs).
+  // Rows a batch can hold: the stored ones whose n steps, and the slot after
+  // them, are all stored (the newest n slots wait).
   size_t sampleable_rows() const;
 
   // `out.size` rows for gradient step `update`; beta: the importance-weight
@@ -89,10 +128,12 @@ class ReplayBuffer {
 
  private:
   template <class Action>
-  void add_impl(std::span<const float> obs, std::span<const Action> actions,
-                std::vector<Action>& stored, std::span<const double> rewards,
-                std::span<const uint8_t> terminated, std::span<const uint8_t> truncated,
-                std::span<const float> next_obs);
+  void add_impl(ObsRows obs, std::span<const Action> actions, std::vector<Action>& stored,
+                std::span<const double> rewards, std::span<const uint8_t> terminated,
+                std::span<const uint8_t> truncated, ObsRows final_obs);
+  // Row `row` of `rows` encoded into `to` (obs_bytes()), and back to floats.
+  void encode(const ObsRows& rows, size_t row, uint8_t* to) const;
+  void decode(const uint8_t* from, float* to) const;
   size_t filled() const { return static_cast<size_t>(counters_[1]); }
   size_t head() const { return static_cast<size_t>(counters_[0]); }
   // The slot `age` slots after the oldest stored one.
@@ -101,7 +142,13 @@ class ReplayBuffer {
 
   ReplaySpec spec_;
   size_t slots_;
-  std::vector<float> obs_, next_obs_, float_actions_, rewards_;
+  size_t obs_bytes_, final_slots_;
+  std::vector<uint8_t> obs_;        // slots x instances x obs_bytes
+  std::vector<uint8_t> final_obs_;  // instances x final_slots x obs_bytes
+  std::vector<uint32_t>
+      final_index_;  // slots x instances: a truncated row's entry in its lane's ring
+  std::vector<uint64_t> final_count_;  // per instance: entries written to its ring
+  std::vector<float> float_actions_, rewards_;
   std::vector<int32_t> actions_;
   std::vector<uint8_t> terminated_, truncated_;
   std::vector<uint64_t> counters_{0, 0};  // {head: the slot the next step goes to, slots filled}

@@ -10,7 +10,8 @@
 namespace lockstep {
 
 WrappedVectorEnv::WrappedVectorEnv(std::unique_ptr<VectorEnv> inner, const WrapperOptions& options)
-    : VectorEnv(inner->spec(), inner->num_envs(), inner->max_episode_steps()),
+    : VectorEnv(inner->spec(), inner->num_envs(), inner->max_episode_steps(),
+                !inner->observations().empty()),
       inner_(std::move(inner)),
       options_(options),
       episode_step_(num_envs_, 0),
@@ -30,10 +31,15 @@ WrappedVectorEnv::WrappedVectorEnv(std::unique_ptr<VectorEnv> inner, const Wrapp
 
 void WrappedVectorEnv::copy_outputs() {
   std::copy(inner_->observations().begin(), inner_->observations().end(), observations_.begin());
+  std::copy(inner_->observations_u8().begin(), inner_->observations_u8().end(), obs_u8_.begin());
   // Final observations are meaningful only in the rows whose episode ended.
   const auto final_obs = inner_->final_observations();
-  for (const EpisodeEnd& e : inner_->finished_episodes())
-    std::copy_n(&final_obs[e.instance * obs_dim_], obs_dim_, &final_obs_[e.instance * obs_dim_]);
+  const auto final_u8 = inner_->final_observations_u8();
+  for (const EpisodeEnd& e : inner_->finished_episodes()) {
+    const size_t row = e.instance * obs_dim_;
+    if (!final_obs.empty()) std::copy_n(&final_obs[row], obs_dim_, &final_obs_[row]);
+    if (!final_u8.empty()) std::copy_n(&final_u8[row], obs_dim_, &final_obs_u8_[row]);
+  }
   std::copy(inner_->rewards().begin(), inner_->rewards().end(), rewards_.begin());
   std::copy(inner_->terminated().begin(), inner_->terminated().end(), terminated_.begin());
   std::copy(inner_->truncated().begin(), inner_->truncated().end(), truncated_.begin());

@@ -54,6 +54,23 @@ void activation_backward(const float* d_in, float* d_out, const float* y, size_t
 
 }  // namespace
 
+void ConvStack::validate(const std::vector<size_t>& shape, const std::string& env_id) const {
+  if (kernels.size() != filters.size() || strides.size() != filters.size())
+    throw InputError(
+        "keys 'net.conv_filters', 'net.conv_kernels', 'net.conv_strides': one entry "
+        "per convolution in each, got " +
+        std::to_string(filters.size()) + ", " + std::to_string(kernels.size()) + " and " +
+        std::to_string(strides.size()));
+  for (const auto* list : {&filters, &kernels, &strides})
+    for (size_t v : *list)
+      if (v == 0) throw InputError("key 'net.conv_*': an entry of 0");
+  if (!empty() && shape.size() != 3)
+    throw InputError(
+        "key 'net.conv_filters': convolutions need an image observation (height, "
+        "width, channels); " +
+        env_id + "'s has " + std::to_string(shape.size()) + " dimension(s)");
+}
+
 LayerSpec dense(size_t units, Activation activation) {
   LayerSpec l;
   l.units = units;

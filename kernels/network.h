@@ -44,6 +44,16 @@ struct NetSpec {
   std::vector<LayerSpec> layers;
 };
 
+// Convolutions a net starts with (NHWC, VALID), one entry per layer in each
+// list: the config keys net.conv_filters, net.conv_kernels, net.conv_strides.
+struct ConvStack {
+  std::vector<size_t> filters, kernels, strides;
+  bool empty() const { return filters.empty(); }
+  // InputError naming the key: lists of unequal length or a zero entry, or
+  // convolutions on an observation that is not an image (height, width, channels).
+  void validate(const std::vector<size_t>& observation_shape, const std::string& env_id) const;
+};
+
 // The description builders every algorithm uses.
 LayerSpec dense(size_t units, Activation activation);
 LayerSpec conv2d(size_t filters, size_t kernel, size_t stride, Activation activation);
@@ -79,6 +89,8 @@ class Network {
   // Offsets of layer l's weights and bias in params() (for tests and tools).
   size_t weight_offset(size_t l) const { return layers_[l].w_offset; }
   size_t bias_offset(size_t l) const { return layers_[l].b_offset; }
+  // Layer l's fan-in: its GEMM depth (a convolution's kernel^2 x channels).
+  size_t fan_in(size_t l) const { return layers_[l].patch; }
 
   // Multiply-adds x 2 per sample: forward GEMMs, and forward + backward (dW for
   // every layer, dX for all but the first unless the input gradient is wanted).

@@ -110,8 +110,8 @@ TEST(Pinned, DqnRuns) {
         "dqn.distributional=true", "dqn.atoms=11", "dqn.v_min=0", "dqn.v_max=100"})
     rainbow.push_back(key);
   const Pin pins[] = {
-      {"dqn/cartpole_cleanrl.toml", short_run, "a7fe4787d53a038996deddd9abf556bf"},
-      {"dqn/cartpole_cleanrl.toml", rainbow, "d829050c31cf80a49990f6fcae081ae9"},
+      {"dqn/cartpole_cleanrl.toml", short_run, "13f3d51e0f974eb3a7ad15d92d1d9a4e"},
+      {"dqn/cartpole_cleanrl.toml", rainbow, "31f948b68bac5f25db5cb99ff4c89d2e"},
   };
   for (const Pin& pin : pins)
     for (int threads : {1, 2}) {

@@ -42,6 +42,7 @@ ReplaySpec small_spec(size_t n_step, bool prioritized = false) {
   s.instances = 2;
   s.capacity = 2 * 6;  // 6 slots
   s.obs_dim = 1;
+  s.max_episode_steps = 2;  // instance 1's truncation
   s.n_step = n_step;
   s.gamma = 0.5;
   s.prioritized = prioritized;
@@ -50,7 +51,9 @@ ReplaySpec small_spec(size_t n_step, bool prioritized = false) {
 }
 
 // Step t of instance i: observation 10 t + i, reward t + 1; instance 0's
-// episode terminates at step 2, instance 1's is truncated at step 1.
+// episode terminates at step 2, instance 1's is truncated at step 1 (final
+// observation -2). The observation before step t + 1 is 10 (t + 1) + i,
+// whether or not an episode ended (the new episode's first).
 void fill(ReplayBuffer& replay, int steps) {
   for (int t = 0; t < steps; ++t) {
     const std::vector<float> obs = {10.0f * t, 10.0f * t + 1},
@@ -77,20 +80,23 @@ std::map<float, std::vector<float>> rows_by_obs(const ReplayBuffer& replay) {
 
 TEST(Replay, NStepReturnsStopAtTheEndOfAnEpisode) {
   ReplayBuffer replay(small_spec(3));
-  fill(replay, 5);
-  EXPECT_EQ(replay.rows(), 10u);
-  EXPECT_EQ(replay.sampleable_rows(), 6u);  // steps 0-2: steps 3 and 4 wait for their 3 steps
+  fill(replay, 6);
+  EXPECT_EQ(replay.rows(), 12u);
+  // Steps 0-2: steps 3-5 wait for their 3 steps and the observation after them.
+  EXPECT_EQ(replay.sampleable_rows(), 6u);
   const auto rows = rows_by_obs(replay);
   ASSERT_EQ(rows.size(), 6u);
-  // Instance 0, step 0: 1 + 0.5 x 2 + 0.25 x 3, and step 2 terminated: no bootstrap.
-  EXPECT_EQ(rows.at(0.0f), (std::vector<float>{2.75f, 0.0f, -1.0f}));
-  EXPECT_EQ(rows.at(10.0f), (std::vector<float>{2.0f + 1.5f, 0.0f, -1.0f}));
-  EXPECT_EQ(rows.at(20.0f), (std::vector<float>{3.0f, 0.0f, -1.0f}));
+  // Instance 0, step 0: 1 + 0.5 x 2 + 0.25 x 3, and step 2 terminated: no
+  // bootstrap (the next observation is the new episode's first, 30, weighed 0).
+  EXPECT_EQ(rows.at(0.0f), (std::vector<float>{2.75f, 0.0f, 30.0f}));
+  EXPECT_EQ(rows.at(10.0f), (std::vector<float>{2.0f + 1.5f, 0.0f, 30.0f}));
+  EXPECT_EQ(rows.at(20.0f), (std::vector<float>{3.0f, 0.0f, 30.0f}));
   // Instance 1, step 0: truncated at step 1, bootstrapped from its final
   // observation with gamma^2.
   EXPECT_EQ(rows.at(1.0f), (std::vector<float>{1.0f + 0.5f * 2, 0.25f, -2.0f}));
   EXPECT_EQ(rows.at(11.0f), (std::vector<float>{2.0f, 0.5f, -2.0f}));
-  // Step 2 of instance 1 (a new episode): three full steps, bootstrapped from step 4's next.
+  // Step 2 of instance 1 (a new episode): three full steps, bootstrapped from
+  // the observation before step 5.
   EXPECT_EQ(rows.at(21.0f), (std::vector<float>{3.0f + 0.5f * 4 + 0.25f * 5, 0.125f, 51.0f}));
 }
 
@@ -99,9 +105,9 @@ TEST(Replay, TheRingOverwritesTheOldestSlotAndSamplesAreAFunctionOfSeedAndUpdate
   fill(replay, 8);  // 6 slots: steps 0 and 1 are overwritten
   EXPECT_EQ(replay.rows(), 12u);
   const auto rows = rows_by_obs(replay);
-  EXPECT_EQ(rows.size(), 12u);
-  EXPECT_EQ(rows.count(0.0f) + rows.count(11.0f), 0u);
-  EXPECT_EQ(rows.at(70.0f)[0], 8.0f);
+  EXPECT_EQ(rows.size(), 10u);  // steps 2-6: step 7 waits for the observation after it
+  EXPECT_EQ(rows.count(0.0f) + rows.count(11.0f) + rows.count(70.0f), 0u);
+  EXPECT_EQ(rows.at(60.0f), (std::vector<float>{7.0f, 0.5f, 70.0f}));
   ReplayBatch a(replay.spec(), 16), b(replay.spec(), 16), c(replay.spec(), 16);
   replay.sample(5, 9, 16, 0.0, a);
   replay.sample(5, 9, 16, 0.0, b);
@@ -112,7 +118,7 @@ TEST(Replay, TheRingOverwritesTheOldestSlotAndSamplesAreAFunctionOfSeedAndUpdate
 
 TEST(Replay, PrioritiesSetTheSamplingOddsAndTheImportanceWeights) {
   ReplayBuffer replay(small_spec(1, true));
-  fill(replay, 2);  // 4 rows, all at the initial largest priority 1
+  fill(replay, 3);  // 4 sampleable rows, all at the initial largest priority 1
   ReplayBatch batch(replay.spec(), 4);
   replay.sample(3, 0, 4, 1.0, batch);
   for (float w : batch.weights) EXPECT_EQ(w, 1.0f);
@@ -130,13 +136,84 @@ TEST(Replay, PrioritiesSetTheSamplingOddsAndTheImportanceWeights) {
   for (size_t b = 1; b < 4; ++b) EXPECT_NEAR(batch.weights[b], 1.0f / 3.0f, 1e-6);
   // A new row enters at the largest priority so far (3 + eps).
   ReplayBuffer grown(small_spec(1, true));
-  fill(grown, 2);
+  fill(grown, 3);
   grown.update_priorities(rows, errors);
-  fill(grown, 1);  // slot 2: rows 4 and 5
+  fill(grown, 1);  // slot 3 is stored, so slot 2's rows 4 and 5 are complete
   grown.sample(3, 2, 4, 0.0, batch);
   size_t new_rows = 0;
   for (size_t b = 0; b < 4; ++b) new_rows += batch.rows[b] >= 4;
   EXPECT_GE(new_rows, 1u);  // 6 of the total 14 (+ eps) is theirs
+}
+
+// uint8 observations keep their dtype: bits for 0/1 grids, bytes otherwise;
+// a batch decodes them to the same float values, and bits take an eighth.
+TEST(Replay, ByteAndBitObservationsDecodeToTheirValues) {
+  for (auto storage : {ReplaySpec::Storage::Bytes, ReplaySpec::Storage::Bits}) {
+    ReplaySpec s;
+    s.instances = 1;
+    s.capacity = 4;
+    s.obs_dim = 13;  // not a whole number of bytes of bits
+    s.storage = storage;
+    s.max_episode_steps = 3;
+    ReplayBuffer replay(s);
+    const bool bits = storage == ReplaySpec::Storage::Bits;
+    EXPECT_EQ(s.obs_bytes(), bits ? 2u : 13u);
+    std::vector<std::vector<uint8_t>> frames;
+    for (int t = 0; t < 4; ++t) {
+      std::vector<uint8_t> frame(13);
+      for (size_t k = 0; k < 13; ++k)
+        frame[k] = static_cast<uint8_t>(bits ? (k * 7 + t) % 3 == 0 : (k * 37 + t * 11) % 256);
+      frames.push_back(frame);
+    }
+    std::vector<uint8_t> final_frame(13, bits ? 1 : 200);
+    const std::vector<int32_t> action = {0};
+    const std::vector<double> reward = {1.0};
+    for (int t = 0; t < 4; ++t) {
+      const std::vector<uint8_t> terminated = {0}, truncated = {t == 1};
+      replay.add(ObsRows{{}, frames[t]}, action, reward, terminated, truncated,
+                 ObsRows{{}, final_frame});
+    }
+    ReplayBatch batch(s, 64);
+    replay.sample(2, 0, 64, 0.0, batch);
+    size_t seen_final = 0;
+    for (size_t b = 0; b < 64; ++b) {
+      const size_t t = batch.rows[b];  // one instance: the row is the step
+      ASSERT_LT(t, 3u);
+      for (size_t k = 0; k < 13; ++k) {
+        EXPECT_EQ(batch.obs[b * 13 + k], static_cast<float>(frames[t][k]));
+        const float next = t == 1 ? final_frame[k] : frames[t + 1][k];
+        EXPECT_EQ(batch.next_obs[b * 13 + k], next);
+      }
+      seen_final += t == 1;
+    }
+    EXPECT_GT(seen_final, 0u);
+  }
+}
+
+// A lane's final observations live in a ring of slots / limit + 2 entries:
+// however often it truncates, every truncated row still in the buffer finds its own.
+TEST(Replay, EveryTruncatedRowKeepsItsFinalObservation) {
+  ReplaySpec s;
+  s.instances = 1;
+  s.capacity = 20;
+  s.obs_dim = 1;
+  s.max_episode_steps = 3;  // a truncation every third step at most
+  ReplayBuffer replay(s);
+  EXPECT_EQ(s.final_slots(), 20u / 3 + 2);
+  for (int t = 0; t < 100; ++t) {
+    const std::vector<float> obs = {static_cast<float>(t)}, final_obs = {-static_cast<float>(t)};
+    const std::vector<int32_t> action = {0};
+    const std::vector<double> reward = {0.0};
+    const std::vector<uint8_t> terminated = {0}, truncated = {t % 3 == 2};
+    replay.add(obs, action, reward, terminated, truncated, final_obs);
+  }
+  ReplayBatch batch(s, 500);
+  replay.sample(4, 0, 500, 0.0, batch);
+  for (size_t b = 0; b < 500; ++b) {
+    const float t = batch.obs[b];
+    const bool truncated = static_cast<int>(t) % 3 == 2;
+    EXPECT_EQ(batch.next_obs[b], truncated ? -t : t + 1) << t;
+  }
 }
 
 TEST(Replay, TheRunningDigestFollowsWhatWasWritten) {

@@ -17,7 +17,7 @@ DEB_PACKAGES := gcc g++ cmake ninja-build pkg-config git \
   libcli11-dev libtomlplusplus-dev libspdlog-dev libfmt-dev \
   librandom123-dev libxxhash-dev libhwy-dev libsleef-dev \
   libgtest-dev libgmock-dev libbenchmark-dev \
-  libcairo2-dev libpng-dev zlib1g-dev python3 python3-h5py python3-numpy python3-xxhash \
+  libcairo2-dev libpng-dev zlib1g-dev libgif-dev python3 python3-h5py python3-numpy python3-xxhash \
   clang-14 libclang-rt-14-dev
 
 SHELL := /bin/bash

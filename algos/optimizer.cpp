@@ -20,10 +20,11 @@ BlockOptimizer::BlockOptimizer(const OptimizerConfig& c,
                          kernels::AdamConfig{c.beta1, c.beta2, c.adam_eps, c.weight_decay, false});
     else
       rmsprop_.emplace_back(
-          block.size(),
-          kernels::RmsPropConfig{c.kind == "rmsprop_tf1" ? kernels::RmsPropConfig::Style::TF1
-                                                         : kernels::RmsPropConfig::Style::Torch,
-                                 c.rmsprop_alpha, c.rmsprop_momentum, c.rmsprop_eps});
+          block.size(), kernels::RmsPropConfig{
+                            c.kind == "rmsprop_tf1"        ? kernels::RmsPropConfig::Style::TF1
+                            : c.kind == "rmsprop_centered" ? kernels::RmsPropConfig::Style::Centered
+                                                           : kernels::RmsPropConfig::Style::Torch,
+                            c.rmsprop_alpha, c.rmsprop_momentum, c.rmsprop_eps});
   }
 }
 

@@ -16,8 +16,9 @@ namespace lockstep::algos {
 // per block is exactly the joint optimiser), with global-norm clipping across
 // all blocks as torch.nn.utils.clip_grad_norm_ over model.parameters().
 struct OptimizerConfig {
-  // adam; rmsprop (torch's); rmsprop_tf1 (tf.train.RMSPropOptimizer, eps
-  // inside the square root, with momentum: the book's DQN).
+  // adam; rmsprop (torch's); rmsprop_centered (torch's centered=True:
+  // MinAtar's DQN); rmsprop_tf1 (tf.train.RMSPropOptimizer, eps inside the
+  // square root, with momentum: the book's DQN).
   std::string kind = "adam";
   double lr = 2.5e-4;
   double final_lr = 0.0;  // with anneal_lr
@@ -32,8 +33,10 @@ struct OptimizerConfig {
 template <class V>
 void visit_fields(V& v, OptimizerConfig& c, const std::string& t) {
   using namespace config;
-  v(t + ".optimizer", c.kind, "adam, rmsprop (torch's) or rmsprop_tf1 (TF-1's, the book's DQN)",
-    OneOf{"adam", "rmsprop", "rmsprop_tf1"});
+  v(t + ".optimizer", c.kind,
+    "adam, rmsprop (torch's), rmsprop_centered (torch's centered: MinAtar's DQN) or rmsprop_tf1 "
+    "(TF-1's, the book's DQN)",
+    OneOf{"adam", "rmsprop", "rmsprop_centered", "rmsprop_tf1"});
   v(t + ".lr", c.lr, "step size", positive);
   v(t + ".final_lr", c.final_lr, "the step size at the end, with anneal_lr", non_negative);
   v(t + ".anneal_lr", c.anneal_lr, "linear from lr to final_lr over the run (CleanRL)");

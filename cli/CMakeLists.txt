@@ -1,5 +1,5 @@
 # The commands as a library (tests call them directly) and the executable.
-add_library(lockstep_cli bench_env.cpp bench_kernels.cpp bench_replay.cpp bench_train_cmd.cpp envs_cmd.cpp eval_cmd.cpp
+add_library(lockstep_cli bench_env.cpp bench_kernels.cpp bench_replay.cpp bench_train_cmd.cpp envs_cmd.cpp eval_cmd.cpp render_cmd.cpp
             export_cmd.cpp inspect_cmd.cpp show_cmd.cpp train_cmd.cpp verify_cmd.cpp)
 target_link_libraries(lockstep_cli PUBLIC lockstep_envs lockstep_io lockstep_kernels lockstep_algos lockstep_runner Threads::Threads)
 

@@ -10,6 +10,7 @@
 
 #include "engine/vector_env.h"
 #include "runner/export.h"
+#include "runner/render.h"
 
 namespace lockstep::cli {
 
@@ -72,6 +73,9 @@ struct EvalOptions {
   bool json = false;
 };
 int eval_command(const EvalOptions& options);
+
+// render_cmd.cpp: the runner's options (runner/render.h).
+int render_command(const runner::RenderOptions& options);
 
 // export_cmd.cpp: the runner's options (runner/export.h), printed as text or JSON.
 struct ExportOptions : runner::ExportOptions {

@@ -266,6 +266,26 @@ int run(int argc, char** argv) {
       ->check(whole(0, kMaxSeed));
   eval->add_flag("--json", eval_options.json, "print one JSON object");
 
+  runner::RenderOptions render_options;
+  auto* render = app.add_subcommand(
+      "render", "watch a trained policy play: an animated GIF of a grid env's frames (MinAtar)");
+  render->add_option("RUN_DIR", render_options.run, "run folder")->required();
+  render->add_option("--out", render_options.out, "the GIF to write")->required();
+  render->add_option("--episodes", render_options.episodes, "episodes, one after the other")
+      ->check(whole(1, 1000));
+  render->add_flag("--deterministic", render_options.deterministic,
+                   "take the policy's mode instead of sampling");
+  render->add_option("--scale", render_options.scale, "pixels a cell")->check(whole(2, 64));
+  render->add_option("--delay", render_options.delay_cs, "hundredths of a second a frame")
+      ->check(whole(1, 1000));
+  render->add_option("--max-frames", render_options.max_frames, "stop after this many frames")
+      ->check(whole(1, 1000000));
+  render
+      ->add_option("--seed", render_options.seed,
+                   "seed (default: the run's, with evaluation's own stream purposes)")
+      ->check(whole(0, kMaxSeed));
+  render->add_flag("--force", render_options.force, "replace an existing GIF");
+
   std::string show_dir;
   size_t show_agent = 0;
   bool show_json = false, show_values = false;
@@ -304,6 +324,7 @@ int run(int argc, char** argv) {
     throw InputError("train: a CONFIG file is required (or --help-config ALGO)");
   if (*train) return train_command(train_options);
   if (*eval) return eval_command(eval_options);
+  if (*render) return render_command(render_options);
   if (*resume) return resume_command(resume_options);
   if (*verify) return verify_command(verify_options);
   if (*inspect) return inspect_command(inspect_path);

@@ -127,6 +127,11 @@ std::vector<BufferView> WrappedVectorEnv::state_buffers() {
     views.push_back(
         view_of("held_action", float_actions_, StatePart::Environment, {num_envs_, action_dim_}));
   views.push_back(view_of("wrapper_episode_step", episode_step_, StatePart::Environment));
+  // The uint8 observations learners read from the wrapper (DQN's replay rows):
+  // a copy of the inner env's, restored with it.
+  if (!obs_u8_.empty())
+    views.push_back(
+        view_of("wrapper_observations_u8", obs_u8_, StatePart::Environment, {num_envs_, obs_dim_}));
   views.push_back(view_of("action_noise_counter", noise_counter_, StatePart::Rng));
   return views;
 }

@@ -267,3 +267,45 @@ TEST(MinAtar, FloatObservationsEqualTheBytes) {
 }
 
 }  // namespace
+
+// --- GIFs (lockstep render) ---------------------------------------------------------------
+
+#include <gif_lib.h>
+
+#include <filesystem>
+
+#include "io/gif.h"
+
+namespace {
+
+TEST(Gif, FramesDecodeToTheIndicesWritten) {
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("lockstep_gif_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const auto path = dir / "two.gif";
+  const std::vector<io::GifColor> palette = {{0, 0, 0}, {255, 0, 0}, {0, 255, 0}};
+  std::vector<std::vector<uint8_t>> frames(2, std::vector<uint8_t>(6 * 4, 0));
+  frames[0][5] = 1;
+  frames[1][23] = 2;
+  io::write_gif(path, 6, 4, palette, frames, 7);
+  EXPECT_TRUE(io::is_gif(path));
+  int error = 0;
+  GifFileType* gif = DGifOpenFileName(path.c_str(), &error);
+  ASSERT_NE(gif, nullptr);
+  ASSERT_EQ(DGifSlurp(gif), GIF_OK);
+  EXPECT_EQ(gif->SWidth, 6);
+  EXPECT_EQ(gif->SHeight, 4);
+  ASSERT_EQ(gif->ImageCount, 2);
+  for (int f = 0; f < 2; ++f) {
+    const SavedImage& image = gif->SavedImages[f];
+    for (size_t k = 0; k < 24; ++k) EXPECT_EQ(image.RasterBits[k], frames[f][k]) << f << " " << k;
+    GraphicsControlBlock control;
+    ASSERT_EQ(DGifSavedExtensionToGCB(gif, f, &control), GIF_OK);
+    EXPECT_EQ(control.DelayTime, 7);
+  }
+  EXPECT_EQ(gif->SColorMap->Colors[1].Red, 255);
+  DGifCloseFile(gif, &error);
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace

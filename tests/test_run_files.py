@@ -57,6 +57,22 @@ class RunFiles(unittest.TestCase):
             "a2c": (f"{CONFIGS}/a2c/cartpole.toml",
                     ["--total-steps", 30 * 128, "--set", "env_id=Pendulum-v1",
                      "--set", "env.normalize_obs=true"]),
+            # MinAtar: uint8 grids, sticky actions drawn inside steps, a conv
+            # trunk (PPO) and a conv Q net over a bit-packed, prioritised,
+            # 3-step replay that wraps (DQN).
+            "ppo_minatar": (f"{CONFIGS}/ppo/minatar_breakout.toml",
+                            ["--total-steps", 30 * 16 * 32, "--set", "num_envs=16",
+                             "--set", "ppo.rollout_steps=32", "--set", "ppo.minibatches=4",
+                             "--set", "net.conv_filters=[8]", "--set", "net.conv_kernels=[3]",
+                             "--set", "net.conv_strides=[1]", "--set", "net.trunk=[32]",
+                             "--set", "net.actor_hidden=[]", "--set", "net.critic_hidden=[]"]),
+            "dqn_minatar": (f"{CONFIGS}/dqn/minatar_breakout.toml",
+                            ["--total-steps", 30 * 200, "--set", "num_envs=4",
+                             "--set", "dqn.iteration_steps=200", "--set", "dqn.buffer_size=2000",
+                             "--set", "dqn.learning_starts=1000", "--set", "dqn.train_every=8",
+                             "--set", "dqn.target_every=400", "--set", "dqn.prioritized=true",
+                             "--set", "dqn.n_step=3", "--set", "dqn.double_q=true",
+                             "--set", "net.dueling=true"]),
         }
         cls.reference = {}
         for name, (config, extra) in cls.cases.items():
@@ -89,6 +105,24 @@ class RunFiles(unittest.TestCase):
                 out = run("resume", copy, "--threads", threads)
                 self.assertEqual(digest_of(out), digest, f"{name} from {checkpoint}")
                 self.assert_same_logs(logs(copy), reference_logs)
+
+    def test_render_draws_a_grid_run_and_refuses_others(self):
+        gif = f"{self.work}/breakout.gif"
+        out = run("render", f"{self.work}/ppo_minatar", "--out", gif, "--episodes", 2)
+        self.assertIn("MinAtar/Breakout-v1:", out)
+        with open(gif, "rb") as f:
+            self.assertEqual(f.read(6), b"GIF89a")
+        out = run("render", f"{self.work}/ppo_minatar", "--out", gif, expect=2)
+        self.assertIn("exists; give --force", out)
+        run("render", f"{self.work}/ppo_minatar", "--out", gif, "--force")
+        notes = f"{self.work}/notes.gif"
+        with open(notes, "w") as f:
+            f.write("not a picture")
+        out = run("render", f"{self.work}/ppo_minatar", "--out", notes, "--force", expect=2)
+        self.assertIn("is not a GIF: not replaced", out)
+        self.assertEqual(read_bytes(notes), b"not a picture")
+        out = run("render", f"{self.work}/ppo", "--out", f"{self.work}/cartpole.gif", expect=2)
+        self.assertIn("render draws grid observations", out)
 
     def test_resume_until_step_then_to_the_end(self):
         digest, reference_logs = self.reference["ppo"]

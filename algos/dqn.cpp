@@ -46,13 +46,16 @@ ReplaySpec replay_spec(const DqnConfig& c, const EnvSpec& spec) {
   r.instances = c.env.num_envs;
   r.capacity = c.buffer_size;
   r.obs_dim = spec.observation_space.flat_size();
-  r.storage = replay_storage_for(spec.observation_space.dtype,
-                                 spec.observation_space.high.empty()
-                                     ? 0.0
-                                     : *std::max_element(spec.observation_space.high.begin(),
-                                                         spec.observation_space.high.end()));
+  const auto& high = spec.observation_space.high;
+  const double largest = high.empty() ? 0.0 : *std::max_element(high.begin(), high.end());
+  r.storage = replay_storage_for(spec.observation_space.dtype, largest);
+  // uint8 rows decode to what the env's float copy holds: value / high
+  // (MinAtar's 0/1 as they are, pixels / 255).
+  if (r.storage != ReplaySpec::Storage::Float32 && largest > 1.0)
+    r.byte_scale = static_cast<float>(1.0 / largest);
   r.max_episode_steps =
       c.env.max_episode_steps >= 0 ? c.env.max_episode_steps : spec.max_episode_steps;
+  r.frame_stack = spec.frame_stack;
   r.action_dim = 1;
   r.discrete = true;
   r.n_step = c.n_step;
@@ -102,7 +105,7 @@ void validate(const DqnConfig& c) {
   config::RangeCheck range_check;
   visit_fields(range_check, declared);
   validate(c.env);
-  const EnvSpec& spec = envs::find_env(c.env.env_id).spec;
+  const EnvSpec spec = observed_spec(c.env);
   if (!spec.action_space.is_discrete())
     throw InputError("env_id: DQN needs discrete actions; " + c.env.env_id + " has " +
                      spec.action_space.describe());
@@ -115,9 +118,10 @@ void validate(const DqnConfig& c) {
   if (c.net.hidden.empty() && c.net.conv.empty() && c.net.dueling)
     throw InputError("net.hidden: a dueling net needs at least one trunk layer");
   const uint64_t slots = c.buffer_size / c.env.num_envs;
-  if (slots < c.n_step + 1)
+  const uint64_t window = c.n_step + spec.frame_stack;  // a row's steps, the next one, its stack
+  if (slots < window)
     throw InputError("dqn.buffer_size: " + std::to_string(c.buffer_size) +
-                     " rows hold fewer than n_step + 1 = " + std::to_string(c.n_step + 1) +
+                     " rows hold fewer than n_step + frame_stack = " + std::to_string(window) +
                      " steps of " + std::to_string(c.env.num_envs) + " instances");
   if (c.distributional && !(c.v_min < c.v_max))
     throw InputError("dqn.v_min: " + std::to_string(c.v_min) + " is not below dqn.v_max " +

@@ -26,6 +26,19 @@ void validate(const EnvConfig& c) {
   if (!std::isfinite(c.reward_scale) || c.reward_scale == 0)
     throw InputError("key 'wrappers.reward_scale' must be a finite non-zero number");
   envs::find_reward_shaping(c.reward_shaping, c.env_id);
+  if (c.pixels) observed_spec(c);  // a grid env, sizes in range
+}
+
+PixelOptions pixel_options(const EnvConfig& c) {
+  PixelOptions o;
+  o.size = c.pixel_size;
+  o.frame_stack = c.frame_stack;
+  return o;
+}
+
+EnvSpec observed_spec(const EnvConfig& c) {
+  const EnvSpec& spec = envs::find_env(c.env_id).spec;
+  return c.pixels ? pixel_spec(spec, pixel_options(c)) : spec;
 }
 
 WrapperOptions wrapper_options(const EnvConfig& c, uint64_t seed, bool training) {
@@ -53,8 +66,9 @@ OnPolicyEnv::OnPolicyEnv(const EnvConfig& c, ThreadPool& pool, uint64_t seed, bo
   options.max_episode_steps = c.max_episode_steps;
   options.sticky_action_prob = c.sticky_action_prob;
   options.difficulty_ramping = c.difficulty_ramping;
-  env_ = std::make_unique<WrappedVectorEnv>(envs::make_vector_env(c.env_id, options, pool),
-                                            wrapper_options(c, seed, training));
+  std::unique_ptr<VectorEnv> env = envs::make_vector_env(c.env_id, options, pool);
+  if (c.pixels) env = std::make_unique<PixelFrames>(std::move(env), pixel_options(c));
+  env_ = std::make_unique<WrappedVectorEnv>(std::move(env), wrapper_options(c, seed, training));
   const size_t n = env_->num_envs(), d = env_->obs_dim();
   if (c.normalize_obs) obs_stats_ = RunningMeanStd(d);
   if (c.normalize_reward) return_stats_ = RunningMeanStd(1);

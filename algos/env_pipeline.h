@@ -13,6 +13,7 @@
 #include "algos/rollout.h"
 #include "algos/train_log.h"
 #include "engine/config_fields.h"
+#include "engine/pixels.h"
 #include "engine/running_stats.h"
 #include "engine/thread_pool.h"
 #include "engine/wrappers.h"
@@ -28,10 +29,14 @@ struct EnvConfig {
   int max_episode_steps = -1;       // -1: the env's own limit
   double sticky_action_prob = 0.1;  // MinAtar: MinAtar's default
   bool difficulty_ramping = true;   // MinAtar Space Invaders: MinAtar's default
-  int action_every = 1;             // wrappers.action_every
-  double action_noise = 0.0;        // wrappers.action_noise
-  bool clip_actions = false;        // wrappers.clip_actions (CleanRL's ClipAction)
-  double reward_scale = 1.0;        // wrappers.reward_scale
+  // The book's pixel pipeline on a grid env (engine/pixels.h).
+  bool pixels = false;
+  size_t pixel_size = 84;
+  size_t frame_stack = 4;
+  int action_every = 1;       // wrappers.action_every
+  double action_noise = 0.0;  // wrappers.action_noise
+  bool clip_actions = false;  // wrappers.clip_actions (CleanRL's ClipAction)
+  double reward_scale = 1.0;  // wrappers.reward_scale
   std::string reward_shaping = "none";
   // CleanRL's continuous-control normalisers (Gymnasium's NormalizeObservation
   // and NormalizeReward, then clipping); their statistics are training state.
@@ -61,6 +66,10 @@ void visit_fields(V& v, EnvConfig& c) {
     "MinAtar: probability that the previous action repeats instead of the agent's", between(0, 1));
   v("env.difficulty_ramping", c.difficulty_ramping,
     "MinAtar: each cleared wave of Space Invaders marches faster");
+  v("env.pixels", c.pixels,
+    "the book's pixel pipeline on a grid env: size x size grayscale frames, stacked");
+  v("env.pixel_size", c.pixel_size, "pixels: the frames' height and width", between(1, 1024));
+  v("env.frame_stack", c.frame_stack, "pixels: frames an observation stacks", between(1, 16));
   v("env.normalize_obs", c.normalize_obs, "Gymnasium's NormalizeObservation (training state)");
   v("env.normalize_reward", c.normalize_reward, "Gymnasium's NormalizeReward (training state)");
   v("env.obs_clip", c.obs_clip, "normalised observations are clipped to +-this", positive);
@@ -77,6 +86,11 @@ void visit_fields(V& v, EnvConfig& c) {
 // What the declared checks cannot say: fast physics, noise and clipping need
 // the environment's kind; the shaping must exist. `env_id` must be registered.
 void validate(const EnvConfig& config);
+
+// The pixel pipeline's options, and the spec learners see (with env.pixels,
+// the pixel frames').
+PixelOptions pixel_options(const EnvConfig& config);
+EnvSpec observed_spec(const EnvConfig& config);
 
 // Builds the wrapper options of a config (reward shaping only when training).
 WrapperOptions wrapper_options(const EnvConfig& config, uint64_t seed, bool training);

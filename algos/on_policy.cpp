@@ -53,7 +53,7 @@ void validate(const OnPolicyConfig& c, const std::string& t, uint64_t max_batch)
   // What the run allocates, before it does: rollout, networks with their
   // gradients, Adam moments and per-shard partials, activations, the
   // environments and the update log.
-  const EnvSpec& spec = envs::find_env(c.env.env_id).spec;
+  const EnvSpec spec = observed_spec(c.env);
   const long double obs = static_cast<long double>(spec.observation_space.flat_size());
   const long double actions = spec.action_space.is_discrete()
                                   ? static_cast<long double>(spec.action_space.n)

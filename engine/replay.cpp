@@ -13,11 +13,11 @@ namespace lockstep {
 size_t ReplaySpec::obs_bytes() const {
   switch (storage) {
     case Storage::Float32:
-      return obs_dim * sizeof(float);
+      return frame_dim() * sizeof(float);
     case Storage::Bytes:
-      return obs_dim;
+      return frame_dim();
     case Storage::Bits:
-      return (obs_dim + 7) / 8;
+      return (frame_dim() + 7) / 8;
   }
   return 0;
 }
@@ -55,8 +55,10 @@ ReplayBuffer::ReplayBuffer(const ReplaySpec& spec)
       obs_bytes_(spec.obs_bytes()),
       final_slots_(spec.final_slots()),
       tree_(spec.prioritized ? spec.slots() * spec.instances : 1) {
-  if (slots_ < spec_.n_step + 1)
-    throw std::logic_error("replay: fewer slots than the n-step window");
+  if (slots_ < spec_.n_step + spec_.frame_stack)
+    throw std::logic_error("replay: fewer slots than the n-step window and the frame stack");
+  if (spec_.frame_stack < 1 || spec_.obs_dim % spec_.frame_stack != 0)
+    throw std::logic_error("replay: observations are not whole frames");
   const size_t rows = slots_ * spec_.instances;
   obs_.assign(rows * obs_bytes_, 0);
   final_obs_.assign(spec_.instances * final_slots_ * obs_bytes_, 0);
@@ -77,39 +79,74 @@ size_t ReplayBuffer::slot_after_oldest(size_t age) const {
 }
 
 size_t ReplayBuffer::sampleable_rows() const {
-  const size_t complete = filled() > spec_.n_step ? filled() - spec_.n_step : 0;
+  const size_t unsampled = spec_.n_step + spec_.frame_stack - 1;
+  const size_t complete = filled() > unsampled ? filled() - unsampled : 0;
   return complete * spec_.instances;
 }
 
+bool ReplayBuffer::episode_start(size_t slot, size_t instance) const {
+  const size_t previous = ((slot + slots_ - 1) % slots_) * spec_.instances + instance;
+  return terminated_[previous] || truncated_[previous];
+}
+
+void ReplayBuffer::stack(const uint8_t* newest, size_t slot, size_t instance, bool include_slot,
+                         float* to) const {
+  const size_t k = spec_.frame_stack;
+  decode(newest, to + (k - 1), k);
+  // Walk back along the lane; at the episode's first frame, stay there.
+  size_t at = slot;
+  bool first = true;
+  for (size_t j = k - 1; j-- > 0;) {
+    if (!(first && include_slot) && !episode_start(at, instance)) at = (at + slots_ - 1) % slots_;
+    first = false;
+    decode(frame(at, instance), to + j, k);
+  }
+}
+
+// The newest frame of a stacked row is every frame_stack-th value from the last.
 void ReplayBuffer::encode(const ObsRows& rows, size_t row, uint8_t* to) const {
-  const size_t d = spec_.obs_dim;
+  const size_t d = spec_.obs_dim, k = spec_.frame_stack, f = spec_.frame_dim();
   switch (spec_.storage) {
-    case ReplaySpec::Storage::Float32:
-      std::memcpy(to, rows.floats.data() + row * d, d * sizeof(float));
+    case ReplaySpec::Storage::Float32: {
+      const float* from = rows.floats.data() + row * d + (k - 1);
+      float value;
+      for (size_t p = 0; p < f; ++p) {
+        value = from[p * k];
+        std::memcpy(to + p * sizeof(float), &value, sizeof(float));
+      }
       return;
-    case ReplaySpec::Storage::Bytes:
-      std::memcpy(to, rows.bytes.data() + row * d, d);
+    }
+    case ReplaySpec::Storage::Bytes: {
+      const uint8_t* from = rows.bytes.data() + row * d + (k - 1);
+      if (k == 1)
+        std::memcpy(to, from, f);
+      else
+        for (size_t p = 0; p < f; ++p) to[p] = from[p * k];
       return;
+    }
     case ReplaySpec::Storage::Bits: {
-      const uint8_t* from = rows.bytes.data() + row * d;
+      const uint8_t* from = rows.bytes.data() + row * d + (k - 1);
       std::memset(to, 0, obs_bytes_);
-      for (size_t k = 0; k < d; ++k) to[k >> 3] |= static_cast<uint8_t>((from[k] != 0) << (k & 7));
+      for (size_t p = 0; p < f; ++p)
+        to[p >> 3] |= static_cast<uint8_t>((from[p * k] != 0) << (p & 7));
       return;
     }
   }
 }
 
-void ReplayBuffer::decode(const uint8_t* from, float* to) const {
-  const size_t d = spec_.obs_dim;
+void ReplayBuffer::decode(const uint8_t* from, float* to, size_t stride) const {
+  const size_t f = spec_.frame_dim();
+  const float scale = spec_.byte_scale;
   switch (spec_.storage) {
     case ReplaySpec::Storage::Float32:
-      std::memcpy(to, from, d * sizeof(float));
+      for (size_t p = 0; p < f; ++p) std::memcpy(to + p * stride, from + p * sizeof(float), 4);
       return;
     case ReplaySpec::Storage::Bytes:
-      for (size_t k = 0; k < d; ++k) to[k] = from[k];
+      for (size_t p = 0; p < f; ++p) to[p * stride] = static_cast<float>(from[p]) * scale;
       return;
     case ReplaySpec::Storage::Bits:
-      for (size_t k = 0; k < d; ++k) to[k] = static_cast<float>((from[k >> 3] >> (k & 7)) & 1);
+      for (size_t p = 0; p < f; ++p)
+        to[p * stride] = static_cast<float>((from[p >> 3] >> (p & 7)) & 1) * scale;
       return;
   }
 }
@@ -159,6 +196,7 @@ void ReplayBuffer::add_impl(ObsRows obs, std::span<const Action> actions,
   }
   counters_[0] = (slot + 1) % slots_;
   counters_[1] = std::min<uint64_t>(counters_[1] + 1, slots_);
+  ++written_[0];
   // The running digest: the previous one and every field of the new slot.
   h.update(actions);
   h.update(rewards);
@@ -168,7 +206,13 @@ void ReplayBuffer::add_impl(ObsRows obs, std::span<const Action> actions,
     // The overwritten rows leave the tree; the slot whose n steps and the
     // observation after them are now stored enters it at the largest priority so far.
     for (size_t i = 0; i < n; ++i) tree_.set(row0 + i, 0.0);
-    if (filled() > spec_.n_step) {
+    // With frame stacks the oldest frame_stack - 1 slots leave it too (the
+    // slot that has just become the youngest of them).
+    const size_t k = spec_.frame_stack;
+    if (k > 1 && filled() == slots_)
+      for (size_t i = 0; i < n; ++i) tree_.set(((slot + k - 1) % slots_) * n + i, 0.0);
+    const size_t ready_age = filled() - 1 - spec_.n_step;  // when filled() > n_step
+    if (filled() > spec_.n_step && (filled() == slots_ || ready_age >= k - 1)) {
       const size_t ready = (slot + slots_ - spec_.n_step) % slots_;
       for (size_t i = 0; i < n; ++i) tree_.set(ready * n + i, max_priority_[0]);
       h.update(&max_priority_[0], sizeof(double));
@@ -182,7 +226,10 @@ void ReplayBuffer::gather(size_t slot, size_t instance, size_t b, ReplayBatch& o
   const size_t n = spec_.instances, d = spec_.obs_dim;
   const size_t row = slot * n + instance;
   out.rows[b] = row;
-  decode(&obs_[row * obs_bytes_], &out.obs[b * d]);
+  if (spec_.frame_stack == 1)
+    decode(frame(slot, instance), &out.obs[b * d], 1);
+  else
+    stack(frame(slot, instance), slot, instance, false, &out.obs[b * d]);
   if (spec_.discrete)
     out.actions[b] = actions_[row];
   else
@@ -210,11 +257,17 @@ void ReplayBuffer::gather(size_t slot, size_t instance, size_t b, ReplayBatch& o
   out.discounts[b] = bootstrap ? static_cast<float>(discount) : 0.0f;
   // After a termination the next slot's observation (the new episode's first)
   // is decoded too: its discount is 0, so it never counts.
+  const size_t next_slot = (last_slot + 1) % slots_;
   const uint8_t* next =
       truncated ? &final_obs_[(instance * final_slots_ + final_index_[last_slot * n + instance]) *
                               obs_bytes_]
-                : &obs_[(((last_slot + 1) % slots_) * n + instance) * obs_bytes_];
-  decode(next, &out.next_obs[b * d]);
+                : frame(next_slot, instance);
+  if (spec_.frame_stack == 1)
+    decode(next, &out.next_obs[b * d], 1);
+  else if (truncated)  // the final frame on the episode's last frames
+    stack(next, last_slot, instance, true, &out.next_obs[b * d]);
+  else
+    stack(next, next_slot, instance, false, &out.next_obs[b * d]);
 }
 
 void ReplayBuffer::sample(uint64_t seed, uint64_t update, size_t batch, double beta,
@@ -228,7 +281,7 @@ void ReplayBuffer::sample(uint64_t seed, uint64_t update, size_t batch, double b
   if (!spec_.prioritized) {
     for (size_t b = 0; b < batch; ++b) {
       const size_t k = draws.uniform_int(static_cast<uint32_t>(rows));
-      gather(slot_after_oldest(k / n), k % n, b, out);
+      gather(slot_after_oldest(sampled_age(k / n)), k % n, b, out);
       out.weights[b] = 1.0f;
     }
     return;
@@ -283,7 +336,16 @@ std::vector<BufferView> ReplayBuffer::state_buffers() {
     views.push_back(tree_.state("replay_priority_tree"));
     views.push_back(view_of("replay_max_priority", max_priority_, StatePart::Replay));
   }
-  for (BufferView& v : views) v.running_digest = digest_.data();
+  for (BufferView& v : views) {
+    v.running_digest = digest_.data();
+    // Rows by slot: stored incrementally by checkpoints (the rest is small or,
+    // as the priority tree, changes anywhere).
+    const bool rows = v.name == "replay_obs" || v.name == "replay_final_index" ||
+                      v.name == "replay_actions" || v.name == "replay_rewards" ||
+                      v.name == "replay_terminated" || v.name == "replay_truncated";
+    if (rows) v.ring_written = written_.data();
+  }
+  views.push_back(view_of("replay_slots_written", written_, StatePart::Rng));
   views.push_back(view_of("replay_counters", counters_, StatePart::Rng));
   views.push_back(view_of("replay_final_count", final_count_, StatePart::Rng));
   views.push_back(view_of("replay_digest", digest_, StatePart::Replay));

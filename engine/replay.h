@@ -16,7 +16,14 @@
 // row keeps its index there. Rows are sampleable once the slot after their n
 // steps is stored. Observations keep their dtype: float32, bytes, or bits
 // for 0/1 grids (MinAtar's 400-cell frames are 50 bytes); a batch decodes
-// them to float32.
+// them to float32 (bytes times byte_scale: the pixel pipeline's 1/255).
+//
+// Frame stacks (the pixel pipeline's 84 x 84 x 4) are stored once per frame:
+// a row keeps only its observation's newest frame, and a sampled stack is
+// made of the newest frames of the lane's earlier slots, the episode's first
+// frame repeated where the episode is younger than the stack (as the
+// pipeline's own stacks after a reset). The oldest frame_stack - 1 slots are
+// not sampled: their earlier frames are overwritten.
 //
 // Sampling is a pure function of (seed, update) and the stored rows: the
 // indices come from the Philox stream (seed, ReplaySample, update), so a batch
@@ -47,6 +54,8 @@ struct ReplaySpec {
   size_t obs_dim = 0;
   Storage storage = Storage::Float32;  // Bytes and Bits take uint8 observations
   int max_episode_steps = 0;           // the env's time limit (0: none, so no truncations)
+  size_t frame_stack = 1;              // > 1: obs_dim values are that many frames, interleaved last
+  float byte_scale = 1.0f;             // Bytes and Bits decode to value x this
   size_t action_dim = 1;               // 1 for a discrete action
   bool discrete = true;
   size_t n_step = 1;    // steps per return (1: one-step TD)
@@ -55,7 +64,8 @@ struct ReplaySpec {
   double alpha = 0.6;          // priority exponent
   double priority_eps = 1e-6;  // added to |TD error|
   size_t slots() const { return capacity / instances; }
-  size_t obs_bytes() const;      // one stored observation
+  size_t frame_dim() const { return obs_dim / frame_stack; }
+  size_t obs_bytes() const;      // one stored observation (its newest frame, with stacks)
   size_t final_slots() const;    // entries of each lane's final-observation ring
   double bytes_per_row() const;  // the buffer's memory over its rows
 };
@@ -131,9 +141,20 @@ class ReplayBuffer {
   void add_impl(ObsRows obs, std::span<const Action> actions, std::vector<Action>& stored,
                 std::span<const double> rewards, std::span<const uint8_t> terminated,
                 std::span<const uint8_t> truncated, ObsRows final_obs);
-  // Row `row` of `rows` encoded into `to` (obs_bytes()), and back to floats.
+  // Row `row`'s newest frame encoded into `to` (obs_bytes()); frames back to
+  // floats at `to[p * stride]` (stride: the stack's depth).
   void encode(const ObsRows& rows, size_t row, uint8_t* to) const;
-  void decode(const uint8_t* from, float* to) const;
+  void decode(const uint8_t* from, float* to, size_t stride) const;
+  const uint8_t* frame(size_t slot, size_t instance) const {
+    return &obs_[(slot * spec_.instances + instance) * obs_bytes_];
+  }
+  // True if the row at `slot` starts an episode (the lane's previous row ended).
+  bool episode_start(size_t slot, size_t instance) const;
+  // The stack whose newest frame is `newest`, its older frames from `slot`
+  // back (`slot`'s own frame first when `include_slot`), into `to`.
+  void stack(const uint8_t* newest, size_t slot, size_t instance, bool include_slot,
+             float* to) const;
+  size_t sampled_age(size_t k) const { return k + spec_.frame_stack - 1; }
   size_t filled() const { return static_cast<size_t>(counters_[1]); }
   size_t head() const { return static_cast<size_t>(counters_[0]); }
   // The slot `age` slots after the oldest stored one.
@@ -152,6 +173,7 @@ class ReplayBuffer {
   std::vector<int32_t> actions_;
   std::vector<uint8_t> terminated_, truncated_;
   std::vector<uint64_t> counters_{0, 0};  // {head: the slot the next step goes to, slots filled}
+  std::vector<uint64_t> written_{0};      // slots ever written (checkpoints store the new ones)
   std::vector<double> max_priority_{1.0};
   std::vector<uint64_t> digest_{0, 0};  // the running digest of everything written
   SumTree tree_;

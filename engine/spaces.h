@@ -35,6 +35,9 @@ struct EnvSpec {
   Space action_space;
   int max_episode_steps = 0;  // 0: no time limit
   std::optional<double> reward_threshold;
+  // > 1: the observation's last axis is this many frames, oldest first (the
+  // pixel pipeline), which replay stores once per frame.
+  size_t frame_stack = 1;
 };
 
 }  // namespace lockstep

@@ -38,6 +38,12 @@ struct BufferView {
   // which the owner keeps in a state buffer of its own, so that a checkpoint
   // restores them with the contents. Null: the bytes are hashed.
   const uint64_t* running_digest = nullptr;
+  // A ring of slots written in order (replay rows): the first dimension is
+  // the slots, and this points to the owner's count of slots ever written
+  // (slot w is at w % slots). A checkpoint then stores only the slots
+  // written since the previous one, in a segment file of its own
+  // (runner/run_files.h). Null: the buffer is stored whole.
+  const uint64_t* ring_written = nullptr;
 };
 
 template <class T>

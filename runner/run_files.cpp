@@ -1,5 +1,7 @@
 #include "runner/run_files.h"
 
+#include <cstring>
+
 #include <algorithm>
 #include <charconv>
 
@@ -170,15 +172,54 @@ std::vector<Digest128> log_chain(const RunLog& log) {
   return chain;
 }
 
+fs::path ring_segment_path(const fs::path& run, uint64_t from, uint64_t to) {
+  return run / "checkpoints" /
+         ("replay_rows_" + std::to_string(from) + "_" + std::to_string(to) + ".h5");
+}
+
+std::optional<RingSegment> ring_segment_range(const std::string& name) {
+  const std::string prefix = "replay_rows_", suffix = ".h5";
+  if (name.size() <= prefix.size() + suffix.size() || name.rfind(prefix, 0) != 0 ||
+      name.compare(name.size() - suffix.size(), suffix.size(), suffix) != 0)
+    return std::nullopt;
+  const std::string middle =
+      name.substr(prefix.size(), name.size() - prefix.size() - suffix.size());
+  const size_t cut = middle.find('_');
+  if (cut == std::string::npos || cut == 0 || cut + 1 == middle.size() ||
+      middle.find_first_not_of("0123456789_") != std::string::npos ||
+      middle.find('_', cut + 1) != std::string::npos || middle.size() > 41)
+    return std::nullopt;
+  RingSegment r{std::stoull(middle.substr(0, cut)), std::stoull(middle.substr(cut + 1))};
+  if (r.from >= r.to) return std::nullopt;
+  return r;
+}
+
 void write_checkpoint(const fs::path& path, const RunInfo& info,
                       const std::vector<BufferView>& state, const RunLog& log, uint64_t update,
-                      uint64_t steps) {
+                      uint64_t steps, const RingSegment& ring) {
+  std::vector<BufferView> whole, rows;
+  for (const BufferView& b : state) (b.ring_written ? rows : whole).push_back(b);
+  if (!rows.empty() && ring.to > ring.from) {
+    // The segment first: a checkpoint never names rows that are not on disk.
+    io::H5Writer segment(
+        ring_segment_path(path.parent_path().parent_path(), ring.from, ring.to).string(), true,
+        true);
+    write_info(segment, info, "lockstep replay rows");
+    segment.attribute("", "from", static_cast<int64_t>(ring.from));
+    segment.attribute("", "to", static_cast<int64_t>(ring.to));
+    segment.write("rows", rows);
+    segment.commit();
+  }
   io::H5Writer out(path.string(), true, true);
   write_info(out, info, "lockstep checkpoint");
   out.attribute("", "update", static_cast<int64_t>(update));
   out.attribute("", "steps", static_cast<int64_t>(steps));
-  out.write("state", state);
-  for (const BufferView& b : state) out.attribute("state/" + b.name, "part", part_name(b.part));
+  out.write("state", whole);
+  for (const BufferView& b : whole) out.attribute("state/" + b.name, "part", part_name(b.part));
+  for (const BufferView& b : rows) {
+    std::vector<uint64_t> written = {ring.to};
+    out.write("rings", view_of(b.name, written, b.part));
+  }
   // The logs live in run.h5 (written first, so it always reaches the newest
   // checkpoint); the checkpoint records how far they go and their digest.
   out.attribute("", "log_episodes", static_cast<int64_t>(log.episodes.size()));
@@ -275,6 +316,56 @@ RunLog read_log(const io::H5Reader& f) {
   return log;
 }
 
+namespace {
+
+// A ring buffer's last min(written, slots) slots, from the run's segments.
+void load_ring(const fs::path& run, const io::H5Reader& checkpoint, const std::string& run_id,
+               const BufferView& b) {
+  std::vector<uint64_t> written(1);
+  checkpoint.read("rings", {view_of(b.name, written, b.part)});
+  if (*b.ring_written != written[0])
+    throw InputError(checkpoint.path() + ": 'rings/" + b.name + "' says " +
+                     std::to_string(written[0]) + " slots were written, the state says " +
+                     std::to_string(*b.ring_written));
+  const std::vector<uint64_t> dims = dims_of(b);
+  const uint64_t slots = dims[0];
+  const size_t slot_bytes = b.count / slots * dtype_size(b.dtype);
+  std::memset(b.data, 0, b.count * dtype_size(b.dtype));  // unfilled slots hold zeros
+  std::vector<RingSegment> segments;
+  std::error_code error;
+  for (const auto& e : fs::directory_iterator(run / "checkpoints", error))
+    if (const auto r = ring_segment_range(e.path().filename().string())) segments.push_back(*r);
+  uint64_t at = written[0] - std::min(written[0], slots);
+  while (at < written[0]) {
+    // The segment holding slot `at` that reaches furthest (any will do: a
+    // resumed run rewrites the same rows).
+    const RingSegment* best = nullptr;
+    for (const RingSegment& r : segments)
+      if (r.from <= at && at < r.to && (!best || r.to > best->to)) best = &r;
+    if (!best)
+      throw InputError(checkpoint.path() + ": needs replay rows from slot " + std::to_string(at) +
+                       " on, which no " + (run / "checkpoints").string() +
+                       "/replay_rows_*.h5 file holds");
+    const io::H5Reader segment(ring_segment_path(run, best->from, best->to).string());
+    if (!segment.has_attribute("", "run_id") || segment.attribute("run_id") != run_id)
+      throw InputError(segment.path() + ": replay rows of another run");
+    std::vector<uint64_t> shape = dims;
+    shape[0] = best->to - best->from;
+    std::vector<uint8_t> bytes(shape[0] * slot_bytes);
+    BufferView rows = b;
+    rows.data = bytes.data();
+    rows.count = b.count / slots * shape[0];
+    rows.shape = shape;
+    segment.read("rows", {rows});
+    const uint64_t end = std::min(best->to, written[0]);
+    for (; at < end; ++at)
+      std::memcpy(static_cast<uint8_t*>(b.data) + (at % slots) * slot_bytes,
+                  &bytes[(at - best->from) * slot_bytes], slot_bytes);
+  }
+}
+
+}  // namespace
+
 void load_checkpoint(const fs::path& run, const fs::path& path,
                      const std::vector<BufferView>& state, RunLog* log) {
   const io::H5Reader run_file((run / "run.h5").string());
@@ -289,7 +380,10 @@ void load_checkpoint(const fs::path& run, const fs::path& path,
       throw InputError(checkpoint.path() + ": a checkpoint of another run (another config or " +
                        "seed: run id " + checkpoint.attribute("run_id") + ", " + run_file.path() +
                        " has " + run_file.attribute("run_id") + ")");
-    checkpoint.read("state", state);
+    std::vector<BufferView> whole, rings;
+    for (const BufferView& b : state) (b.ring_written ? rings : whole).push_back(b);
+    checkpoint.read("state", whole);
+    for (const BufferView& b : rings) load_ring(run, checkpoint, run_file.attribute("run_id"), b);
     if (log) {
       // The log up to the checkpoint: run.h5's, cut at the checkpoint's lengths,
       // whose digest chain must end in the checkpoint's log digest.

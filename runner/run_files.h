@@ -54,9 +54,24 @@ Digest128 log_digest(const Digest128& previous, uint64_t update, uint64_t steps,
                      std::span<const algos::EpisodeRecord> episodes);
 std::vector<Digest128> log_chain(const RunLog& log);
 
+// Ring buffers (BufferView::ring_written) are stored by segments: the slots
+// [from, to) written between two checkpoints go to
+// checkpoints/replay_rows_<from>_<to>.h5 (kind "lockstep replay rows"), and a
+// checkpoint records only each ring's count of slots written ("rings/NAME").
+// Loading gathers a ring's last min(written, slots) slots from the segments.
+struct RingSegment {
+  uint64_t from = 0, to = 0;  // slots written: [from, to)
+};
+std::filesystem::path ring_segment_path(const std::filesystem::path& run, uint64_t from,
+                                        uint64_t to);
+// (from, to) of a segment's file name, or nothing for any other name.
+std::optional<RingSegment> ring_segment_range(const std::string& file_name);
+
+// `state`: every buffer whole, except ring buffers, whose views hold only the
+// slots [ring.from, ring.to) (in written order) and which go to the segment.
 void write_checkpoint(const std::filesystem::path& path, const RunInfo& info,
                       const std::vector<BufferView>& state, const RunLog& log, uint64_t update,
-                      uint64_t steps);
+                      uint64_t steps, const RingSegment& ring = {});
 void write_run_file(const std::filesystem::path& path, const RunInfo& info, const RunLog& log,
                     const std::string& last_checkpoint);
 

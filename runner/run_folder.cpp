@@ -9,6 +9,7 @@
 
 #include "engine/error.h"
 #include "io/hdf5.h"
+#include "runner/run_files.h"
 
 namespace lockstep::runner {
 namespace fs = std::filesystem;
@@ -102,7 +103,9 @@ void require_lockstep_run(const fs::path& dir) {
         if (vanished(c)) continue;
         if (is_file(c) &&
             (io::is_temporary_name(file) ||
-             (numbered(file, "step_", ".h5") && is_lockstep_hdf5(c.path(), "lockstep checkpoint"))))
+             (numbered(file, "step_", ".h5") &&
+              is_lockstep_hdf5(c.path(), "lockstep checkpoint")) ||
+             (ring_segment_range(file) && is_lockstep_hdf5(c.path(), "lockstep replay rows"))))
           continue;
         foreign(c.path(), dir, what);
       }
@@ -146,7 +149,8 @@ void require_replaceable_file(const fs::path& file, const std::string& kind,
 
 void remove_stale_temporaries(const fs::path& dir) {
   // Only temporaries of the files a session writes there (run.h5,
-  // config.toml, summary.json; checkpoints/step_N.h5), whose process is gone.
+  // config.toml, summary.json; checkpoints/step_N.h5 and
+  // replay_rows_A_B.h5), whose process is gone.
   auto sweep = [](const fs::path& folder, bool checkpoints) {
     std::error_code error;
     for (const auto& e : fs::directory_iterator(folder, error)) {
@@ -155,7 +159,7 @@ void remove_stale_temporaries(const fs::path& dir) {
       if (!is_file(e) || !io::is_temporary_name(name, &pid)) continue;
       const std::string base = name.substr(0, name.rfind(".tmp-"));
       const bool ours = checkpoints
-                            ? numbered(base, "step_", ".h5")
+                            ? numbered(base, "step_", ".h5") || ring_segment_range(base)
                             : base == "run.h5" || base == "config.toml" || base == "summary.json";
       if (!ours) continue;
       if (pid > 0 && (::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM))

@@ -290,8 +290,15 @@ SessionResult run(algos::Trainer& trainer, const RunInfo& info, RunLog& log, Sta
     std::vector<BufferView> views;
     RunLog log;
     uint64_t update = 0, steps = 0;
+    RingSegment ring;  // ring buffers: the slots written since the previous checkpoint
   };
   auto snap = std::make_shared<Snapshot>();
+  // Ring buffers (replay rows) are snapshot and stored from the slots written
+  // since the last checkpoint (or the one resumed from) on: the rest are in
+  // earlier segment files.
+  uint64_t ring_from = 0;
+  for (const BufferView& b : state)
+    if (b.ring_written) ring_from = *b.ring_written;
   auto checkpoint = [&] {
     const auto begin = Clock::now();
     wait_for_writer();
@@ -302,8 +309,27 @@ SessionResult run(algos::Trainer& trainer, const RunInfo& info, RunLog& log, Sta
         copy.data = snap->bytes.back().data();
         snap->views.push_back(copy);
       }
-    for (size_t k = 0; k < state.size(); ++k)
-      std::memcpy(snap->bytes[k].data(), state[k].data, snap->bytes[k].size());
+    for (size_t k = 0; k < state.size(); ++k) {
+      const BufferView& b = state[k];
+      if (!b.ring_written) {
+        std::memcpy(snap->bytes[k].data(), b.data, snap->bytes[k].size());
+        continue;
+      }
+      // Slots [from, to) in written order; at most one ring's worth.
+      const uint64_t slots = dims_of(b)[0], to = *b.ring_written;
+      const uint64_t from = std::max(ring_from, to - std::min(to, slots));
+      const size_t slot_bytes = b.count / slots * dtype_size(b.dtype);
+      for (uint64_t w = from; w < to; ++w)
+        std::memcpy(&snap->bytes[k][(w - from) * slot_bytes],
+                    static_cast<const uint8_t*>(b.data) + (w % slots) * slot_bytes, slot_bytes);
+      BufferView& view = snap->views[k];
+      view.count = b.count / slots * (to - from);
+      view.shape = dims_of(b);
+      view.shape[0] = to - from;
+      snap->ring = {from, to};
+    }
+    for (const BufferView& b : state)
+      if (b.ring_written) ring_from = *b.ring_written;
     snap->log = log;
     snap->update = trainer.iteration();
     snap->steps = trainer.steps();
@@ -312,7 +338,7 @@ SessionResult run(algos::Trainer& trainer, const RunInfo& info, RunLog& log, Sta
         const fs::path path = checkpoint_path(dir, snap->steps);
         // run.h5 first: it then always holds the logs of the newest checkpoint.
         write_run_file(dir / "run.h5", info, snap->log, path.filename().string());
-        write_checkpoint(path, info, snap->views, snap->log, snap->update, snap->steps);
+        write_checkpoint(path, info, snap->views, snap->log, snap->update, snap->steps, snap->ring);
       } catch (...) {
         writer_error = std::current_exception();
       }

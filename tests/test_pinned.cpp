@@ -109,9 +109,16 @@ TEST(Pinned, DqnRuns) {
        {"dqn.double_q=true", "net.dueling=true", "dqn.n_step=3", "dqn.prioritized=true",
         "dqn.distributional=true", "dqn.atoms=11", "dqn.v_min=0", "dqn.v_max=100"})
     rainbow.push_back(key);
+  // MinAtar Breakout: uint8 grids, sticky actions, a conv Q net, bit-packed replay.
+  const std::vector<std::string> minatar = {
+      "total_steps=3000",        "num_envs=4",
+      "dqn.buffer_size=1600",    "dqn.learning_starts=1000",
+      "dqn.iteration_steps=500", "dqn.train_every=8",
+      "dqn.target_every=400",    "dqn.epsilon_decay_steps=2000"};
   const Pin pins[] = {
-      {"dqn/cartpole_cleanrl.toml", short_run, "13f3d51e0f974eb3a7ad15d92d1d9a4e"},
-      {"dqn/cartpole_cleanrl.toml", rainbow, "31f948b68bac5f25db5cb99ff4c89d2e"},
+      {"dqn/cartpole_cleanrl.toml", short_run, "1e72565516dfcc6c9b30aad505c90122"},
+      {"dqn/cartpole_cleanrl.toml", rainbow, "d3d6ba44a354f2c4fb9bb1b4891e165b"},
+      {"dqn/minatar_breakout.toml", minatar, "f898529e367d4e18ef07d8ac6da48d41"},
   };
   for (const Pin& pin : pins)
     for (int threads : {1, 2}) {
@@ -120,7 +127,7 @@ TEST(Pinned, DqnRuns) {
                                     preset(pin.preset, pin.overrides), pin.preset, "dqn"),
                                 pool);
       while (trainer.more(0)) trainer.iterate();
-      expect_pinned(std::string(pin.preset) + (pin.overrides.size() > 5 ? " (rainbow parts)" : "") +
+      expect_pinned(std::string(pin.preset) + (pin.overrides == rainbow ? " (rainbow parts)" : "") +
                         ", " + std::to_string(threads) + " threads",
                     trainer.digest().total, pin.digest);
     }

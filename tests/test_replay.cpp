@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <map>
+#include <set>
 #include <vector>
 
 #include "engine/replay.h"
@@ -213,6 +214,91 @@ TEST(Replay, EveryTruncatedRowKeepsItsFinalObservation) {
     const float t = batch.obs[b];
     const bool truncated = static_cast<int>(t) % 3 == 2;
     EXPECT_EQ(batch.next_obs[b], truncated ? -t : t + 1) << t;
+  }
+}
+
+// Frame stacks stored once per frame: every sampled stack (and next stack,
+// the final one after a truncation) is the one the pipeline showed, episode
+// starts padded with their first frame; frames cost a third of the stack.
+TEST(Replay, FrameStacksAreRebuiltFromOneFrameARow) {
+  constexpr size_t kStack = 3, kPixels = 2, kLanes = 2, kSlots = 12;
+  for (bool prioritized : {false, true}) {
+    ReplaySpec s;
+    s.instances = kLanes;
+    s.capacity = kLanes * kSlots;
+    s.obs_dim = kPixels * kStack;
+    s.frame_stack = kStack;
+    s.storage = ReplaySpec::Storage::Bytes;
+    s.max_episode_steps = 4;
+    s.prioritized = prioritized;
+    ReplayBuffer replay(s);
+    EXPECT_EQ(s.obs_bytes(), kPixels);
+    // The pipeline: stacks [pixel][frame], oldest frame first.
+    auto frame_of = [](int t, size_t i, int base) {
+      return std::vector<uint8_t>{static_cast<uint8_t>(base + t), static_cast<uint8_t>(i)};
+    };
+    auto fill = [&](const std::vector<uint8_t>& f) {
+      std::vector<uint8_t> stack(kPixels * kStack);
+      for (size_t p = 0; p < kPixels; ++p)
+        for (size_t j = 0; j < kStack; ++j) stack[p * kStack + j] = f[p];
+      return stack;
+    };
+    auto push = [&](std::vector<uint8_t> stack, const std::vector<uint8_t>& f) {
+      for (size_t p = 0; p < kPixels; ++p) {
+        for (size_t j = 0; j + 1 < kStack; ++j) stack[p * kStack + j] = stack[p * kStack + j + 1];
+        stack[p * kStack + kStack - 1] = f[p];
+      }
+      return stack;
+    };
+    std::vector<std::vector<uint8_t>> current(kLanes);
+    for (size_t i = 0; i < kLanes; ++i) current[i] = fill(frame_of(0, i, 0));
+    std::vector<int> length(kLanes, 0);
+    // What each slot held: (obs stack, next stack, terminated) per lane.
+    std::map<size_t, std::vector<std::vector<uint8_t>>> obs_at, next_at;
+    std::map<size_t, std::vector<uint8_t>> terminated_at;
+    for (int t = 0; t < 40; ++t) {
+      std::vector<uint8_t> obs, final_obs(kLanes * kPixels * kStack), terminated(kLanes),
+          truncated(kLanes);
+      std::vector<std::vector<uint8_t>> next(kLanes);
+      for (size_t i = 0; i < kLanes; ++i) {
+        obs.insert(obs.end(), current[i].begin(), current[i].end());
+        ++length[i];
+        terminated[i] = i == 0 && t % 5 == 3;
+        truncated[i] = !terminated[i] && length[i] == 4;
+        if (terminated[i] || truncated[i]) {
+          next[i] = push(current[i], frame_of(t, i, 200));  // the final frame
+          std::copy(next[i].begin(), next[i].end(), final_obs.begin() + i * kPixels * kStack);
+          current[i] = fill(frame_of(t + 1, i, 0));
+          length[i] = 0;
+        } else {
+          next[i] = current[i] = push(current[i], frame_of(t + 1, i, 0));
+        }
+      }
+      const size_t slot = static_cast<size_t>(t) % kSlots;
+      obs_at[slot] = {std::vector<uint8_t>(obs.begin(), obs.begin() + 6),
+                      std::vector<uint8_t>(obs.begin() + 6, obs.end())};
+      next_at[slot] = next;
+      terminated_at[slot] = terminated;
+      const std::vector<int32_t> actions(kLanes, 0);
+      const std::vector<double> rewards(kLanes, 1.0);
+      replay.add(ObsRows{{}, obs}, actions, rewards, terminated, truncated, ObsRows{{}, final_obs});
+    }
+    // 12 slots: the newest waits for its next frame, the oldest two lack older frames.
+    EXPECT_EQ(replay.sampleable_rows(), (kSlots - 1 - (kStack - 1)) * kLanes);
+    ReplayBatch batch(s, 300);
+    replay.sample(9, 0, 300, 0.0, batch);
+    std::set<uint64_t> seen;
+    for (size_t b = 0; b < 300; ++b) {
+      const size_t slot = batch.rows[b] / kLanes, i = batch.rows[b] % kLanes;
+      seen.insert(batch.rows[b]);
+      for (size_t k = 0; k < kPixels * kStack; ++k) {
+        ASSERT_EQ(batch.obs[b * 6 + k], obs_at[slot][i][k]) << "slot " << slot << " lane " << i;
+        if (terminated_at[slot][i]) continue;  // weighed 0: any observation will do
+        ASSERT_EQ(batch.next_obs[b * 6 + k], next_at[slot][i][k])
+            << "slot " << slot << " lane " << i;
+      }
+    }
+    EXPECT_EQ(seen.size(), replay.sampleable_rows()) << prioritized;
   }
 }
 

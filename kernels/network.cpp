@@ -69,6 +69,15 @@ void ConvStack::validate(const std::vector<size_t>& shape, const std::string& en
         "key 'net.conv_filters': convolutions need an image observation (height, "
         "width, channels); " +
         env_id + "'s has " + std::to_string(shape.size()) + " dimension(s)");
+  size_t h = empty() ? 0 : shape[0], w = empty() ? 0 : shape[1];
+  for (size_t l = 0; l < filters.size(); ++l) {
+    if (kernels[l] > h || kernels[l] > w)
+      throw InputError("key 'net.conv_kernels': convolution " + std::to_string(l) + "'s kernel " +
+                       std::to_string(kernels[l]) + " is larger than its " + std::to_string(h) +
+                       "x" + std::to_string(w) + " input (" + env_id + ")");
+    h = (h - kernels[l]) / strides[l] + 1;
+    w = (w - kernels[l]) / strides[l] + 1;
+  }
 }
 
 LayerSpec dense(size_t units, Activation activation) {

@@ -237,6 +237,23 @@ bad_train_test(empty_key_part "--set .ppo.lr=1: a dotted key has an empty part" 
 bad_train_test(empty_value "--set ppo.lr=: no value after '='" ${PPO_CONFIG} --set ppo.lr=)
 bad_train_test(two_lines_in_one_set "one key=value, on one line" ${PPO_CONFIG} "--set=ppo.lr=1\nfoo=2")
 bad_train_test(empty_table_name "empty_table_name.toml: an empty key name" ${DATA}/bad/empty_table_name.toml)
+# MinAtar and the pixel pipeline: what needs a grid, a discrete head or fitting kernels.
+set(MINATAR_DQN ${CONFIGS}/dqn/minatar_breakout.toml)
+bad_train_test(pixels_on_cartpole "key 'env.pixels': the pixel pipeline draws grid environments"
+               ${PPO_CONFIG} --set env.pixels=true)
+bad_train_test(conv_on_cartpole "key 'net.conv_filters': convolutions need an image observation"
+               ${PPO_CONFIG} --set net.conv_filters=[16] --set net.conv_kernels=[3] --set net.conv_strides=[1])
+bad_train_test(gaussian_on_minatar "key 'net.head': a Gaussian policy needs continuous actions.*MinAtar/Breakout-v1"
+               ${CONFIGS}/ppo/minatar_breakout.toml --set net.head=gaussian)
+bad_train_test(conv_lists_differ "one entry per convolution in each, got 1, 2 and 1"
+               ${MINATAR_DQN} --set net.conv_kernels=[3,3])
+bad_train_test(conv_kernel_too_large "key 'net.conv_kernels': convolution 0's kernel 11 is larger than its 10x10 input"
+               ${MINATAR_DQN} --set net.conv_kernels=[11])
+bad_train_test(sticky_out_of_range "env.sticky_action_prob must be in \\[0, 1\\], got 1.5"
+               ${MINATAR_DQN} --set env.sticky_action_prob=1.5)
+bad_train_test(unknown_game "unknown env id 'MinAtar/Pong-v0'" ${MINATAR_DQN} --set env_id=MinAtar/Pong-v0)
+bad_train_test(pixel_buffer_too_large "dqn.buffer_size. needs about 658.5 GiB .the replay"
+               ${CONFIGS}/book/dqn_breakout.toml --set dqn.buffer_size=100000000)
 bad_train_test(no_env_id "no_env_id.toml: key 'env_id' is required" ${DATA}/bad/no_env_id.toml)
 # (`--out ""` itself is refused as "--out: the path is empty": tests/test_safety.py; CMake drops empty arguments.)
 cli_test(bad.empty_out 2 "--out: 1 required TEXT missing" train ${PPO_CONFIG} --out=)

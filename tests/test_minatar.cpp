@@ -309,3 +309,73 @@ TEST(Gif, FramesDecodeToTheIndicesWritten) {
 }
 
 }  // namespace
+
+// --- The book's pixel pipeline -------------------------------------------------------------
+
+#include "engine/pixels.h"
+
+namespace {
+
+TEST(Pixels, FramesAreDrawnScaledAndStackedOldestFirst) {
+  ThreadPool pool(1);
+  VectorEnvOptions options;
+  options.num_envs = 8;
+  auto grid = envs::make_vector_env("MinAtar/Breakout-v1", options, pool);
+  VectorEnv* inner = grid.get();
+  PixelOptions pixels;  // 84 x 84 x 4
+  PixelFrames env(std::move(grid), pixels);
+  EXPECT_EQ(env.spec().observation_space.describe(), "Box(0, 255, (84, 84, 4), uint8)");
+  EXPECT_EQ(env.spec().frame_stack, 4u);
+  env.reset(3);
+  // Frame of a grid: cell (y, x) covers pixels [8.4 y, 8.4 (y + 1)); Breakout's
+  // channels (paddle, ball, trail, brick) are levels 64, 128, 191, 255, the
+  // brightest set one showing.
+  auto frame_of = [&](const uint8_t* g) {
+    std::vector<uint8_t> frame(84 * 84);
+    const uint8_t levels[4] = {64, 128, 191, 255};
+    for (size_t y = 0; y < 84; ++y)
+      for (size_t x = 0; x < 84; ++x) {
+        const size_t cell = (y * 10 / 84) * 10 + x * 10 / 84;
+        uint8_t v = 0;
+        for (int c = 0; c < 4; ++c)
+          if (g[cell * 4 + c]) v = std::max(v, levels[c]);
+        frame[y * 84 + x] = v;
+      }
+    return frame;
+  };
+  auto expected_frame = [&](size_t i) { return frame_of(&inner->observations_u8()[i * 400]); };
+  std::vector<std::vector<std::vector<uint8_t>>> history(8);  // frames of each instance's episode
+  for (size_t i = 0; i < 8; ++i) history[i] = {expected_frame(i)};
+  std::vector<int32_t> actions(8, 2);  // right
+  size_t ended = 0;
+  for (int t = 0; t < 40; ++t) {
+    for (size_t i = 0; i < 8; ++i) {
+      const auto& h = history[i];
+      for (size_t p = 0; p < 84 * 84; p += 97)
+        for (size_t j = 0; j < 4; ++j) {
+          // Frame j of the stack: episode frame (size - 4 + j), clamped to the first.
+          const size_t age = h.size() >= 4 - j ? h.size() - 4 + j : 0;
+          ASSERT_EQ(env.observations_u8()[i * 28224 + p * 4 + j], h[age][p]) << t << " " << i;
+          ASSERT_EQ(env.observations()[i * 28224 + p * 4 + j], h[age][p] / 255.0f);
+        }
+    }
+    env.step(std::span<const int32_t>(actions));
+    for (size_t i = 0; i < 8; ++i) {
+      if (env.terminated()[i] || env.truncated()[i]) {
+        // The final stack: the episode's last frames, then the grid's final observation.
+        const auto last = frame_of(&inner->final_observations_u8()[i * 400]);
+        for (size_t p = 0; p < 84 * 84; p += 89) {
+          EXPECT_EQ(env.final_observations_u8()[i * 28224 + p * 4 + 3], last[p]);
+          EXPECT_EQ(env.final_observations_u8()[i * 28224 + p * 4 + 2], history[i].back()[p]);
+        }
+        history[i] = {expected_frame(i)};
+        ++ended;
+      } else {
+        history[i].push_back(expected_frame(i));
+      }
+    }
+  }
+  EXPECT_GT(ended, 8u);
+}
+
+}  // namespace

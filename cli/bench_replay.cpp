@@ -49,9 +49,12 @@ int bench_replay_command(const BenchReplayOptions& o) {
                  : o.storage == "bytes" ? ReplaySpec::Storage::Bytes
                                         : ReplaySpec::Storage::Float32;
   spec.n_step = o.n_step;
+  spec.frame_stack = o.frame_stack;
+  if (o.obs_dim % o.frame_stack != 0)
+    throw InputError("--obs-dim: not a whole number of --frame-stack frames");
   spec.prioritized = o.prioritized;
-  if (spec.slots() < spec.n_step + 1)
-    throw InputError("--rows: fewer than n_step + 1 steps of --instances rows");
+  if (spec.slots() < spec.n_step + spec.frame_stack)
+    throw InputError("--rows: fewer than n_step + frame_stack steps of --instances rows");
   const auto rows = static_cast<long double>(spec.slots() * spec.instances);
   MemoryBudget()
       .add("the replay", {rows, static_cast<long double>(spec.bytes_per_row())})
@@ -95,20 +98,25 @@ int bench_replay_command(const BenchReplayOptions& o) {
   }
   const double sample_seconds = seconds_since(sample_start);
   const double rows_per_s = static_cast<double>(draws * o.batch) / sample_seconds;
-  // What a sampled row moves: its observation and next observation as stored,
-  // and its scalars.
-  const double row_bytes = 2.0 * static_cast<double>(spec.obs_bytes()) + 16.0;
+  // What a sampled row moves: its observation and next observation as
+  // stored (every frame of their stacks), and its scalars.
+  const double row_bytes = 2.0 * static_cast<double>(spec.obs_bytes() * spec.frame_stack) + 16.0;
+  // ... and what it becomes in the batch: two float32 observations.
+  const double batch_row_bytes = 2.0 * 4.0 * static_cast<double>(d) + 16.0;
   const double bandwidth = copy_bandwidth();
   if (o.json) {
     std::printf(
         "{\"rows\": %zu, \"instances\": %zu, \"obs_dim\": %zu, \"storage\": \"%s\", "
+        "\"frame_stack\": %zu, "
         "\"n_step\": %zu, "
         "\"prioritized\": %s, \"batch\": %zu, \"bytes\": %zu, \"fill_rows_per_s\": %.1f, "
         "\"sampled_rows_per_s\": %.1f, \"sampled_bytes_per_s\": %.1f, "
+        "\"batch_bytes_per_s\": %.1f, "
         "\"memcpy_bytes_per_s\": %.1f, \"load_avg\": \"%s\"}\n",
-        spec.slots() * n, n, d, o.storage.c_str(), o.n_step, o.prioritized ? "true" : "false",
-        o.batch, bytes, static_cast<double>(spec.slots() * n) / fill_seconds, rows_per_s,
-        rows_per_s * row_bytes, bandwidth, load_average().c_str());
+        spec.slots() * n, n, d, o.storage.c_str(), o.frame_stack, o.n_step,
+        o.prioritized ? "true" : "false", o.batch, bytes,
+        static_cast<double>(spec.slots() * n) / fill_seconds, rows_per_s, rows_per_s * row_bytes,
+        rows_per_s * batch_row_bytes, bandwidth, load_average().c_str());
     return 0;
   }
   std::printf(
@@ -118,10 +126,10 @@ int bench_replay_command(const BenchReplayOptions& o) {
   std::printf("  %.1f MiB held; filled at %.3g rows/s\n", static_cast<double>(bytes) / 1048576.0,
               static_cast<double>(spec.slots() * n) / fill_seconds);
   std::printf(
-      "  batches of %zu (%zu-step returns): %.3g rows/s, %.3g GB/s of rows; memcpy %.3g GB/s "
-      "(load average %s)\n",
-      o.batch, o.n_step, rows_per_s, rows_per_s * row_bytes / 1e9, bandwidth / 1e9,
-      load_average().c_str());
+      "  batches of %zu (%zu-step returns): %.3g rows/s, %.3g GB/s of stored rows read, %.3g GB/s "
+      "of float batches written; memcpy %.3g GB/s (load average %s)\n",
+      o.batch, o.n_step, rows_per_s, rows_per_s * row_bytes / 1e9,
+      rows_per_s * batch_row_bytes / 1e9, bandwidth / 1e9, load_average().c_str());
   return 0;
 }
 

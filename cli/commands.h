@@ -101,6 +101,7 @@ struct BenchReplayOptions {
   size_t instances = 1;
   size_t obs_dim = 4;               // values an observation
   std::string storage = "float32";  // float32, bytes or bits (0/1 grids: MinAtar)
+  size_t frame_stack = 1;           // > 1: obs_dim values are that many frames (pixel stacks)
   size_t n_step = 1;
   bool prioritized = false;
   size_t batch = 32;

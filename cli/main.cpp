@@ -242,6 +242,10 @@ int run(int argc, char** argv) {
       ->add_option("--storage", replay_options.storage,
                    "float32, bytes (uint8 frames) or bits (0/1 grids: MinAtar's 10x10xC)")
       ->check(CLI::IsMember({"float32", "bytes", "bits"}));
+  bench_replay
+      ->add_option("--frame-stack", replay_options.frame_stack,
+                   "frames an observation stacks (stored once each: the pixel pipeline's 4)")
+      ->check(whole(1, 16));
   bench_replay->add_option("--n-step", replay_options.n_step, "steps a return")
       ->check(whole(1, 1000));
   bench_replay->add_flag("--prioritized", replay_options.prioritized,

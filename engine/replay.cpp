@@ -1,6 +1,7 @@
 #include "engine/replay.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
@@ -9,6 +10,17 @@
 #include "engine/rng.h"
 
 namespace lockstep {
+namespace {
+
+// The eight 0/1 floats of each byte of bits, lowest bit first.
+const auto kBitFloats = [] {
+  std::array<std::array<float, 8>, 256> table{};
+  for (size_t byte = 0; byte < 256; ++byte)
+    for (size_t bit = 0; bit < 8; ++bit) table[byte][bit] = static_cast<float>((byte >> bit) & 1);
+  return table;
+}();
+
+}  // namespace
 
 size_t ReplaySpec::obs_bytes() const {
   switch (storage) {
@@ -144,10 +156,13 @@ void ReplayBuffer::decode(const uint8_t* from, float* to, size_t stride) const {
     case ReplaySpec::Storage::Bytes:
       for (size_t p = 0; p < f; ++p) to[p * stride] = static_cast<float>(from[p]) * scale;
       return;
-    case ReplaySpec::Storage::Bits:
-      for (size_t p = 0; p < f; ++p)
-        to[p * stride] = static_cast<float>((from[p >> 3] >> (p & 7)) & 1) * scale;
+    case ReplaySpec::Storage::Bits: {
+      size_t p = 0;
+      if (stride == 1 && scale == 1.0f)  // a byte's eight values at once
+        for (; p + 8 <= f; p += 8) std::memcpy(to + p, kBitFloats[from[p >> 3]].data(), 32);
+      for (; p < f; ++p) to[p * stride] = static_cast<float>((from[p >> 3] >> (p & 7)) & 1) * scale;
       return;
+    }
   }
 }
 

@@ -118,6 +118,9 @@ learning_test(ppo_mountaincar_continuous ppo/mountaincar_continuous.toml
 learning_test(a2c_cartpole a2c/cartpole.toml --min-return 475)
 # DQN on CartPole: the greedy policy balances the pole for the whole 500 steps.
 learning_test(dqn_cartpole dqn/cartpole.toml --eval-min-return 475)
+# MinAtar Breakout, short: PPO (purejaxrl's settings, 1M steps) well above the random
+# policy's 0.4.
+learning_test(ppo_minatar_breakout ppo/minatar_breakout.toml --set total_steps=1000000 --min-return 3)
 # The book's tabular presets, shortened: greedy evaluation (one episode per
 # instance, instance i acting with agent i mod 100's table). Q-learning takes
 # the 13-move edge route, SARSA a safe one of 15-17 moves (-13 would be the

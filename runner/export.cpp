@@ -158,6 +158,29 @@ void check_dataset_id(const std::string& id, bool derived) {
 
 // --- Collection ------------------------------------------------------------------------------
 
+// Element i of a per-instance state array, as a double (exact for every dtype
+// but 64-bit values past 2^53, which no env's state holds).
+double state_value(const BufferView& b, size_t i) {
+  switch (b.dtype) {
+    case Dtype::Float64:
+      return static_cast<const double*>(b.data)[i];
+    case Dtype::Float32:
+      return static_cast<const float*>(b.data)[i];
+    case Dtype::Int32:
+      return static_cast<const int32_t*>(b.data)[i];
+    case Dtype::UInt32:
+      return static_cast<const uint32_t*>(b.data)[i];
+    case Dtype::UInt64:
+      return static_cast<double>(static_cast<const uint64_t*>(b.data)[i]);
+    case Dtype::UInt8:
+    case Dtype::Bool:
+      return static_cast<const uint8_t*>(b.data)[i];
+    case Dtype::Int64:
+      return static_cast<double>(static_cast<const int64_t*>(b.data)[i]);
+  }
+  return 0;
+}
+
 constexpr size_t kPushShard = 256;  // instances per shard of the trace pushes
 
 struct Collected {
@@ -190,8 +213,15 @@ Collected collect(const ExportOptions& o, const algos::AlgorithmConfig& config,
   tr.ad = ad;
   // Minari keeps the environment's state in infos/ (for replays); D4RL has no place for it.
   const bool with_state = o.format == "minari";
+  // One value per instance, in a dtype a double holds exactly (Space
+  // Invaders' two-word boards are left out: not a per-instance scalar).
+  std::vector<BufferView> state_views;
   if (with_state)
-    for (const BufferView& b : physics) tr.state_names.push_back(b.name);
+    for (const BufferView& b : physics)
+      if (b.count == n && b.dtype != Dtype::Int64) {
+        tr.state_names.push_back(b.name);
+        state_views.push_back(b);
+      }
   // Rows per lane a --steps run needs: after vector step t every lane has
   // finished all but its current episode (shorter than the time limit), so
   // the run ends by t = steps / n + limit; one more row holds the observation
@@ -221,12 +251,8 @@ Collected collect(const ExportOptions& o, const algos::AlgorithmConfig& config,
     const auto current = raw.observations();
     for (size_t i = first; i < last; ++i) {
       tr.observations.push(i, &current[i * d]);
-      for (size_t c = 0; c < tr.state.size(); ++c) {
-        const BufferView& b = physics[c];
-        tr.state[c].push(i, b.dtype == Dtype::Float64   ? static_cast<const double*>(b.data)[i]
-                            : b.dtype == Dtype::Float32 ? static_cast<const float*>(b.data)[i]
-                                                        : static_cast<const int32_t*>(b.data)[i]);
-      }
+      for (size_t c = 0; c < tr.state.size(); ++c)
+        tr.state[c].push(i, state_value(state_views[c], i));
     }
   };
   const auto make_state_room = [&] {
@@ -326,6 +352,7 @@ void write_minari(const fs::path& data_dir, const std::string& dataset_id, const
     io::H5Writer out((data_dir / "main_data.hdf5").string(), false);
     out.attribute("kind", kDatasetKind);  // what lets a later export replace it
     std::vector<float> obs, float_actions;
+    std::vector<uint8_t> obs_u8;
     std::vector<int64_t> int_actions;
     std::vector<double> rewards, state;
     std::vector<uint8_t> terminations, truncations;
@@ -340,7 +367,20 @@ void write_minari(const fs::path& data_dir, const std::string& dataset_id, const
       out.attribute(g, "id", static_cast<int64_t>(k));
       out.attribute(g, "total_steps", static_cast<int64_t>(t));
       out.attribute(g, "seed", static_cast<int64_t>(seed));
-      put(out, g + "/observations", Dtype::Float32, obs, {t + 1, d});
+      if (spec.observation_space.dtype == Dtype::UInt8) {
+        // The space's own dtype and shape (MinAtar's 10x10xC bytes): the
+        // collected float copy holds value / high for pixels, the value otherwise.
+        const auto& high = spec.observation_space.high;
+        const double scale = std::max(1.0, *std::max_element(high.begin(), high.end()));
+        obs_u8.resize(obs.size());
+        for (size_t k = 0; k < obs.size(); ++k)
+          obs_u8[k] = static_cast<uint8_t>(std::lround(static_cast<double>(obs[k]) * scale));
+        std::vector<uint64_t> dims = {t + 1};
+        for (size_t extent : spec.observation_space.shape) dims.push_back(extent);
+        put(out, g + "/observations", Dtype::UInt8, obs_u8, dims);
+      } else {
+        put(out, g + "/observations", Dtype::Float32, obs, {t + 1, d});
+      }
       if (spec.action_space.is_discrete()) {
         int_actions.clear();
         gather(tr.int_actions, e, int_actions);

@@ -124,6 +124,29 @@ class Export(unittest.TestCase):
                 np.stack([g["infos"][n][:] for n in names], 1).astype(np.float32),
                 g["observations"][:-1])
 
+    def test_minatar_observations_keep_their_bytes_and_states_their_values(self):
+        run_dir = f"{self.work}/breakout"
+        lockstep("train", f"{CONFIGS}/ppo/minatar_breakout.toml", "--out", run_dir,
+                 "--total-steps", 4096, "--set", "num_envs=16", "--set", "ppo.rollout_steps=32")
+        lockstep("export", run_dir, "--format", "minari", "--episodes", 8, "--instances", 4,
+                 "--out", f"{self.work}/breakout_minari", "--dataset-id", "lockstep/breakout/ppo-v0")
+        data = f"{self.work}/breakout_minari/lockstep/breakout/ppo-v0/data/main_data.hdf5"
+        with h5py.File(data, "r") as f:
+            for name in f:
+                e = f[name]
+                obs = e["observations"][:]
+                self.assertEqual(obs.dtype, np.uint8)
+                self.assertEqual(obs.shape[1:], (10, 10, 4))
+                self.assertTrue(set(np.unique(obs)) <= {0, 1})
+                self.assertTrue((obs[:, 9, :, 0].sum(axis=1) == 1).all())  # one paddle cell
+                infos = e["infos"]
+                # The state before each step is the game's: the paddle column is
+                # where channel 0 is (observations have one more row, the final one).
+                pos = infos["pos"][:]
+                self.assertEqual(len(pos), len(obs) - 1)
+                np.testing.assert_array_equal(pos, obs[:-1, 9, :, 0].argmax(axis=1))
+                self.assertTrue(((infos["ball_x"][:] >= 0) & (infos["ball_x"][:] <= 9)).all())
+
     def test_d4rl_layout(self):
         with h5py.File(f"{self.work}/cartpole_d4rl.hdf5", "r") as f:
             n = f["rewards"].shape[0]

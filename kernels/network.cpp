@@ -417,6 +417,20 @@ void Network::jvp_shard(const float* direction, float* tangent, size_t begin, si
   }
 }
 
+NetSpec book_pixel_spec(std::string name, bool bigger, size_t actions) {
+  NetSpec spec;
+  spec.name = std::move(name);
+  spec.input_shape = {84, 84, 4};
+  if (bigger)
+    spec.layers = {conv2d(32, 8, 4, Activation::ReLU), conv2d(64, 4, 2, Activation::ReLU),
+                   conv2d(64, 3, 1, Activation::ReLU), dense(512, Activation::ReLU)};
+  else
+    spec.layers = {conv2d(16, 8, 4, Activation::ReLU), conv2d(32, 4, 2, Activation::ReLU),
+                   dense(256, Activation::ReLU)};
+  spec.layers.push_back(dense(actions, Activation::Identity));
+  return spec;
+}
+
 std::vector<BenchNetwork> bench_networks() {
   // MinAtar's DQN net: 10x10x4 input, conv 16 3x3 stride 1, fc 128, 3 actions.
   return {
@@ -426,6 +440,9 @@ std::vector<BenchNetwork> bench_networks() {
       {"a3c 8-256-128-4 elu", mlp_spec("a3c", 8, {256, 128}, 4, Activation::ELU), 4096, 256},
       {"minatar conv16-3x3 fc128", minatar_spec("minatar", 4, 3), 32, 32},
       {"minatar conv16-3x3 fc128", minatar_spec("minatar", 4, 3), 256, 64},
+      // The book's DQN nets on the pixel pipeline's 84x84x4 (ReLU; 3 actions).
+      {"book smaller net 84x84x4", book_pixel_spec("smaller", false, 3), 32, 32},
+      {"book bigger net 84x84x4", book_pixel_spec("bigger", true, 3), 32, 32},
       // DQN's latency-bound updates: CleanRL's CartPole net and RL Zoo's.
       {"dqn 4-120-84-2 relu (CleanRL)", mlp_spec("dqn", 4, {120, 84}, 2, Activation::ReLU), 128,
        256},

@@ -62,6 +62,9 @@ NetSpec mlp_spec(std::string name, size_t inputs, const std::vector<size_t>& hid
                  Activation hidden_activation);
 // MinAtar's DQN net: 10x10xC input, conv 16 3x3 stride 1, fc 128, |A| outputs (ReLU).
 NetSpec minatar_spec(std::string name, size_t channels, size_t actions);
+// The book's DQN nets on 84x84x4 frames: "smaller" (conv 16 8x8 s4, conv 32
+// 4x4 s2, fc 256) or "bigger" (conv 32 8x8 s4, 64 4x4 s2, 64 3x3 s1, fc 512).
+NetSpec book_pixel_spec(std::string name, bool bigger, size_t actions);
 
 // The networks the benchmarks time, one list for `lockstep bench kernels` and
 // bench/bench_kernels: PPO's CartPole actor and critic, the book's A3C net and

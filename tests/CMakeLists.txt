@@ -118,9 +118,9 @@ learning_test(ppo_mountaincar_continuous ppo/mountaincar_continuous.toml
 learning_test(a2c_cartpole a2c/cartpole.toml --min-return 475)
 # DQN on CartPole: the greedy policy balances the pole for the whole 500 steps.
 learning_test(dqn_cartpole dqn/cartpole.toml --eval-min-return 475)
-# MinAtar Breakout, short: PPO (purejaxrl's settings, 1M steps) well above the random
+# MinAtar Breakout, short: PPO (the preset, 500k steps) well above the random
 # policy's 0.4.
-learning_test(ppo_minatar_breakout ppo/minatar_breakout.toml --set total_steps=1000000 --min-return 3)
+learning_test(ppo_minatar_breakout ppo/minatar_breakout.toml --set total_steps=500000 --min-return 3)
 # The book's tabular presets, shortened: greedy evaluation (one episode per
 # instance, instance i acting with agent i mod 100's table). Q-learning takes
 # the 13-move edge route, SARSA a safe one of 15-17 moves (-13 would be the
@@ -175,7 +175,7 @@ cli_test(bench_train_json 0 "\"steps_per_s\": [0-9.]+, \"share\": \\{\"env\""
          bench train ${CONFIGS}/ppo/cartpole.toml --warmup 1 --updates 2 --json)
 cli_test(bench_replay_json 0 "\"n_step\": 3, \"prioritized\": true, \"batch\": 32, \"bytes\": [0-9]+, \"fill_rows_per_s\""
          bench replay --rows 10000 --n-step 3 --prioritized --seconds 0.05 --json)
-cli_test(bad.bench_replay_rows 2 "--rows: fewer than n_step . 1 steps"
+cli_test(bad.bench_replay_rows 2 "--rows: fewer than n_step . frame_stack steps"
          bench replay --rows 3 --n-step 3)
 cli_test(bench_train_tabular 0 "\"algo\": \"tabular\", \"env_id\": \"book/CliffWalking\".*\"optimizer\": 0[.][1-9]"
          bench train ${CONFIGS}/book/sarsa_cliff.toml --warmup 1 --warmup-seconds 0 --updates 2 --json)

@@ -1,5 +1,6 @@
 #include "runner/render.h"
 
+#include <algorithm>
 #include <memory>
 
 #include "engine/error.h"
@@ -52,7 +53,9 @@ RenderResult render(const RenderOptions& o) {
       run.algorithm->actor(pool, 1, seed, algos::ActorUse::Evaluation);
   const EnvSpec& spec = actor->env_spec();
   const auto& shape = spec.observation_space.shape;
-  if (spec.observation_space.dtype != Dtype::UInt8 || shape.size() != 3 || shape[2] > kMaxChannels)
+  const bool frames_stacked = spec.frame_stack > 1;  // the pixel pipeline: grayscale frames
+  if (spec.observation_space.dtype != Dtype::UInt8 || shape.size() != 3 ||
+      (!frames_stacked && shape[2] > kMaxChannels))
     throw InputError(
         "render draws grid observations (height x width x up to 8 channels of "
         "uint8, as MinAtar's); " +
@@ -61,6 +64,20 @@ RenderResult render(const RenderOptions& o) {
   actor->reset();
   WrappedVectorEnv& env = actor->env();
   const size_t h = shape[0], w = shape[1], c = shape[2];
+  // Pixel frames: the newest frame of each stack in 256 grays, a pixel of it
+  // scale / 8 pixels wide (16: 2, so 84 x 84 becomes 168 x 168).
+  const int scale = frames_stacked ? std::max(1, o.scale / 8) : o.scale;
+  std::vector<io::GifColor> grays;
+  for (int v = 0; v < 256; ++v)
+    grays.push_back({static_cast<uint8_t>(v), static_cast<uint8_t>(v), static_cast<uint8_t>(v)});
+  const auto picture = [&](const uint8_t* obs, std::vector<uint8_t>& out) {
+    if (!frames_stacked) return draw(obs, h, w, c, scale, out);
+    const size_t width = w * static_cast<size_t>(scale);
+    out.resize(width * h * static_cast<size_t>(scale));
+    for (size_t y = 0; y < out.size() / width; ++y)
+      for (size_t x = 0; x < width; ++x)
+        out[y * width + x] = obs[((y / scale) * w + x / scale) * c + (c - 1)];
+  };
   const bool discrete = spec.action_space.is_discrete();
   std::vector<int32_t> int_actions(discrete ? 1 : 0);
   std::vector<float> float_actions(discrete ? 0 : env.action_dim());
@@ -68,7 +85,7 @@ RenderResult render(const RenderOptions& o) {
   result.env_id = spec.id;
   std::vector<std::vector<uint8_t>> frames;
   std::vector<uint8_t> px;
-  draw(env.observations_u8().data(), h, w, c, o.scale, px);
+  picture(env.observations_u8().data(), px);
   frames.push_back(px);
   for (uint64_t step = 0; result.returns.size() < o.episodes; ++step) {
     if (frames.size() >= o.max_frames) {
@@ -82,21 +99,20 @@ RenderResult render(const RenderOptions& o) {
       actor->step(std::span<const float>(float_actions));
     const bool ended = !env.finished_episodes().empty();
     // An ended episode shows its final observation, then the next one's first.
-    draw((ended ? env.final_observations_u8() : env.observations_u8()).data(), h, w, c, o.scale,
-         px);
+    picture((ended ? env.final_observations_u8() : env.observations_u8()).data(), px);
     frames.push_back(px);
     if (ended) {
       result.returns.push_back(env.finished_episodes()[0].episode_return);
       if (result.returns.size() < o.episodes) {
-        draw(env.observations_u8().data(), h, w, c, o.scale, px);
+        picture(env.observations_u8().data(), px);
         frames.push_back(px);
       }
     }
   }
   result.frames = frames.size();
-  io::write_gif(o.out, static_cast<uint32_t>(w) * static_cast<uint32_t>(o.scale),
-                static_cast<uint32_t>(h) * static_cast<uint32_t>(o.scale), kPalette, frames,
-                o.delay_cs);
+  io::write_gif(o.out, static_cast<uint32_t>(w) * static_cast<uint32_t>(scale),
+                static_cast<uint32_t>(h) * static_cast<uint32_t>(scale),
+                frames_stacked ? grays : kPalette, frames, o.delay_cs);
   return result;
 }
 

@@ -3,7 +3,8 @@
 // checkpoint's actor plays `episodes` episodes on one fresh instance
 // (evaluation's streams) and every observation, the final ones included,
 // becomes a frame of an animated GIF: a grid env's cells (MinAtar) drawn in
-// one colour per channel, `scale` pixels a cell.
+// one colour per channel, `scale` pixels a cell; with the pixel pipeline, the
+// 84 x 84 grayscale frame the net sees last in its stack, scale / 8 pixels a pixel.
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>

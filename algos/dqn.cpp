@@ -46,13 +46,11 @@ ReplaySpec replay_spec(const DqnConfig& c, const EnvSpec& spec) {
   r.instances = c.env.num_envs;
   r.capacity = c.buffer_size;
   r.obs_dim = spec.observation_space.flat_size();
-  const auto& high = spec.observation_space.high;
-  const double largest = high.empty() ? 0.0 : *std::max_element(high.begin(), high.end());
-  r.storage = replay_storage_for(spec.observation_space.dtype, largest);
-  // uint8 rows decode to what the env's float copy holds: value / high
-  // (MinAtar's 0/1 as they are, pixels / 255).
-  if (r.storage != ReplaySpec::Storage::Float32 && largest > 1.0)
-    r.byte_scale = static_cast<float>(1.0 / largest);
+  r.storage =
+      replay_storage_for(spec.observation_space.dtype, spec.observation_space.largest_high());
+  // uint8 rows decode to what the env's float copy holds.
+  if (r.storage != ReplaySpec::Storage::Float32)
+    r.byte_scale = byte_float_scale(spec.observation_space);
   r.max_episode_steps =
       c.env.max_episode_steps >= 0 ? c.env.max_episode_steps : spec.max_episode_steps;
   r.frame_stack = spec.frame_stack;

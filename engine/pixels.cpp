@@ -9,12 +9,13 @@ namespace lockstep {
 
 EnvSpec pixel_spec(const EnvSpec& grid, const PixelOptions& o) {
   const Space& obs = grid.observation_space;
-  const bool zero_one =
-      !obs.high.empty() && *std::max_element(obs.high.begin(), obs.high.end()) <= 1.0;
-  if (obs.dtype != Dtype::UInt8 || obs.shape.size() != 3 || !zero_one)
+  const bool zero_one = !obs.high.empty() && obs.largest_high() <= 1.0;
+  // draw() keeps a grid's cell levels on the stack: up to 1024 cells.
+  if (obs.dtype != Dtype::UInt8 || obs.shape.size() != 3 || !zero_one ||
+      obs.shape[0] * obs.shape[1] > 1024)
     throw InputError(
         "key 'env.pixels': the pixel pipeline draws grid environments (height x "
-        "width x channels of 0/1 bytes, as MinAtar's); " +
+        "width x channels of 0/1 bytes, up to 1024 cells, as MinAtar's); " +
         grid.id + "'s observation is " + obs.describe());
   if (o.size < 1 || o.size > 1024) throw InputError("key 'env.pixel_size' must be in [1, 1024]");
   if (o.frame_stack < 1 || o.frame_stack > 16)
@@ -45,6 +46,7 @@ PixelFrames::PixelFrames(std::unique_ptr<VectorEnv> inner, const PixelOptions& o
   for (size_t c = 0; c < channels_; ++c)
     levels_.push_back(static_cast<uint8_t>((255 * (c + 1) + channels_ / 2) / channels_));
   frame_.resize(frame_size_);
+  float_scale_ = byte_float_scale(spec_.observation_space);  // 1/255, as replay decodes
 }
 
 void PixelFrames::draw(const uint8_t* grid, uint8_t* frame) const {
@@ -77,14 +79,7 @@ void PixelFrames::fill(size_t i, const uint8_t* frame, uint8_t* stacks) {
 void PixelFrames::mirror(size_t i, const uint8_t* from, float* to) const {
   if (observations_.empty()) return;
   for (size_t k = i * obs_dim_; k < (i + 1) * obs_dim_; ++k)
-    to[k] = static_cast<float>(from[k]) * (1.0f / 255.0f);
-}
-
-void PixelFrames::copy_flags() {
-  std::copy(inner_->rewards().begin(), inner_->rewards().end(), rewards_.begin());
-  std::copy(inner_->terminated().begin(), inner_->terminated().end(), terminated_.begin());
-  std::copy(inner_->truncated().begin(), inner_->truncated().end(), truncated_.begin());
-  finished_.assign(inner_->finished_episodes().begin(), inner_->finished_episodes().end());
+    to[k] = static_cast<float>(from[k]) * float_scale_;
 }
 
 void PixelFrames::reset(uint64_t seed) {
@@ -95,7 +90,7 @@ void PixelFrames::reset(uint64_t seed) {
     fill(i, frame_.data(), obs_u8_.data());
     mirror(i, obs_u8_.data(), observations_.data());
   }
-  copy_flags();
+  copy_step_results(*inner_);
 }
 
 void PixelFrames::step(std::span<const int32_t> actions) {
@@ -108,7 +103,7 @@ void PixelFrames::step(std::span<const float> actions) {
 template <class Action>
 void PixelFrames::step_impl(std::span<const Action> actions) {
   inner_->step(actions);
-  copy_flags();
+  copy_step_results(*inner_);
   const size_t grid = inner_->obs_dim();
   const auto terminated = inner_->terminated(), truncated = inner_->truncated();
   for (size_t i = 0; i < num_envs_; ++i) {

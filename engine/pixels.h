@@ -44,7 +44,6 @@ class PixelFrames final : public VectorEnv {
   void push(size_t i, const uint8_t* frame, uint8_t* stacks);  // shift, then newest = frame
   void fill(size_t i, const uint8_t* frame, uint8_t* stacks);  // every frame = frame
   void mirror(size_t i, const uint8_t* from, float* to) const;
-  void copy_flags();
 
   std::unique_ptr<VectorEnv> inner_;
   PixelOptions options_;
@@ -52,6 +51,7 @@ class PixelFrames final : public VectorEnv {
   std::vector<uint32_t> source_cell_;  // output pixel -> grid cell (nearest)
   std::vector<uint8_t> levels_;        // per channel
   std::vector<uint8_t> frame_;         // scratch: one frame
+  float float_scale_ = 1.0f;           // the float copy's unit: byte_float_scale
 };
 
 }  // namespace lockstep

@@ -1,5 +1,7 @@
 #include "engine/spaces.h"
 
+#include <algorithm>
+
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -62,6 +64,15 @@ Space Space::box(std::vector<double> low, std::vector<double> high, Dtype dtype)
   s.high = std::move(high);
   s.dtype = dtype;
   return s;
+}
+
+double Space::largest_high() const {
+  return high.empty() ? 0.0 : *std::max_element(high.begin(), high.end());
+}
+
+float byte_float_scale(const Space& observations) {
+  const double high = observations.largest_high();
+  return high > 1.0 ? static_cast<float>(1.0 / high) : 1.0f;
 }
 
 size_t Space::flat_size() const {

@@ -26,8 +26,13 @@ struct Space {
   static Space box(std::vector<double> low, std::vector<double> high, Dtype dtype);
   bool is_discrete() const { return kind == Kind::Discrete; }
   size_t flat_size() const;      // 1 for Discrete
+  double largest_high() const;   // Box: the largest upper bound (0 if none)
   std::string describe() const;  // as Gymnasium prints it
 };
+
+// What one unit of a uint8 observation is in its float copy: 1 / high for
+// boxes past 1 (pixels: 1/255), 1 for 0/1 grids (MinAtar's cells as they are).
+float byte_float_scale(const Space& observations);
 
 struct EnvSpec {
   std::string id;

@@ -111,6 +111,9 @@ class VectorEnv {
   std::span<const EpisodeEnd> finished_episodes() const { return finished_; }  // this step
 
  protected:
+  // A wrapper's outputs after its inner env stepped: rewards, flags and the
+  // episodes that ended (observations are the wrapper's own business).
+  void copy_step_results(const VectorEnv& inner);
   // float_observations: whether a UInt8 env keeps a float copy (Float32 envs always have one).
   VectorEnv(EnvSpec spec, size_t num_envs, int max_episode_steps, bool float_observations = true);
 

@@ -40,10 +40,7 @@ void WrappedVectorEnv::copy_outputs() {
     if (!final_obs.empty()) std::copy_n(&final_obs[row], obs_dim_, &final_obs_[row]);
     if (!final_u8.empty()) std::copy_n(&final_u8[row], obs_dim_, &final_obs_u8_[row]);
   }
-  std::copy(inner_->rewards().begin(), inner_->rewards().end(), rewards_.begin());
-  std::copy(inner_->terminated().begin(), inner_->terminated().end(), terminated_.begin());
-  std::copy(inner_->truncated().begin(), inner_->truncated().end(), truncated_.begin());
-  finished_.assign(inner_->finished_episodes().begin(), inner_->finished_episodes().end());
+  copy_step_results(*inner_);
 }
 
 void WrappedVectorEnv::reset(uint64_t seed) {

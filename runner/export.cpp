@@ -368,10 +368,9 @@ void write_minari(const fs::path& data_dir, const std::string& dataset_id, const
       out.attribute(g, "total_steps", static_cast<int64_t>(t));
       out.attribute(g, "seed", static_cast<int64_t>(seed));
       if (spec.observation_space.dtype == Dtype::UInt8) {
-        // The space's own dtype and shape (MinAtar's 10x10xC bytes): the
-        // collected float copy holds value / high for pixels, the value otherwise.
-        const auto& high = spec.observation_space.high;
-        const double scale = std::max(1.0, *std::max_element(high.begin(), high.end()));
+        // The space's own dtype and shape (MinAtar's 10x10xC bytes), back
+        // from the collected float copy.
+        const double scale = 1.0 / byte_float_scale(spec.observation_space);
         obs_u8.resize(obs.size());
         for (size_t k = 0; k < obs.size(); ++k)
           obs_u8[k] = static_cast<uint8_t>(std::lround(static_cast<double>(obs[k]) * scale));

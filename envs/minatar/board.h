@@ -62,6 +62,12 @@ inline double sticky_probability(const VectorEnvOptions& options) {
   return p;
 }
 
+// The full index (0..5) of an agent's action: -v1 ids act in their game's minimal set.
+template <bool kMinimal, size_t N>
+inline int32_t full_action(const std::array<int32_t, N>& minimal_set, int32_t agent_action) {
+  return kMinimal ? minimal_set[static_cast<size_t>(agent_action)] : agent_action;
+}
+
 // MinAtar's Environment.act: one draw on every step; with probability p the
 // previous applied action is repeated instead of the agent's. last_action
 // holds the applied full index and survives resets.

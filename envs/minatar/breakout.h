@@ -66,10 +66,6 @@ struct Breakout {
     visit("last_action", last_action);
   }
 
-  static int32_t full_action(int32_t agent_action) {
-    return kMinimalActions ? kMinimalSet[agent_action] : agent_action;
-  }
-
   // One draw: the ball starts on the left going down-right, or on the right
   // going down-left. last_action is not reset (MinAtar keeps it).
   template <class Rng>
@@ -88,8 +84,8 @@ struct Breakout {
   void step(size_t begin, size_t end, const Action* action, uint8_t* obs, double* reward,
             uint8_t* terminated, Draws& draws) {
     for (size_t i = begin; i < end; ++i) {
-      const int32_t a =
-          sticky_action(i, full_action(action[i]), last_action[i], sticky_action_prob, draws);
+      const int32_t a = sticky_action(i, full_action<kMinimalActions>(kMinimalSet, action[i]),
+                                      last_action[i], sticky_action_prob, draws);
       // The paddle moves before the ball.
       int paddle = pos[i];
       if (a == kLeft) paddle = std::max(0, paddle - 1);

@@ -76,10 +76,6 @@ struct SpaceInvaders {
     visit("last_action", last_action);
   }
 
-  static int32_t full_action(int32_t agent_action) {
-    return kMinimalActions ? kMinimalSet[agent_action] : agent_action;
-  }
-
   // No draws; last_action is not reset (MinAtar keeps it).
   template <class Rng>
   void reset(size_t i, Rng&, uint8_t* obs) {
@@ -106,8 +102,8 @@ struct SpaceInvaders {
   void step(size_t begin, size_t end, const Action* action, uint8_t* obs, double* reward,
             uint8_t* terminated, Draws& draws) {
     for (size_t i = begin; i < end; ++i) {
-      const int32_t a =
-          sticky_action(i, full_action(action[i]), last_action[i], sticky_action_prob, draws);
+      const int32_t a = sticky_action(i, full_action<kMinimalActions>(kMinimalSet, action[i]),
+                                      last_action[i], sticky_action_prob, draws);
       int cannon = pos[i];
       Board aliens = load(&alien_map[2 * i]);
       Board friendly = load(&f_bullet_map[2 * i]);

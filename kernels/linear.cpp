@@ -5,7 +5,19 @@
 #include <type_traits>
 
 namespace lockstep::kernels {
+
+void fix_gemm_blocking() {
+  static const bool fixed = [] {
+    Eigen::setCpuCacheSizes(48 * 1024, 1024 * 1024, 32 * 1024 * 1024);
+    return true;
+  }();
+  (void)fixed;
+}
+
 namespace {
+
+// Before main, so before any thread runs a GEMM.
+const bool gemm_blocking_fixed = (fix_gemm_blocking(), true);
 
 namespace pk = Eigen::internal;
 using Packet = pk::packet_traits<float>::type;

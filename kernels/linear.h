@@ -15,6 +15,14 @@
 
 namespace lockstep::kernels {
 
+// Eigen's GEMM splits the depth into blocks whose length it derives from the
+// cache sizes it reads off the CPU, and every block boundary rounds a partial
+// sum: left alone, a deep layer's bits (MinAtar's 1600-deep dense layer)
+// would depend on the machine. This fixes the sizes Eigen assumes (L1 48 KiB,
+// so depth blocks of 408 floats), making the bits the build's alone. Called
+// before main by the kernels' own initialiser; idempotent.
+void fix_gemm_blocking();
+
 // Picks the faster of the two for the shape.
 void fused_linear(const float* x, const float* w, const float* bias, float* y, size_t rows,
                   size_t depth, size_t units, Activation act, float offset);

@@ -10,6 +10,9 @@
 namespace lockstep::kernels {
 namespace {
 
+// linear.cpp's initialiser, from here too: a program may link one without the other.
+const bool gemm_blocking_fixed = (fix_gemm_blocking(), true);
+
 using RowMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using Map = Eigen::Map<RowMatrix>;
 using ConstMap = Eigen::Map<const RowMatrix>;

@@ -3,6 +3,8 @@
 // determinism of training; shape errors.
 #include <gtest/gtest.h>
 
+#include <Eigen/Core>
+
 #include <bit>
 #include <cmath>
 #include <vector>
@@ -161,6 +163,16 @@ TEST(Kernels, TiledAndEigenLayersAgree) {
       }
   EXPECT_EQ(compared, 7u * 6 * 6 * 6 * 2);
   EXPECT_FALSE(tiled_supported(2));
+}
+
+// Eigen derives its GEMM's depth blocks from the CPU's cache sizes; lockstep
+// fixes them (kernels/linear.h), or a 1600-deep layer's bits would be the
+// machine's: this run's were, on a 32 KiB-L1 machine, until the fix.
+TEST(Kernels, GemmDepthBlocksAreTheBuildsNotTheMachines) {
+  EXPECT_EQ(Eigen::l1CacheSize(), 48 * 1024);
+  std::ptrdiff_t depth = 1600, rows = 128, cols = 32;
+  Eigen::internal::computeProductBlockingSizes<float, float, 1>(depth, rows, cols);
+  EXPECT_EQ(depth, 408);
 }
 
 TEST(Kernels, ConvLayersPassGradientCheck) {

@@ -38,6 +38,7 @@ set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
 # --- Dependencies: Debian packages only, all through find_package. ---
 find_package(TBB REQUIRED)
+find_package(box2d REQUIRED)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(Random123 REQUIRED)
 find_package(xxhash REQUIRED)

@@ -66,6 +66,10 @@ OnPolicyEnv::OnPolicyEnv(const EnvConfig& c, ThreadPool& pool, uint64_t seed, bo
   options.max_episode_steps = c.max_episode_steps;
   options.sticky_action_prob = c.sticky_action_prob;
   options.difficulty_ramping = c.difficulty_ramping;
+  options.gravity = c.gravity;
+  options.enable_wind = c.enable_wind;
+  options.wind_power = c.wind_power;
+  options.turbulence_power = c.turbulence_power;
   std::unique_ptr<VectorEnv> env = envs::make_vector_env(c.env_id, options, pool);
   if (c.pixels) env = std::make_unique<PixelFrames>(std::move(env), pixel_options(c));
   env_ = std::make_unique<WrappedVectorEnv>(std::move(env), wrapper_options(c, seed, training));

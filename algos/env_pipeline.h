@@ -29,6 +29,11 @@ struct EnvConfig {
   int max_episode_steps = -1;       // -1: the env's own limit
   double sticky_action_prob = 0.1;  // MinAtar: MinAtar's default
   bool difficulty_ramping = true;   // MinAtar Space Invaders: MinAtar's default
+  // LunarLander: Gymnasium's defaults.
+  double gravity = -10.0;
+  bool enable_wind = false;
+  double wind_power = 15.0;
+  double turbulence_power = 1.5;
   // The book's pixel pipeline on a grid env (engine/pixels.h).
   bool pixels = false;
   size_t pixel_size = 84;
@@ -66,6 +71,11 @@ void visit_fields(V& v, EnvConfig& c) {
     "MinAtar: probability that the previous action repeats instead of the agent's", between(0, 1));
   v("env.difficulty_ramping", c.difficulty_ramping,
     "MinAtar: each cleared wave of Space Invaders marches faster");
+  v("env.gravity", c.gravity, "LunarLander: the world's gravity, in (-12, 0)");
+  v("env.enable_wind", c.enable_wind, "LunarLander: wind and turbulence while no leg touches");
+  v("env.wind_power", c.wind_power, "LunarLander: the wind's largest force", non_negative);
+  v("env.turbulence_power", c.turbulence_power, "LunarLander: the turbulence's largest torque",
+    non_negative);
   v("env.pixels", c.pixels,
     "the book's pixel pipeline on a grid env: size x size grayscale frames, stacked");
   v("env.pixel_size", c.pixel_size, "pixels: the frames' height and width", between(1, 1024));

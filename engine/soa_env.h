@@ -51,6 +51,12 @@ struct StepDraws {
   }
   // True with probability p, from one 32-bit word (p = 0: never; p = 1: always).
   bool chance(size_t i, double p) { return static_cast<double>(next_u32(i)) < p * 0x1p32; }
+  // As RngStream::uniform: low + (high - low) * U[0, 1), 53 bits from two words.
+  double uniform(size_t i, double low, double high) {
+    const uint64_t hi = next_u32(i);
+    const uint64_t word = (hi << 32) | next_u32(i);
+    return low + (high - low) * (static_cast<double>(word >> 11) * 0x1p-53);
+  }
 };
 
 namespace detail {

@@ -43,6 +43,12 @@ struct VectorEnvOptions {
   // the agent's (sticky actions), and Space Invaders' difficulty ramp.
   double sticky_action_prob = 0.1;
   bool difficulty_ramping = true;
+  // LunarLander (Gymnasium's constructor arguments): gravity in (-12, 0), and
+  // the wind and turbulence that push the lander while no leg touches.
+  double gravity = -10.0;
+  bool enable_wind = false;
+  double wind_power = 15.0;
+  double turbulence_power = 1.5;
   // Environments with uint8 observations (MinAtar) also keep a float32 copy
   // of them, converted in the step's own pass, for learners that read floats;
   // false: only the uint8 rows (`lockstep bench env`, uint8 replay).

@@ -9,6 +9,7 @@
 #include "engine/error.h"
 #include "engine/soa_env.h"
 #include "envs/acrobot.h"
+#include "envs/box2d/lunar_lander.h"
 #include "envs/cartpole.h"
 #include "envs/golden_replay.h"
 #include "envs/grid_worlds.h"
@@ -43,6 +44,16 @@ std::unique_ptr<VectorEnv> make_env(const EnvSpec& spec, const VectorEnvOptions&
 }
 
 // --- the registry ------------------------------------------------------------
+
+// Box2D envs have no golden transitions: Gymnasium runs Box2D 2.3, so their
+// parity with it is statistical (tests/test_lunar_lander.cpp).
+ReplayReport no_golden_replay(const EnvSpec& spec, const ColumnTable&, const VectorEnvOptions&,
+                              ThreadPool&, const ReplayTolerance&) {
+  throw InputError(spec.id +
+                   " has no golden transitions to replay: Gymnasium's Box2D 2.3 and Debian's "
+                   "2.4 differ in their bits, so its parity is statistical "
+                   "(tests/test_lunar_lander.cpp)");
+}
 
 template <class Kernel>
 Entry entry(EnvSpec spec, bool fast) {
@@ -119,6 +130,21 @@ const std::vector<Entry>& entries() {
                   false},
                  &make_env<SpaceInvaders<true>>,
                  &minatar::golden::replay<SpaceInvaders<false>>});
+    // LunarLander (Box2D): Gymnasium's spaces, 1000 steps, reward threshold 200.
+    const Space lander_obs = Space::box({-1.5, -1.5, -5.0, -5.0, -kPi, -5.0, -0.0, -0.0},
+                                        {1.5, 1.5, 5.0, 5.0, kPi, 5.0, 1.0, 1.0}, Dtype::Float32);
+    using box2d::LunarLander;
+    e.push_back({{spec("LunarLander-v3", lander_obs, Space::discrete(4),
+                       LunarLander<false>::kTimeLimit, 200.0),
+                  false, true},
+                 &make_env<LunarLander<false>>,
+                 &no_golden_replay});
+    e.push_back({{spec("LunarLanderContinuous-v3", lander_obs,
+                       Space::box({-1.0, -1.0}, {1.0, 1.0}, Dtype::Float32),
+                       LunarLander<true>::kTimeLimit, 200.0),
+                  false, true},
+                 &make_env<LunarLander<true>>,
+                 &no_golden_replay});
     return e;
   }();
   return table;

@@ -15,6 +15,10 @@ namespace lockstep::envs {
 struct EnvInfo {
   EnvSpec spec;
   bool has_fast_physics;
+  // A Box2D world per instance (envs/box2d/): ~20x a classic-control step's
+  // cost, and each episode builds a new world, whose Box2D allocations are
+  // bounded per episode rather than zero.
+  bool box2d_worlds = false;
 };
 
 const std::vector<EnvInfo>& registered_envs();

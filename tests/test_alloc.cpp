@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cstdio>
 #include <cstdlib>
 #include <vector>
 
@@ -69,20 +70,25 @@ TEST(Allocation, CountingWorks) {
   EXPECT_GE(g_allocations.load() - before, 2);
 }
 
+// Measured: see the Box2D branch below (a fresh world's chunks and buffers).
+constexpr double kBox2dAllocationsPerEpisode = 16;
+
 TEST(Allocation, StepLoopAllocatesNothing) {
   for (const envs::EnvInfo& info : envs::registered_envs()) {
     for (Physics physics : {Physics::Exact, Physics::Fast}) {
       if (physics == Physics::Fast && !info.has_fast_physics) continue;
       for (int threads : {1, 2}) {
         ThreadPool pool(threads);
+        // Box2D's steps cost ~20x: fewer instances, still two shards.
+        const size_t n = info.box2d_worlds ? 128 : 2048;
         VectorEnvOptions options;
-        options.num_envs = 2048;
-        options.shard_size = 128;
+        options.num_envs = n;
+        options.shard_size = n / 2;
         options.physics = physics;
         auto env = envs::make_vector_env(info.spec.id, options, pool);
         env->reset(1);
-        std::vector<int32_t> discrete(2048, 1);
-        std::vector<float> continuous(2048, 0.7f);
+        std::vector<int32_t> discrete(n, 1);
+        std::vector<float> continuous(n * info.spec.action_space.flat_size(), 0.7f);
         auto step = [&] {
           if (info.spec.action_space.is_discrete())
             env->step(std::span<const int32_t>(discrete));
@@ -92,11 +98,26 @@ TEST(Allocation, StepLoopAllocatesNothing) {
         for (int k = 0; k < 50; ++k) step();  // warm-up: TBB creates its workers and pools
         const long before = g_allocations.load();
         size_t episodes = 0;
-        for (int k = 0; k < 1200; ++k) {  // long enough for time limits and resets
+        const int steps = info.box2d_worlds ? 600 : 1200;
+        for (int k = 0; k < steps; ++k) {  // long enough for time limits and resets
           step();
           episodes += env->finished_episodes().size();
         }
-        EXPECT_EQ(g_allocations.load() - before, 0) << info.spec.id << " threads " << threads;
+        const long allocations = g_allocations.load() - before;
+        if (info.box2d_worlds) {
+          // Each episode builds a new b2World (Gymnasium's v3 does too, and it
+          // is what makes a world a function of its episode alone): its block
+          // allocator, broad-phase and contact buffers are Box2D's mallocs, a
+          // fixed number per episode that does not grow with its length.
+          ASSERT_GT(episodes, 0u) << info.spec.id;
+          const double per_episode =
+              static_cast<double>(allocations) / static_cast<double>(episodes);
+          EXPECT_LE(per_episode, kBox2dAllocationsPerEpisode) << info.spec.id;
+          std::printf("%s, %d threads: %.2f allocations per episode (%zu episodes)\n",
+                      info.spec.id.c_str(), threads, per_episode, episodes);
+        } else {
+          EXPECT_EQ(allocations, 0) << info.spec.id << " threads " << threads;
+        }
         // With a time limit, episodes must have ended (so resets were exercised);
         // the grid worlds have none and a constant action may never end one.
         if (info.spec.max_episode_steps > 0) {

@@ -199,6 +199,9 @@ TEST(Pinned, EveryEnvironmentsBenchDigest) {
       {"MinAtar/Breakout-v1", Physics::Exact, "d7fedb485c1db79ded215fc19df0eba1"},
       {"MinAtar/SpaceInvaders-v0", Physics::Exact, "7f982979523fe53face0c1ac4363b1b2"},
       {"MinAtar/SpaceInvaders-v1", Physics::Exact, "5bbfb0babc217edb8d91a696891790cf"},
+      // Box2D 2.4.1 as Debian builds it (generic x86-64, so the bits are the package's).
+      {"LunarLander-v3", Physics::Exact, "472ffdc591fdb57de6dff67ad05b1076"},
+      {"LunarLanderContinuous-v3", Physics::Exact, "7b9d425bf72b8eee663166fa71b1ad52"},
   };
   size_t pinned = 0;
   for (const envs::EnvInfo& info : envs::registered_envs())

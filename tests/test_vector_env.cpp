@@ -30,14 +30,16 @@ TEST(VectorEnv, BenchDigestIdenticalForAnyThreadsAndShardSize) {
       if (physics == Physics::Fast && !info.has_fast_physics) continue;
       cli::BenchEnvConfig config;
       config.env_id = info.spec.id;
-      config.num_envs = 1000;  // not a multiple of the shard sizes: ragged last shard
-      config.steps = 300;      // long enough for every env to finish episodes
+      // Not a multiple of the shard sizes: ragged last shard. Long enough for
+      // every env to finish episodes (Box2D's: fewer, costlier steps).
+      config.num_envs = info.box2d_worlds ? 300 : 1000;
+      config.steps = info.box2d_worlds ? 150 : 300;
       config.seed = 11;
       config.physics = physics;
       Digest128 reference;
       bool first = true;
       for (int threads : {1, 2, 3, 4}) {
-        for (size_t shard : {64, 256, 1000}) {
+        for (size_t shard : {size_t{64}, size_t{256}, config.num_envs}) {
           config.threads = threads;
           config.shard_size = shard;
           const cli::BenchEnvResult r = cli::run_bench_env(config);

@@ -25,6 +25,9 @@ void validate(const EnvConfig& c) {
                      " is discrete");
   if (!std::isfinite(c.reward_scale) || c.reward_scale == 0)
     throw InputError("key 'wrappers.reward_scale' must be a finite non-zero number");
+  if (!(c.gravity > -12.0 && c.gravity < 0.0))
+    throw InputError("key 'env.gravity' must be in (-12, 0) (Gymnasium's LunarLander), got " +
+                     std::to_string(c.gravity));
   envs::find_reward_shaping(c.reward_shaping, c.env_id);
   if (c.pixels) observed_spec(c);  // a grid env, sizes in range
 }

@@ -70,6 +70,7 @@ struct EvalOptions {
   bool deterministic = false;
   int threads = 0;
   long long seed = -1;  // -1: the run's seed (with evaluation's own stream purposes)
+  std::string policy = "latest";
   bool json = false;
 };
 int eval_command(const EvalOptions& options);

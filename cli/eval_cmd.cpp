@@ -14,6 +14,7 @@ int eval_command(const EvalOptions& options) {
   o.deterministic = options.deterministic;
   o.threads = options.threads;
   o.seed = options.seed;
+  o.policy = options.policy;
   const runner::EvalResult r = runner::evaluate(o);
   if (options.json) {
     std::printf(
@@ -31,7 +32,10 @@ int eval_command(const EvalOptions& options) {
   std::printf(
       "%s, %zu episodes (%s policy, seed %llu): return %.2f +- %.2f (min %.2f, max %.2f), mean "
       "length %.1f, %zu terminated before the time limit\n",
-      r.env_id.c_str(), r.episodes, o.deterministic ? "deterministic" : "stochastic",
+      r.env_id.c_str(), r.episodes,
+      o.policy == "heuristic" ? "heuristic"
+      : o.deterministic       ? "deterministic"
+                              : "stochastic",
       static_cast<unsigned long long>(r.seed), r.mean_return, r.std_return, r.min_return,
       r.max_return, r.mean_length, r.terminated);
   return 0;

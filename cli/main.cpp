@@ -192,7 +192,9 @@ int run(int argc, char** argv) {
       ->check(whole(1, uint64_t{1} << 32));
   export_cmd->add_option("--steps", export_options.steps, "transitions (whole episodes)")
       ->check(whole(1, uint64_t{1} << 40));
-  export_cmd->add_option("--policy", export_options.policy, "latest, random or checkpoint:step_N");
+  export_cmd->add_option("--policy", export_options.policy,
+                         "latest, random, heuristic (the env's scripted controller: LunarLander's) "
+                         "or checkpoint:step_N");
   export_cmd->add_option("--instances", export_options.instances, "instances stepped together")
       ->check(whole(1, kMaxInstances));
   export_cmd->add_option("--out", export_options.out,
@@ -268,6 +270,10 @@ int run(int argc, char** argv) {
   eval->add_option("--seed", eval_options.seed,
                    "evaluation seed (default: the run's, with evaluation's own stream purposes)")
       ->check(whole(0, kMaxSeed));
+  eval->add_option("--policy", eval_options.policy,
+                   "latest (the run's newest checkpoint) or heuristic (the env's scripted "
+                   "controller: LunarLander's)")
+      ->default_val("latest");
   eval->add_flag("--json", eval_options.json, "print one JSON object");
 
   runner::RenderOptions render_options;

@@ -35,7 +35,15 @@ struct Entry {
   EnvInfo info;
   Factory make;
   Replayer replay;
+  HeuristicPolicy heuristic = nullptr;
 };
+
+void lander_heuristic(const float* obs, int32_t* discrete, float*) {
+  *discrete = box2d::lander_heuristic(obs);
+}
+void lander_heuristic_continuous(const float* obs, int32_t*, float* continuous) {
+  box2d::lander_heuristic_continuous(obs, continuous);
+}
 
 template <class Kernel>
 std::unique_ptr<VectorEnv> make_env(const EnvSpec& spec, const VectorEnvOptions& options,
@@ -138,13 +146,15 @@ const std::vector<Entry>& entries() {
                        LunarLander<false>::kTimeLimit, 200.0),
                   false, true},
                  &make_env<LunarLander<false>>,
-                 &no_golden_replay});
+                 &no_golden_replay,
+                 &lander_heuristic});
     e.push_back({{spec("LunarLanderContinuous-v3", lander_obs,
                        Space::box({-1.0, -1.0}, {1.0, 1.0}, Dtype::Float32),
                        LunarLander<true>::kTimeLimit, 200.0),
                   false, true},
                  &make_env<LunarLander<true>>,
-                 &no_golden_replay});
+                 &no_golden_replay,
+                 &lander_heuristic_continuous});
     return e;
   }();
   return table;
@@ -171,6 +181,18 @@ const std::vector<EnvInfo>& registered_envs() {
 
 const EnvInfo& find_env(std::string_view id) {
   return find_entry(id).info;
+}
+
+HeuristicPolicy find_heuristic(std::string_view id) {
+  const Entry& e = find_entry(id);
+  if (e.heuristic == nullptr) {
+    std::string with;
+    for (const Entry& other : entries())
+      if (other.heuristic) with += (with.empty() ? "" : ", ") + other.info.spec.id;
+    throw InputError("--policy heuristic: " + std::string(id) + " has no heuristic controller (" +
+                     with + " have)");
+  }
+  return e.heuristic;
 }
 
 std::unique_ptr<VectorEnv> make_vector_env(std::string_view id, const VectorEnvOptions& options,

@@ -22,6 +22,13 @@ struct EnvInfo {
 };
 
 const std::vector<EnvInfo>& registered_envs();
+
+// A scripted controller an env ships with (Gymnasium's LunarLander
+// heuristic): one instance's raw observation in, its action out (in
+// `discrete` or the action-dim floats of `continuous`).
+using HeuristicPolicy = void (*)(const float* observation, int32_t* discrete, float* continuous);
+// The env's heuristic; InputError naming the id when it has none.
+HeuristicPolicy find_heuristic(std::string_view id);
 // InputError naming the id (and the known ids) when it is not registered.
 const EnvInfo& find_env(std::string_view id);
 std::unique_ptr<VectorEnv> make_vector_env(std::string_view id, const VectorEnvOptions& options,

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "engine/error.h"
+#include "envs/registry.h"
 #include "runner/run_files.h"
 #include "runner/session.h"
 
@@ -20,10 +21,15 @@ EvalResult evaluate(const EvalOptions& o) {
   ThreadPool pool(o.threads);
   const std::unique_ptr<algos::Actor> actor =
       run.algorithm->actor(pool, o.episodes, seed, algos::ActorUse::Evaluation);
-  load_checkpoint(o.run, find_checkpoint(o.run), actor->checkpoint_buffers());
+  if (o.policy != "latest" && o.policy != "heuristic")
+    throw InputError("--policy must be latest or heuristic, got '" + o.policy + "'");
+  const envs::HeuristicPolicy heuristic =
+      o.policy == "heuristic" ? envs::find_heuristic(actor->env_spec().id) : nullptr;
+  if (!heuristic) load_checkpoint(o.run, find_checkpoint(o.run), actor->checkpoint_buffers());
   actor->reset();
   WrappedVectorEnv& env = actor->env();
   const bool discrete = actor->env_spec().action_space.is_discrete();
+  const size_t d = env.obs_dim(), ad = env.action_dim();
   std::vector<int32_t> int_actions(discrete ? o.episodes : 0);
   std::vector<float> float_actions(discrete ? 0 : o.episodes * env.action_dim());
   std::vector<uint8_t> done(o.episodes, 0);
@@ -32,7 +38,14 @@ EvalResult evaluate(const EvalOptions& o) {
   const uint64_t max_steps =
       env.max_episode_steps() > 0 ? static_cast<uint64_t>(env.max_episode_steps()) : 100000;
   for (uint64_t step = 0; remaining > 0 && step < max_steps; ++step) {
-    actor->draw_actions(step, o.deterministic, int_actions, float_actions);
+    if (heuristic) {
+      const auto obs = env.observations();
+      for (size_t i = 0; i < o.episodes; ++i)
+        heuristic(&obs[i * d], discrete ? &int_actions[i] : nullptr,
+                  discrete ? nullptr : &float_actions[i * ad]);
+    } else {
+      actor->draw_actions(step, o.deterministic, int_actions, float_actions);
+    }
     if (discrete)
       actor->step(std::span<const int32_t>(int_actions));
     else

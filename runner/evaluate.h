@@ -12,6 +12,9 @@ struct EvalOptions {
   std::filesystem::path run;
   size_t episodes = 100;
   bool deterministic = false;  // the policy's mode instead of samples
+  // "latest": the run's newest checkpoint; "heuristic": the env's scripted
+  // controller (LunarLander's) on the run's environment pipeline.
+  std::string policy = "latest";
   int threads = 0;
   long long seed = -1;  // -1: the run's seed (with evaluation's own stream purposes)
 };

@@ -201,6 +201,8 @@ Collected collect(const ExportOptions& o, const algos::AlgorithmConfig& config,
                ad = spec.action_space.flat_size();
   const bool discrete = spec.action_space.is_discrete();
   const bool policy = !checkpoint.empty();
+  const envs::HeuristicPolicy heuristic =
+      o.policy == "heuristic" ? envs::find_heuristic(spec.id) : nullptr;
   if (policy) load_checkpoint(fs::path(o.run_dir), checkpoint, actor->checkpoint_buffers());
   actor->reset();
   WrappedVectorEnv& raw = actor->env();
@@ -272,6 +274,11 @@ Collected collect(const ExportOptions& o, const algos::AlgorithmConfig& config,
     tr.check_growth(complete_steps);
     if (policy) {
       actor->draw_actions(step, o.deterministic, int_actions, float_actions);
+    } else if (heuristic) {
+      const auto current = raw.observations();
+      for (size_t i = 0; i < n; ++i)
+        heuristic(&current[i * d], discrete ? &int_actions[i] : nullptr,
+                  discrete ? nullptr : &float_actions[i * ad]);
     } else if (discrete) {
       for (size_t i = 0; i < n; ++i)
         int_actions[i] = static_cast<int32_t>(
@@ -499,13 +506,13 @@ ExportResult export_dataset(const ExportOptions& o) {
   const StoredRun stored = open_run(run);
   fs::path checkpoint;
   uint64_t policy_step = 0;
-  if (o.policy != "random") {
+  if (o.policy != "random" && o.policy != "heuristic") {
     std::string name;
     if (o.policy.rfind("checkpoint:", 0) == 0)
       name = o.policy.substr(11);
     else if (o.policy != "latest")
-      throw InputError("--policy must be latest, random or checkpoint:step_N, got '" + o.policy +
-                       "'");
+      throw InputError("--policy must be latest, random, heuristic or checkpoint:step_N, got '" +
+                       o.policy + "'");
     checkpoint = find_checkpoint(run, name);
     policy_step = checkpoint_steps(checkpoint.filename().string()).value_or(0);
   }
@@ -538,8 +545,9 @@ ExportResult export_dataset(const ExportOptions& o) {
     });
   const EnvSpec& spec = c.spec;
   const std::string algorithm =
-      o.policy == "random" ? "random"
-                           : algo + " (" + o.policy + ", step " + std::to_string(policy_step) + ")";
+      o.policy == "random" || o.policy == "heuristic"
+          ? o.policy
+          : algo + " (" + o.policy + ", step " + std::to_string(policy_step) + ")";
   const auto start = std::chrono::steady_clock::now();
   std::string where;
   if (o.format == "minari") {

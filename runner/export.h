@@ -13,7 +13,7 @@ struct ExportOptions {
   std::string format;             // minari or d4rl
   uint64_t episodes = 0;          // stop after this many complete episodes
   uint64_t steps = 0;             // ... or once the complete episodes hold this many steps
-  std::string policy = "latest";  // latest, random, checkpoint:step_N
+  std::string policy = "latest";  // latest, random, heuristic (the env's own), checkpoint:step_N
   size_t instances = 64;
   std::optional<std::string>
       out;                 // Minari: the datasets root; D4RL: the file (defaults in RUN_DIR)

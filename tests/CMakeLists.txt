@@ -255,6 +255,14 @@ bad_train_test(conv_kernel_too_large "key 'net.conv_kernels': convolution 0's ke
 bad_train_test(sticky_out_of_range "env.sticky_action_prob must be in \\[0, 1\\], got 1.5"
                ${MINATAR_DQN} --set env.sticky_action_prob=1.5)
 bad_train_test(unknown_game "unknown env id 'MinAtar/Pong-v0'" ${MINATAR_DQN} --set env_id=MinAtar/Pong-v0)
+# LunarLander (Box2D).
+set(LUNAR_PPO ${CONFIGS}/ppo/lunarlander.toml)
+bad_train_test(lunar_gravity "key 'env.gravity' must be in \\(-12, 0\\)" ${LUNAR_PPO} --set env.gravity=-13)
+bad_train_test(lunar_no_time_limit "LunarLander needs a time limit" ${LUNAR_PPO} --set env.max_episode_steps=0)
+cli_test(bad.envcheck_box2d 2 "LunarLander-v3 has no golden transitions to replay"
+         envcheck LunarLander-v3 ${DATA}/cartpole_transitions.csv)
+cli_test(bench_env_lunar 0 "LunarLander-v3 \\(exact physics\\): 64 instances"
+         bench env LunarLander-v3 --num-envs 64 --steps 20 --threads 2)
 bad_train_test(pixel_buffer_too_large "dqn.buffer_size. needs about 658.5 GiB .the replay"
                ${CONFIGS}/book/dqn_breakout.toml --set dqn.buffer_size=100000000)
 bad_train_test(no_env_id "no_env_id.toml: key 'env_id' is required" ${DATA}/bad/no_env_id.toml)

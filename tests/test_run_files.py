@@ -5,6 +5,7 @@ first divergent update after a checkpoint is tampered with; corrupt or foreign
 files and unwritable folders are clean errors (exit 2) that leave the previous
 checkpoint untouched. Usage: test_run_files.py LOCKSTEP CONFIGS_DIR"""
 import glob
+import json
 import os
 import shutil
 import subprocess
@@ -73,6 +74,14 @@ class RunFiles(unittest.TestCase):
                              "--set", "dqn.target_every=400", "--set", "dqn.prioritized=true",
                              "--set", "dqn.n_step=3", "--set", "dqn.double_q=true",
                              "--set", "net.dueling=true"]),
+            # LunarLander: Box2D worlds rebuilt from their action logs on resume,
+            # checkpoints taken mid-episode (discrete and continuous actions).
+            "ppo_lunar": (f"{CONFIGS}/ppo/lunarlander.toml",
+                          ["--total-steps", 30 * 16 * 64, "--set", "ppo.rollout_steps=64",
+                           "--set", "ppo.minibatches=4", "--set", "ppo.epochs=2"]),
+            "ppo_lunar_continuous": (f"{CONFIGS}/ppo/lunarlander_continuous.toml",
+                                     ["--total-steps", 30 * 16 * 64, "--set", "ppo.rollout_steps=64",
+                                      "--set", "ppo.minibatches=4", "--set", "ppo.epochs=2"]),
         }
         cls.reference = {}
         for name, (config, extra) in cls.cases.items():
@@ -105,6 +114,20 @@ class RunFiles(unittest.TestCase):
                 out = run("resume", copy, "--threads", threads)
                 self.assertEqual(digest_of(out), digest, f"{name} from {checkpoint}")
                 self.assert_same_logs(logs(copy), reference_logs)
+
+    def test_heuristic_policy_flies_lunar_lander_only(self):
+        # Gymnasium's heuristic lands (its mean over 1000 episodes: 243); an
+        # untrained policy of 30 short updates does not.
+        out = run("eval", f"{self.work}/ppo_lunar", "--policy", "heuristic", "--episodes", 50,
+                  "--json")
+        self.assertGreater(json.loads(out)["mean_return"], 150)
+        out = run("eval", f"{self.work}/ppo_lunar", "--episodes", 50, "--json")
+        self.assertLess(json.loads(out)["mean_return"], 100)
+        out = run("export", f"{self.work}/ppo_lunar_continuous", "--policy", "heuristic",
+                  "--episodes", 5, "--format", "d4rl", "--out", f"{self.work}/heuristic.hdf5")
+        self.assertIn("(heuristic)", out)
+        out = run("eval", f"{self.work}/ppo", "--policy", "heuristic", expect=2)
+        self.assertIn("CartPole-v1 has no heuristic controller", out)
 
     def test_render_draws_a_grid_run_and_refuses_others(self):
         gif = f"{self.work}/breakout.gif"

@@ -120,6 +120,9 @@ learning_test(a2c_cartpole a2c/cartpole.toml --min-return 475)
 learning_test(dqn_cartpole dqn/cartpole.toml --eval-min-return 475)
 # MinAtar Breakout, short: PPO (the preset, 500k steps) well above the random
 # policy's 0.4.
+# 300k of the preset's 1M steps (~14 s on one thread): measured 22.6 / 39.7 / 47.4
+# for seeds 1-3, where a random policy scores -184.
+learning_test(ppo_lunarlander ppo/lunarlander.toml --set total_steps=300000 --min-return 0)
 learning_test(ppo_minatar_breakout ppo/minatar_breakout.toml --set total_steps=500000 --min-return 3)
 # The book's tabular presets, shortened: greedy evaluation (one episode per
 # instance, instance i acting with agent i mod 100's table). Q-learning takes

@@ -278,14 +278,20 @@ int run(int argc, char** argv) {
 
   runner::RenderOptions render_options;
   auto* render = app.add_subcommand(
-      "render", "watch a trained policy play: an animated GIF of a grid env's frames (MinAtar)");
+      "render",
+      "watch a trained policy play: an animated GIF of a grid env's frames (MinAtar) or of a "
+      "Box2D env's scene (LunarLander)");
   render->add_option("RUN_DIR", render_options.run, "run folder")->required();
   render->add_option("--out", render_options.out, "the GIF to write")->required();
   render->add_option("--episodes", render_options.episodes, "episodes, one after the other")
       ->check(whole(1, 1000));
   render->add_flag("--deterministic", render_options.deterministic,
                    "take the policy's mode instead of sampling");
-  render->add_option("--scale", render_options.scale, "pixels a cell")->check(whole(2, 64));
+  render->add_option("--scale", render_options.scale, "pixels a cell (a scene: a metre)")
+      ->check(whole(2, 64));
+  render->add_option("--policy", render_options.policy,
+                     "latest (the run's newest checkpoint) or heuristic (the env's scripted "
+                     "controller: LunarLander's)");
   render->add_option("--delay", render_options.delay_cs, "hundredths of a second a frame")
       ->check(whole(1, 1000));
   render->add_option("--max-frames", render_options.max_frames, "stop after this many frames")

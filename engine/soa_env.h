@@ -76,6 +76,10 @@ template <class K>
 concept HasStepDraws = requires {
   K::kStepDraws;
 };
+template <class K>
+concept DrawsScenes = requires(const K& k, Scene& s) {
+  k.draw_scene(size_t{0}, s);
+};
 }  // namespace detail
 
 template <class Kernel>
@@ -135,6 +139,16 @@ class SoaVectorEnv final : public VectorEnv {
       views.push_back(view_of(name, values, StatePart::Environment));
     });
     return views;
+  }
+
+  bool draw_scene(size_t i, Scene& scene) const override {
+    if constexpr (detail::DrawsScenes<Kernel>) {
+      if (i >= num_envs_) return false;
+      kernel_.draw_scene(i, scene);
+      return true;
+    } else {
+      return false;
+    }
   }
 
   std::vector<BufferView> state_buffers() override {

@@ -7,6 +7,7 @@
 // the new episode and `final_observations()` the last one of the old episode,
 // so truncated episodes can be bootstrapped. There is one virtual call per
 // batch, never per instance.
+#include <array>
 #include <cstdint>
 #include <span>
 #include <utility>
@@ -68,6 +69,19 @@ inline StreamPurpose step_purpose_for(StreamPurpose reset) {
   }
 }
 
+// A picture of one instance as filled polygons in world units, y up, drawn
+// in order (Box2D envs; `lockstep render` rasterises it). Colours index
+// Scene::Colour.
+struct Scene {
+  enum Colour : uint8_t { kSky, kGround, kBody, kBodyEdge, kFlag, kPole, kColours };
+  struct Polygon {
+    Colour colour;
+    std::vector<std::array<float, 2>> points;
+  };
+  float width = 0, height = 0;
+  std::vector<Polygon> polygons;
+};
+
 struct EpisodeEnd {
   uint32_t instance;
   int32_t length;
@@ -101,6 +115,9 @@ class VectorEnv {
   // The environment's own physical state, one array per component with one
   // value per instance, named as Gymnasium's state (for datasets and replays).
   virtual std::vector<BufferView> physics_state() = 0;
+  // Fills `scene` with instance i as it is now, if the env can draw itself
+  // as polygons (Box2D envs); false otherwise.
+  virtual bool draw_scene(size_t /*instance*/, Scene& /*scene*/) const { return false; }
 
   // The observation space's dtype: Float32, or UInt8 (MinAtar's 0/1 grids).
   Dtype observation_dtype() const { return spec_.observation_space.dtype; }

@@ -1,9 +1,11 @@
 #include "runner/render.h"
 
 #include <algorithm>
+#include <cmath>
 #include <memory>
 
 #include "engine/error.h"
+#include "envs/registry.h"
 #include "io/gif.h"
 #include "runner/run_files.h"
 #include "runner/session.h"
@@ -36,6 +38,90 @@ void draw(const uint8_t* grid, size_t h, size_t w, size_t c, int scale, std::vec
     }
 }
 
+// Gymnasium's LunarLander colours, in Scene::Colour's order.
+const std::vector<io::GifColor> kScenePalette = {{0, 0, 0},     {255, 255, 255}, {128, 102, 230},
+                                                 {77, 77, 128}, {204, 204, 0},   {255, 255, 255}};
+
+// The scene's polygons filled in order (even-odd rule, at pixel centres)
+// into a width x height image; y is up in the scene, down in the image.
+void rasterise(const Scene& scene, int width, int height, std::vector<uint8_t>& px) {
+  const size_t w = static_cast<size_t>(width);
+  px.assign(w * static_cast<size_t>(height), Scene::kSky);
+  const float sx = static_cast<float>(width) / scene.width;
+  const float sy = static_cast<float>(height) / scene.height;
+  std::vector<float> crossings;
+  for (const Scene::Polygon& polygon : scene.polygons) {
+    const auto& p = polygon.points;
+    for (int row = 0; row < height; ++row) {
+      const float y = (static_cast<float>(height - row) - 0.5f) / sy;
+      crossings.clear();
+      for (size_t k = 0; k < p.size(); ++k) {
+        const auto& a = p[k];
+        const auto& b = p[(k + 1) % p.size()];
+        if ((a[1] <= y) != (b[1] <= y))
+          crossings.push_back(a[0] + (y - a[1]) * (b[0] - a[0]) / (b[1] - a[1]));
+      }
+      std::sort(crossings.begin(), crossings.end());
+      for (size_t k = 0; k + 1 < crossings.size(); k += 2) {
+        const int first = std::max(0, static_cast<int>(std::ceil(crossings[k] * sx - 0.5f)));
+        const int last =
+            std::min(width - 1, static_cast<int>(std::floor(crossings[k + 1] * sx - 0.5f)));
+        for (int x = first; x <= last; ++x)
+          px[static_cast<size_t>(row) * w + static_cast<size_t>(x)] = polygon.colour;
+      }
+    }
+  }
+}
+
+// Envs that draw themselves as polygons (Box2D's): one frame a step. The
+// step that ends an episode also builds the next one's world, so an episode's
+// last frame is its state before that step.
+RenderResult render_scene(const RenderOptions& o, algos::Actor& actor) {
+  const envs::HeuristicPolicy heuristic =
+      o.policy == "heuristic" ? envs::find_heuristic(actor.env_spec().id) : nullptr;
+  if (!heuristic) load_checkpoint(o.run, find_checkpoint(o.run), actor.checkpoint_buffers());
+  actor.reset();
+  WrappedVectorEnv& env = actor.env();
+  Scene scene;
+  env.draw_scene(0, scene);
+  // --scale: pixels a metre (16: LunarLander's 20 x 13.3 m as 320 x 213).
+  const int width = static_cast<int>(std::lround(scene.width * static_cast<float>(o.scale)));
+  const int height = static_cast<int>(std::lround(scene.height * static_cast<float>(o.scale)));
+  const bool discrete = actor.env_spec().action_space.is_discrete();
+  std::vector<int32_t> int_actions(discrete ? 1 : 0);
+  std::vector<float> float_actions(discrete ? 0 : env.action_dim());
+  RenderResult result;
+  result.env_id = actor.env_spec().id;
+  std::vector<std::vector<uint8_t>> frames;
+  std::vector<uint8_t> px;
+  rasterise(scene, width, height, px);
+  frames.push_back(px);
+  for (uint64_t step = 0; result.returns.size() < o.episodes; ++step) {
+    if (frames.size() >= o.max_frames) {
+      result.cut = true;
+      break;
+    }
+    if (heuristic)
+      heuristic(env.observations().data(), discrete ? int_actions.data() : nullptr,
+                discrete ? nullptr : float_actions.data());
+    else
+      actor.draw_actions(step, o.deterministic, int_actions, float_actions);
+    if (discrete)
+      actor.step(std::span<const int32_t>(int_actions));
+    else
+      actor.step(std::span<const float>(float_actions));
+    for (const EpisodeEnd& e : env.finished_episodes()) result.returns.push_back(e.episode_return);
+    if (result.returns.size() >= o.episodes) break;
+    env.draw_scene(0, scene);
+    rasterise(scene, width, height, px);
+    frames.push_back(px);
+  }
+  result.frames = frames.size();
+  io::write_gif(o.out, static_cast<uint32_t>(width), static_cast<uint32_t>(height), kScenePalette,
+                frames, o.delay_cs);
+  return result;
+}
+
 }  // namespace
 
 RenderResult render(const RenderOptions& o) {
@@ -46,12 +132,16 @@ RenderResult render(const RenderOptions& o) {
     if (!io::is_gif(o.out))
       throw InputError(o.out.string() + " exists and is not a GIF: not replaced");
   }
+  if (o.policy != "latest" && o.policy != "heuristic")
+    throw InputError("--policy must be latest or heuristic, got '" + o.policy + "'");
   const StoredRun run = open_run(o.run);
   const uint64_t seed = o.seed >= 0 ? static_cast<uint64_t>(o.seed) : run.algorithm->seed();
   ThreadPool pool(1);
   const std::unique_ptr<algos::Actor> actor =
       run.algorithm->actor(pool, 1, seed, algos::ActorUse::Evaluation);
   const EnvSpec& spec = actor->env_spec();
+  Scene scene;
+  if (actor->env().draw_scene(0, scene)) return render_scene(o, *actor);
   const auto& shape = spec.observation_space.shape;
   const bool frames_stacked = spec.frame_stack > 1;  // the pixel pipeline: grayscale frames
   if (spec.observation_space.dtype != Dtype::UInt8 || shape.size() != 3 ||

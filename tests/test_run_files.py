@@ -126,6 +126,11 @@ class RunFiles(unittest.TestCase):
         out = run("export", f"{self.work}/ppo_lunar_continuous", "--policy", "heuristic",
                   "--episodes", 5, "--format", "d4rl", "--out", f"{self.work}/heuristic.hdf5")
         self.assertIn("(heuristic)", out)
+        gif = f"{self.work}/lander.gif"
+        out = run("render", f"{self.work}/ppo_lunar", "--out", gif, "--policy", "heuristic")
+        self.assertIn("LunarLander-v3:", out)
+        with open(gif, "rb") as f:
+            self.assertEqual(f.read(6), b"GIF89a")
         out = run("eval", f"{self.work}/ppo", "--policy", "heuristic", expect=2)
         self.assertIn("CartPole-v1 has no heuristic controller", out)
 

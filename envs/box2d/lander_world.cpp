@@ -167,6 +167,51 @@ std::array<float, 6> LanderWorld::lander_pose() const {
   return {p.x, p.y, lander_->GetAngle(), v.x, v.y, lander_->GetAngularVelocity()};
 }
 
+void LanderWorld::draw(Scene& scene) const {
+  scene.width = static_cast<float>(W);
+  scene.height = static_cast<float>(H);
+  scene.polygons.clear();
+  if (!world_) return;
+  scene.polygons.push_back(
+      {Scene::kGround, {{0, 0}, {float(W), 0}, {float(W), float(H)}, {0, float(H)}}});
+  for (int k = 0; k + 1 < CHUNKS; ++k) {  // Gymnasium's sky_polys: terrain edge up to H
+    const float x0 = static_cast<float>(W / (CHUNKS - 1) * k);
+    const float x1 = static_cast<float>(W / (CHUNKS - 1) * (k + 1));
+    scene.polygons.push_back({Scene::kSky,
+                              {{x0, static_cast<float>(smooth_y_[k])},
+                               {x1, static_cast<float>(smooth_y_[k + 1])},
+                               {x1, static_cast<float>(H)},
+                               {x0, static_cast<float>(H)}}});
+  }
+  for (const b2Body* body : {lander_, legs_[0], legs_[1]})
+    for (const b2Fixture* f = body->GetFixtureList(); f; f = f->GetNext()) {
+      const auto* shape = static_cast<const b2PolygonShape*>(f->GetShape());
+      Scene::Polygon outline{Scene::kBodyEdge, {}}, fill{Scene::kBody, {}};
+      const b2Vec2 centre = body->GetWorldCenter();
+      for (int v = 0; v < shape->m_count; ++v) {
+        const b2Vec2 p = b2Mul(body->GetTransform(), shape->m_vertices[v]);
+        outline.points.push_back({p.x, p.y});
+        // The fill, shrunk towards the centre by a little: the edge shows.
+        const b2Vec2 in = centre + 0.8f * (p - centre);
+        fill.points.push_back({in.x, in.y});
+      }
+      scene.polygons.push_back(std::move(outline));
+      scene.polygons.push_back(std::move(fill));
+    }
+  // The helipad's flags: a pole 50 px high and a pennant, at x1 = 8 and x2 = 12.
+  for (const double x :
+       {W / (CHUNKS - 1) * (CHUNKS / 2 - 1), W / (CHUNKS - 1) * (CHUNKS / 2 + 1)}) {
+    const float px = static_cast<float>(x), y1 = static_cast<float>(helipad_y),
+                y2 = static_cast<float>(helipad_y + 50 / SCALE), pole = 1.0f / SCALE;
+    scene.polygons.push_back(
+        {Scene::kPole, {{px, y1}, {px + pole, y1}, {px + pole, y2}, {px, y2}}});
+    scene.polygons.push_back({Scene::kFlag,
+                              {{px, y2},
+                               {px, y2 - 10 / float(SCALE)},
+                               {px + 25 / float(SCALE), y2 - 5 / float(SCALE)}}});
+  }
+}
+
 void LanderWorld::ContactDetector::BeginContact(b2Contact* contact) {
   const b2Body* a = contact->GetFixtureA()->GetBody();
   const b2Body* b = contact->GetFixtureB()->GetBody();

@@ -17,6 +17,8 @@
 #include <cstdint>
 #include <optional>
 
+#include "engine/vector_env.h"
+
 namespace lockstep::envs::box2d {
 
 // Gymnasium's constants, with its names.
@@ -71,8 +73,9 @@ class LanderWorld {
   // Box2D's float32 state of the lander (a checkpoint keeps these to prove a
   // rebuilt world equals the one it replaces).
   std::array<float, 6> lander_pose() const;
-  // The terrain's 11 smoothed heights (rendering).
-  const std::array<double, CHUNKS>& smooth_y() const { return smooth_y_; }
+  // The picture Gymnasium's render draws: the sky above the terrain, the
+  // lander and its legs, the helipad's flags (not the particles).
+  void draw(Scene& scene) const;
   bool game_over() const { return game_over_; }  // the lander's body touched the ground
   const b2Body* lander() const { return lander_; }
   const b2Body* leg(int k) const { return legs_[k]; }

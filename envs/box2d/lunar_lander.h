@@ -217,6 +217,7 @@ struct LunarLander {
   }
 
   const LanderWorld& world(size_t i) const { return *worlds[i]; }
+  void draw_scene(size_t i, Scene& scene) const { worlds[i]->draw(scene); }
 
  private:
   LanderReadout advance(size_t i, const EngineCommand& engines, double d0, double d1) {

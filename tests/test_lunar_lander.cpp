@@ -387,6 +387,29 @@ TEST(LunarLander, AnAlteredActionLogIsRefusedByInstance) {
   }
 }
 
+TEST(LunarLander, AnEpisodeLongerThanItsLogIsRefused) {
+  ThreadPool pool(1);
+  VectorEnvOptions options;
+  options.num_envs = 4;
+  auto a = envs::make_vector_env("LunarLander-v3", options, pool);
+  auto b = envs::make_vector_env("LunarLander-v3", options, pool);
+  std::vector<int32_t> discrete(4);
+  std::vector<float> continuous;
+  a->reset(5);
+  b->reset(5);
+  step(*a, 0, discrete, continuous);
+  copy_state(*a, *b);
+  for (const BufferView& v : b->state_buffers())
+    if (v.name == "episode_steps") static_cast<int32_t*>(v.data)[2] = 5000;
+  try {
+    step(*b, 1, discrete, continuous);
+    FAIL() << "an episode past its log was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("instance 2's episode_steps 5000"), std::string::npos)
+        << e.what();
+  }
+}
+
 TEST(LunarLander, BadOptionsAreRefused) {
   ThreadPool pool(1);
   VectorEnvOptions options;

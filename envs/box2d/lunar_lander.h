@@ -295,6 +295,10 @@ struct LunarLander {
     const uint64_t target_history = history[i];
     const uint64_t target_counter = draws.counter[i];
     const int32_t steps = episode_steps[i];
+    if (steps < 0 || static_cast<size_t>(steps) > log_length)
+      throw InputError("LunarLander: instance " + std::to_string(i) + "'s episode_steps " +
+                       std::to_string(steps) + " is outside its action log (0.." +
+                       std::to_string(log_length) + ")");
     const double target_shaping = prev_shaping[i];
     std::array<float, 6> target_pose;
     std::copy(&lander_pose[i * 6], &lander_pose[i * 6] + 6, target_pose.begin());

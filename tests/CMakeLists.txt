@@ -261,6 +261,8 @@ bad_train_test(unknown_game "unknown env id 'MinAtar/Pong-v0'" ${MINATAR_DQN} --
 # LunarLander (Box2D).
 set(LUNAR_PPO ${CONFIGS}/ppo/lunarlander.toml)
 bad_train_test(lunar_gravity "key 'env.gravity' must be in \\(-12, 0\\)" ${LUNAR_PPO} --set env.gravity=-13)
+bad_train_test(lunar_log_too_large "LunarLander with 1024 instances and a 100000000-step time limit needs about"
+               ${LUNAR_PPO} --set num_envs=1024 --set ppo.rollout_steps=64 --set env.max_episode_steps=100000000)
 bad_train_test(lunar_no_time_limit "LunarLander needs a time limit" ${LUNAR_PPO} --set env.max_episode_steps=0)
 cli_test(bad.envcheck_box2d 2 "LunarLander-v3 has no golden transitions to replay"
          envcheck LunarLander-v3 ${DATA}/cartpole_transitions.csv)

@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "engine/error.h"
+#include "engine/memory.h"
 #include "engine/rng.h"
 #include "engine/soa_array.h"
 #include "engine/soa_env.h"
@@ -118,6 +119,15 @@ struct LunarLander {
   }
 
   void resize(size_t n) {
+    // A world's Box2D heap besides the object itself: its block allocator's
+    // chunks and broad-phase buffers, about 8 chunks of 16 KiB (an estimate).
+    constexpr long double kWorldHeap = 128 * 1024;
+    MemoryBudget()
+        .add("the action logs", {static_cast<long double>(n), static_cast<long double>(log_length),
+                                 kActionDim, sizeof(Action)})
+        .add("the Box2D worlds", {static_cast<long double>(n), sizeof(LanderWorld) + kWorldHeap})
+        .check("LunarLander with " + std::to_string(n) + " instances and a " +
+               std::to_string(log_length) + "-step time limit");
     prev_shaping.assign(n, 0.0);
     wind_idx.assign(n, 0);
     torque_idx.assign(n, 0);

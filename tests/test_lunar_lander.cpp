@@ -362,7 +362,11 @@ TEST(LunarLander, StateBuffersResumeExactly) {
   }
 }
 
-TEST(LunarLander, AnAlteredActionLogIsRefusedByInstance) {
+// Steps env a 20 times, copies its state into a fresh env b, lets `alter`
+// change b's buffer `name`, then expects b's next step to refuse the state
+// with a message containing `expected`.
+template <class Alter>
+void expect_refused(const char* name, Alter alter, const std::string& expected) {
   ThreadPool pool(1);
   VectorEnvOptions options;
   options.num_envs = 8;
@@ -375,39 +379,27 @@ TEST(LunarLander, AnAlteredActionLogIsRefusedByInstance) {
   for (uint32_t t = 0; t < 20; ++t) step(*a, t, discrete, continuous);
   copy_state(*a, *b);
   for (const BufferView& v : b->state_buffers())
-    if (v.name == "action_log") {
-      int32_t* log = static_cast<int32_t*>(v.data) + 3 * 1000;  // instance 3's first action
-      *log = (*log + 1) % 4;
-    }
+    if (v.name == name) alter(static_cast<int32_t*>(v.data));
   try {
     step(*b, 20, discrete, continuous);
-    FAIL() << "an altered log was accepted";
+    FAIL() << name << ": an altered state was accepted";
   } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("instance 3'"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
   }
 }
 
+TEST(LunarLander, AnAlteredActionLogIsRefusedByInstance) {
+  expect_refused(
+      "action_log",
+      [](int32_t* log) {
+        log[3 * 1000] = (log[3 * 1000] + 1) % 4;  // instance 3's first action
+      },
+      "instance 3'");
+}
+
 TEST(LunarLander, AnEpisodeLongerThanItsLogIsRefused) {
-  ThreadPool pool(1);
-  VectorEnvOptions options;
-  options.num_envs = 4;
-  auto a = envs::make_vector_env("LunarLander-v3", options, pool);
-  auto b = envs::make_vector_env("LunarLander-v3", options, pool);
-  std::vector<int32_t> discrete(4);
-  std::vector<float> continuous;
-  a->reset(5);
-  b->reset(5);
-  step(*a, 0, discrete, continuous);
-  copy_state(*a, *b);
-  for (const BufferView& v : b->state_buffers())
-    if (v.name == "episode_steps") static_cast<int32_t*>(v.data)[2] = 5000;
-  try {
-    step(*b, 1, discrete, continuous);
-    FAIL() << "an episode past its log was accepted";
-  } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("instance 2's episode_steps 5000"), std::string::npos)
-        << e.what();
-  }
+  expect_refused(
+      "episode_steps", [](int32_t* steps) { steps[2] = 5000; }, "instance 2's episode_steps 5000");
 }
 
 TEST(LunarLander, BadOptionsAreRefused) {

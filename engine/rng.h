@@ -57,6 +57,11 @@ inline bool lemire_accept(uint32_t word, uint32_t n, uint32_t& value) {
   return low >= n || low >= static_cast<uint32_t>(-n) % n;
 }
 
+// A double in [0, 1) from the 53 high bits of a 64-bit word (every multiple of 2^-53).
+inline double unit_double(uint64_t word) {
+  return static_cast<double>(word >> 11) * 0x1p-53;
+}
+
 struct RngStream {
   uint64_t seed = 0;
   uint32_t purpose = 0;
@@ -87,7 +92,7 @@ struct RngStream {
   // [0, 1) with 24 random bits: every float32 multiple of 2^-24.
   float uniform_float() { return static_cast<float>(next_u32() >> 8) * 0x1p-24f; }
   // [0, 1) with 53 random bits: every double multiple of 2^-53.
-  double uniform_double() { return static_cast<double>(next_u64() >> 11) * 0x1p-53; }
+  double uniform_double() { return unit_double(next_u64()); }
   // NumPy's Generator.uniform formula: low + (high - low) * U[0, 1).
   double uniform(double low, double high) { return low + (high - low) * uniform_double(); }
   // Uniform integer in [0, n) without modulo bias (Lemire's multiply-and-reject).

@@ -55,7 +55,7 @@ struct StepDraws {
   double uniform(size_t i, double low, double high) {
     const uint64_t hi = next_u32(i);
     const uint64_t word = (hi << 32) | next_u32(i);
-    return low + (high - low) * (static_cast<double>(word >> 11) * 0x1p-53);
+    return low + (high - low) * unit_double(word);
   }
 };
 

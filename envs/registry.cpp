@@ -195,6 +195,14 @@ HeuristicPolicy find_heuristic(std::string_view id) {
   return e.heuristic;
 }
 
+void act_heuristic(HeuristicPolicy heuristic, std::span<const float> observations, size_t n,
+                   size_t obs_dim, size_t action_dim, std::span<int32_t> discrete,
+                   std::span<float> continuous) {
+  for (size_t i = 0; i < n; ++i)
+    heuristic(&observations[i * obs_dim], discrete.empty() ? nullptr : &discrete[i],
+              continuous.empty() ? nullptr : &continuous[i * action_dim]);
+}
+
 std::unique_ptr<VectorEnv> make_vector_env(std::string_view id, const VectorEnvOptions& options,
                                            ThreadPool& pool) {
   const Entry& e = find_entry(id);

@@ -1,6 +1,7 @@
 #pragma once
 // Environments by Gymnasium id.
 #include <memory>
+#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -29,6 +30,11 @@ const std::vector<EnvInfo>& registered_envs();
 using HeuristicPolicy = void (*)(const float* observation, int32_t* discrete, float* continuous);
 // The env's heuristic; InputError naming the id when it has none.
 HeuristicPolicy find_heuristic(std::string_view id);
+// The heuristic's actions for n instances' observations (n x obs_dim) into
+// `discrete` (n) or `continuous` (n x action_dim), whichever the env takes.
+void act_heuristic(HeuristicPolicy heuristic, std::span<const float> observations, size_t n,
+                   size_t obs_dim, size_t action_dim, std::span<int32_t> discrete,
+                   std::span<float> continuous);
 // InputError naming the id (and the known ids) when it is not registered.
 const EnvInfo& find_env(std::string_view id);
 std::unique_ptr<VectorEnv> make_vector_env(std::string_view id, const VectorEnvOptions& options,

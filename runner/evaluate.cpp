@@ -39,10 +39,8 @@ EvalResult evaluate(const EvalOptions& o) {
       env.max_episode_steps() > 0 ? static_cast<uint64_t>(env.max_episode_steps()) : 100000;
   for (uint64_t step = 0; remaining > 0 && step < max_steps; ++step) {
     if (heuristic) {
-      const auto obs = env.observations();
-      for (size_t i = 0; i < o.episodes; ++i)
-        heuristic(&obs[i * d], discrete ? &int_actions[i] : nullptr,
-                  discrete ? nullptr : &float_actions[i * ad]);
+      envs::act_heuristic(heuristic, env.observations(), o.episodes, d, ad, int_actions,
+                          float_actions);
     } else {
       actor->draw_actions(step, o.deterministic, int_actions, float_actions);
     }

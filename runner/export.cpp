@@ -275,10 +275,7 @@ Collected collect(const ExportOptions& o, const algos::AlgorithmConfig& config,
     if (policy) {
       actor->draw_actions(step, o.deterministic, int_actions, float_actions);
     } else if (heuristic) {
-      const auto current = raw.observations();
-      for (size_t i = 0; i < n; ++i)
-        heuristic(&current[i * d], discrete ? &int_actions[i] : nullptr,
-                  discrete ? nullptr : &float_actions[i * ad]);
+      envs::act_heuristic(heuristic, raw.observations(), n, d, ad, int_actions, float_actions);
     } else if (discrete) {
       for (size_t i = 0; i < n; ++i)
         int_actions[i] = static_cast<int32_t>(

@@ -102,8 +102,8 @@ RenderResult render_scene(const RenderOptions& o, algos::Actor& actor) {
       break;
     }
     if (heuristic)
-      heuristic(env.observations().data(), discrete ? int_actions.data() : nullptr,
-                discrete ? nullptr : float_actions.data());
+      envs::act_heuristic(heuristic, env.observations(), 1, env.obs_dim(), env.action_dim(),
+                          int_actions, float_actions);
     else
       actor.draw_actions(step, o.deterministic, int_actions, float_actions);
     if (discrete)

@@ -77,8 +77,6 @@ class LanderWorld {
   // lander and its legs, the helipad's flags (not the particles).
   void draw(Scene& scene) const;
   bool game_over() const { return game_over_; }  // the lander's body touched the ground
-  const b2Body* lander() const { return lander_; }
-  const b2Body* leg(int k) const { return legs_[k]; }
 
  private:
   struct ContactDetector final : b2ContactListener {

@@ -2,6 +2,7 @@
 
 #include <gif_lib.h>
 
+#include <algorithm>
 #include <fstream>
 #include <memory>
 
@@ -47,10 +48,31 @@ void write_gif(const std::filesystem::path& path, uint32_t width, uint32_t heigh
   ok = ok && EGifPutExtensionLeader(gif, APPLICATION_EXT_FUNC_CODE) == GIF_OK &&
        EGifPutExtensionBlock(gif, 11, "NETSCAPE2.0") == GIF_OK &&
        EGifPutExtensionBlock(gif, 3, loop) == GIF_OK && EGifPutExtensionTrailer(gif) == GIF_OK;
+  const std::vector<uint8_t>* previous = nullptr;
+  std::vector<uint8_t> patch;
   for (const auto& frame : frames) {
     if (!ok) break;
     if (frame.size() != static_cast<size_t>(width) * height)
       throw InputError(where + "a frame of the wrong size");
+    // After the first frame, only the rectangle around the pixels that
+    // changed (at least one pixel), drawn over the frame before.
+    uint32_t left = 0, top = 0, right = width, bottom = height;
+    if (previous) {
+      left = width;
+      top = height;
+      right = bottom = 0;
+      for (uint32_t y = 0; y < height; ++y)
+        for (uint32_t x = 0; x < width; ++x) {
+          const size_t k = static_cast<size_t>(y) * width + x;
+          if (frame[k] == (*previous)[k]) continue;
+          left = std::min(left, x);
+          right = std::max(right, x + 1);
+          top = std::min(top, y);
+          bottom = std::max(bottom, y + 1);
+        }
+      if (right == 0) left = top = 0, right = bottom = 1;  // no change
+    }
+    previous = &frame;
     GraphicsControlBlock control{};
     control.DisposalMode = DISPOSE_DO_NOT;
     control.DelayTime = delay_cs;
@@ -58,11 +80,14 @@ void write_gif(const std::filesystem::path& path, uint32_t width, uint32_t heigh
     GifByteType extension[4];
     EGifGCBToExtension(&control, extension);
     ok = EGifPutExtension(gif, GRAPHICS_EXT_FUNC_CODE, 4, extension) == GIF_OK &&
-         EGifPutImageDesc(gif, 0, 0, static_cast<int>(width), static_cast<int>(height), false,
+         EGifPutImageDesc(gif, static_cast<int>(left), static_cast<int>(top),
+                          static_cast<int>(right - left), static_cast<int>(bottom - top), false,
                           nullptr) == GIF_OK;
-    for (uint32_t y = 0; ok && y < height; ++y)
-      ok = EGifPutLine(gif, const_cast<GifPixelType*>(&frame[static_cast<size_t>(y) * width]),
-                       static_cast<int>(width)) == GIF_OK;
+    for (uint32_t y = top; ok && y < bottom; ++y) {
+      patch.assign(&frame[static_cast<size_t>(y) * width + left],
+                   &frame[static_cast<size_t>(y) * width + right]);
+      ok = EGifPutLine(gif, patch.data(), static_cast<int>(right - left)) == GIF_OK;
+    }
   }
   if (!ok) throw InputError(where + "cannot encode the GIF: " + GifErrorString(gif->Error));
   // Closing writes the trailer into `bytes`; only then is the file whole.

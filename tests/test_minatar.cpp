@@ -296,13 +296,28 @@ TEST(Gif, FramesDecodeToTheIndicesWritten) {
   EXPECT_EQ(gif->SWidth, 6);
   EXPECT_EQ(gif->SHeight, 4);
   ASSERT_EQ(gif->ImageCount, 2);
+  // Frames after the first hold only the rectangle that changed, drawn over
+  // the one before (disposal "do not dispose"); composited, each is whole.
+  std::vector<uint8_t> canvas(24, 255);
   for (int f = 0; f < 2; ++f) {
     const SavedImage& image = gif->SavedImages[f];
-    for (size_t k = 0; k < 24; ++k) EXPECT_EQ(image.RasterBits[k], frames[f][k]) << f << " " << k;
+    const GifImageDesc& desc = image.ImageDesc;
+    for (int y = 0; y < desc.Height; ++y)
+      for (int x = 0; x < desc.Width; ++x)
+        canvas[static_cast<size_t>((desc.Top + y) * 6 + desc.Left + x)] =
+            image.RasterBits[y * desc.Width + x];
+    for (size_t k = 0; k < 24; ++k) EXPECT_EQ(canvas[k], frames[f][k]) << f << " " << k;
     GraphicsControlBlock control;
     ASSERT_EQ(DGifSavedExtensionToGCB(gif, f, &control), GIF_OK);
     EXPECT_EQ(control.DelayTime, 7);
+    EXPECT_EQ(control.DisposalMode, DISPOSE_DO_NOT);
   }
+  // Pixels 5 (x 5, y 0) and 23 (x 5, y 3) changed: a 1 x 4 column.
+  EXPECT_EQ(gif->SavedImages[0].ImageDesc.Width * gif->SavedImages[0].ImageDesc.Height, 24);
+  EXPECT_EQ(gif->SavedImages[1].ImageDesc.Left, 5);
+  EXPECT_EQ(gif->SavedImages[1].ImageDesc.Top, 0);
+  EXPECT_EQ(gif->SavedImages[1].ImageDesc.Width, 1);
+  EXPECT_EQ(gif->SavedImages[1].ImageDesc.Height, 4);
   EXPECT_EQ(gif->SColorMap->Colors[1].Red, 255);
   DGifCloseFile(gif, &error);
   std::filesystem::remove_all(dir);

@@ -10,6 +10,8 @@
 #include "engine/rng.h"
 #include "engine/thread_pool.h"
 #include "envs/box2d/lander_world.h"
+#include "envs/box2d/racing.h"
+#include "envs/box2d/racing_world.h"
 #include "envs/registry.h"
 
 using namespace lockstep;
@@ -106,5 +108,81 @@ static void LunarLander_box2d_floor(benchmark::State& state) {
   state.SetItemsProcessed(static_cast<int64_t>(state.iterations()) * static_cast<int64_t>(n));
 }
 BENCHMARK(LunarLander_box2d_floor)->ArgNames({"envs"})->Arg(1024)->UseRealTime();
+
+// Racing-v0 driven by its heuristic (laps, few resets: the workload of a
+// policy that drives), the actions computed between steps.
+static void Racing_driving(benchmark::State& state) {
+  const size_t n = static_cast<size_t>(state.range(0));
+  ThreadPool pool(static_cast<int>(state.range(1)));
+  VectorEnvOptions options;
+  options.num_envs = n;
+  auto env = envs::make_vector_env("Racing-v0", options, pool);
+  env->reset(1);
+  std::vector<float> actions(n * 3);
+  for (auto _ : state) {
+    const auto obs = env->observations();
+    for (size_t i = 0; i < n; ++i)
+      envs::box2d::racing::heuristic(&obs[i * envs::box2d::Racing::kObsDim], &actions[i * 3]);
+    env->step(std::span<const float>(actions));
+    benchmark::DoNotOptimize(env->observations().data());
+  }
+  state.SetItemsProcessed(static_cast<int64_t>(state.iterations()) * static_cast<int64_t>(n));
+}
+BENCHMARK(Racing_driving)
+    ->ArgNames({"envs", "threads"})
+    ->Args({1024, 1})
+    ->Args({1024, 2})
+    ->UseRealTime();
+
+// The floor Box2D sets for Racing: the env's worlds and tracks, and per step
+// what the env asks of Box2D, on one thread: the chassis moved along the
+// centre line at 90 km/h, then five b2World::Steps with four wheel forces and
+// the drag applied before each, and the 19 range finders' ray casts; none of
+// the car model, the track search, the observation or the shard loop.
+static void Racing_box2d_floor(benchmark::State& state) {
+  using namespace envs::box2d;
+  const size_t n = static_cast<size_t>(state.range(0));
+  std::vector<std::unique_ptr<RacingWorld>> worlds;
+  std::vector<racing::TrackGeometry> tracks(n);
+  std::vector<size_t> vertex(n, 0);
+  for (size_t i = 0; i < n; ++i) {
+    worlds.push_back(std::make_unique<RacingWorld>(static_cast<float>(racing::kHalfLength),
+                                                   static_cast<float>(racing::kHalfWidthCar),
+                                                   static_cast<float>(racing::kMass)));
+    RngStream reset(1, StreamPurpose::EnvReset, static_cast<uint32_t>(i));
+    racing::draw_track(reset, tracks[i]);
+    worlds[i]->build_track(tracks[i].left_edge, tracks[i].right_edge);
+  }
+  for (auto _ : state) {
+    for (size_t i = 0; i < n; ++i) {
+      RacingWorld& world = *worlds[i];
+      const racing::TrackGeometry& track = tracks[i];
+      vertex[i] = (vertex[i] + 1) % racing::kTrackPoints;  // ~2.5 m a step
+      const auto& c = track.centre[vertex[i]];
+      const auto& t = track.tangent[vertex[i]];
+      const float yaw = static_cast<float>(std::atan2(t[1], t[0]));
+      world.place_chassis({static_cast<float>(c[0]), static_cast<float>(c[1]), yaw,
+                           static_cast<float>(25 * t[0]), static_cast<float>(25 * t[1]), 0});
+      b2Body& body = world.body();
+      for (int sub = 0; sub < racing::kSubsteps; ++sub) {
+        for (const auto& [x, y] : {std::pair{1.3f, -0.8f}, std::pair{1.3f, 0.8f},
+                                   std::pair{-1.3f, -0.8f}, std::pair{-1.3f, 0.8f}})
+          body.ApplyForce(body.GetWorldVector(b2Vec2(500, 0)), body.GetWorldPoint(b2Vec2(x, y)),
+                          true);
+        body.ApplyForceToCenter(-0.4f * 25 * body.GetLinearVelocity(), true);
+        world.step(static_cast<float>(racing::kPhysicsDt));
+      }
+      const b2Vec2 from = body.GetPosition();
+      float seen = 0;
+      for (int k = 0; k < racing::kRangeFinders; ++k) {
+        const float ray = body.GetAngle() + static_cast<float>((-90.0 + 10.0 * k) * M_PI / 180);
+        seen += world.ray_cast(from, from + 200.0f * b2Vec2(std::cos(ray), std::sin(ray)));
+      }
+      benchmark::DoNotOptimize(seen);
+    }
+  }
+  state.SetItemsProcessed(static_cast<int64_t>(state.iterations()) * static_cast<int64_t>(n));
+}
+BENCHMARK(Racing_box2d_floor)->ArgNames({"envs"})->Arg(1024)->UseRealTime();
 
 BENCHMARK_MAIN();

@@ -73,12 +73,27 @@ inline StreamPurpose step_purpose_for(StreamPurpose reset) {
 // in order (Box2D envs; `lockstep render` rasterises it). Colours index
 // Scene::Colour.
 struct Scene {
-  enum Colour : uint8_t { kSky, kGround, kBody, kBodyEdge, kFlag, kPole, kColours };
+  // LunarLander's, then Racing's (from kGrass).
+  enum Colour : uint8_t {
+    kSky,
+    kGround,
+    kBody,
+    kBodyEdge,
+    kFlag,
+    kPole,
+    kGrass,
+    kRoad,
+    kLine,
+    kWheel,
+    kCar,
+    kColours
+  };
   struct Polygon {
     Colour colour;
     std::vector<std::array<float, 2>> points;
   };
   float width = 0, height = 0;
+  float units_per_scale = 1;  // the length `lockstep render --scale` pixels stand for
   std::vector<Polygon> polygons;
 };
 

@@ -10,6 +10,7 @@
 #include "engine/soa_env.h"
 #include "envs/acrobot.h"
 #include "envs/box2d/lunar_lander.h"
+#include "envs/box2d/racing.h"
 #include "envs/cartpole.h"
 #include "envs/golden_replay.h"
 #include "envs/grid_worlds.h"
@@ -44,6 +45,9 @@ void lander_heuristic(const float* obs, int32_t* discrete, float*) {
 void lander_heuristic_continuous(const float* obs, int32_t*, float* continuous) {
   box2d::lander_heuristic_continuous(obs, continuous);
 }
+void racing_heuristic(const float* obs, int32_t*, float* continuous) {
+  box2d::racing::heuristic(obs, continuous);
+}
 
 template <class Kernel>
 std::unique_ptr<VectorEnv> make_env(const EnvSpec& spec, const VectorEnvOptions& options,
@@ -61,6 +65,15 @@ ReplayReport no_golden_replay(const EnvSpec& spec, const ColumnTable&, const Vec
                    " has no golden transitions to replay: Gymnasium's Box2D 2.3 and Debian's "
                    "2.4 differ in their bits, so its parity is statistical "
                    "(tests/test_lunar_lander.cpp)");
+}
+
+// Racing-v0 is lockstep's own (TORCS, the book's, is not on our machines):
+// there is nothing to replay it against (tests/test_racing.cpp checks it).
+ReplayReport no_reference_replay(const EnvSpec& spec, const ColumnTable&, const VectorEnvOptions&,
+                                 ThreadPool&, const ReplayTolerance&) {
+  throw InputError(spec.id +
+                   " has no golden transitions to replay: it is lockstep's own environment, "
+                   "with TORCS's observation, action and reward (tests/test_racing.cpp)");
 }
 
 template <class Kernel>
@@ -155,6 +168,23 @@ const std::vector<Entry>& entries() {
                  &make_env<LunarLander<true>>,
                  &no_golden_replay,
                  &lander_heuristic_continuous});
+    // Racing (Box2D): the book's TORCS task; observation bounds are the scaled
+    // sensors' (range finders -1 off the track; speeds, spins and rpm unbounded).
+    std::vector<double> racing_low(box2d::Racing::kObsDim, -kInf),
+        racing_high(box2d::Racing::kObsDim, kInf);
+    racing_low[0] = -1.0;
+    racing_high[0] = 1.0;
+    for (size_t k = 1; k <= 19; ++k) {
+      racing_low[k] = -1.0;
+      racing_high[k] = 1.0;
+    }
+    e.push_back({{spec("Racing-v0", Space::box(racing_low, racing_high, Dtype::Float32),
+                       Space::box({-1.0, 0.0, 0.0}, {1.0, 1.0, 1.0}, Dtype::Float32),
+                       box2d::Racing::kTimeLimit, std::nullopt),
+                  false, true},
+                 &make_env<box2d::Racing>,
+                 &no_reference_replay,
+                 &racing_heuristic});
     return e;
   }();
   return table;

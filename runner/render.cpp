@@ -38,9 +38,11 @@ void draw(const uint8_t* grid, size_t h, size_t w, size_t c, int scale, std::vec
     }
 }
 
-// Gymnasium's LunarLander colours, in Scene::Colour's order.
-const std::vector<io::GifColor> kScenePalette = {{0, 0, 0},     {255, 255, 255}, {128, 102, 230},
-                                                 {77, 77, 128}, {204, 204, 0},   {255, 255, 255}};
+// Gymnasium's LunarLander and CarRacing colours, in Scene::Colour's order.
+const std::vector<io::GifColor> kScenePalette = {{0, 0, 0},       {255, 255, 255}, {128, 102, 230},
+                                                 {77, 77, 128},   {204, 204, 0},   {255, 255, 255},
+                                                 {102, 204, 102}, {102, 102, 102}, {255, 255, 255},
+                                                 {0, 0, 0},       {204, 0, 0}};
 
 // The scene's polygons filled in order (even-odd rule, at pixel centres)
 // into a width x height image; y is up in the scene, down in the image.
@@ -84,9 +86,11 @@ RenderResult render_scene(const RenderOptions& o, algos::Actor& actor) {
   WrappedVectorEnv& env = actor.env();
   Scene scene;
   env.draw_scene(0, scene);
-  // --scale: pixels a metre (16: LunarLander's 20 x 13.3 m as 320 x 213).
-  const int width = static_cast<int>(std::lround(scene.width * static_cast<float>(o.scale)));
-  const int height = static_cast<int>(std::lround(scene.height * static_cast<float>(o.scale)));
+  // --scale: pixels a metre (16: LunarLander's 20 x 13.3 m as 320 x 213), or
+  // a scene's own unit (Racing's 10 m: its whole track).
+  const float pixels = static_cast<float>(o.scale) / scene.units_per_scale;
+  const int width = static_cast<int>(std::lround(scene.width * pixels));
+  const int height = static_cast<int>(std::lround(scene.height * pixels));
   const bool discrete = actor.env_spec().action_space.is_discrete();
   std::vector<int32_t> int_actions(discrete ? 1 : 0);
   std::vector<float> float_actions(discrete ? 0 : env.action_dim());

@@ -1,6 +1,6 @@
 include(GoogleTest)
 
-add_executable(lockstep_tests test_config.cpp test_golden.cpp test_lunar_lander.cpp test_minatar.cpp test_kernels.cpp test_math.cpp test_on_policy.cpp test_paths.cpp
+add_executable(lockstep_tests test_config.cpp test_golden.cpp test_lunar_lander.cpp test_racing.cpp test_minatar.cpp test_kernels.cpp test_math.cpp test_on_policy.cpp test_paths.cpp
   test_dqn.cpp test_pinned.cpp test_replay.cpp test_rng.cpp test_state.cpp test_tabular.cpp test_vector_env.cpp)
 target_link_libraries(lockstep_tests PRIVATE lockstep_cli lockstep_kernels lockstep_algos GIF::GIF GTest::gtest_main)
 target_compile_definitions(lockstep_tests PRIVATE LOCKSTEP_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
@@ -268,6 +268,11 @@ cli_test(bad.envcheck_box2d 2 "LunarLander-v3 has no golden transitions to repla
          envcheck LunarLander-v3 ${DATA}/cartpole_transitions.csv)
 cli_test(bench_env_lunar 0 "LunarLander-v3 \\(exact physics\\): 64 instances"
          bench env LunarLander-v3 --num-envs 64 --steps 20 --threads 2)
+# Racing (Box2D).
+cli_test(bad.envcheck_racing 2 "Racing-v0 has no golden transitions to replay: it is lockstep's own"
+         envcheck Racing-v0 ${DATA}/cartpole_transitions.csv)
+cli_test(bench_env_racing 0 "Racing-v0 \\(exact physics\\): 64 instances"
+         bench env Racing-v0 --num-envs 64 --steps 20 --threads 2)
 bad_train_test(pixel_buffer_too_large "dqn.buffer_size. needs about 658.5 GiB .the replay"
                ${CONFIGS}/book/dqn_breakout.toml --set dqn.buffer_size=100000000)
 bad_train_test(no_env_id "no_env_id.toml: key 'env_id' is required" ${DATA}/bad/no_env_id.toml)

@@ -151,6 +151,34 @@ class SoaVectorEnv final : public VectorEnv {
     }
   }
 
+  void end_episodes(std::span<const uint8_t> end) override {
+    if (end.size() != num_envs_)
+      throw InputError(spec_.id + ": end_episodes takes " + std::to_string(num_envs_) +
+                       " flags, got " + std::to_string(end.size()));
+    // The step's own ends are in finished_ in instance order; the new ones are
+    // merged in from the back, within its capacity (no allocation).
+    size_t added = 0;
+    for (size_t i = 0; i < num_envs_; ++i) added += end[i] && !(terminated_[i] | truncated_[i]);
+    if (added == 0) return;
+    size_t from = finished_.size();
+    finished_.resize(from + added);
+    size_t to = finished_.size();
+    for (size_t i = num_envs_; i-- > 0;) {
+      if (!end[i] || (terminated_[i] | truncated_[i])) continue;
+      while (from > 0 && finished_[from - 1].instance > i) finished_[--to] = finished_[--from];
+      finished_[--to] = {static_cast<uint32_t>(i), episode_length_[i], episode_return_[i], true};
+      terminated_[i] = 1;
+      episode_length_[i] = 0;
+      episode_return_[i] = 0.0;
+      if (!observations_.empty())
+        std::memcpy(&final_obs_[i * obs_dim_], &observations_[i * obs_dim_],
+                    obs_dim_ * sizeof(float));
+      if constexpr (kUInt8)
+        std::memcpy(&final_obs_u8_[i * obs_dim_], &obs_u8_[i * obs_dim_], obs_dim_);
+      reset_instance(i);
+    }
+  }
+
   std::vector<BufferView> state_buffers() override {
     std::vector<BufferView> views = physics_state();
     views.push_back(view_of("episode_length", episode_length_, StatePart::Environment));

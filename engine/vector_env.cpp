@@ -1,5 +1,7 @@
 #include "engine/vector_env.h"
 
+#include "engine/error.h"
+
 #include <algorithm>
 
 namespace lockstep {
@@ -19,6 +21,10 @@ VectorEnv::VectorEnv(EnvSpec spec, size_t num_envs, int max_episode_steps, bool 
       terminated_(num_envs),
       truncated_(num_envs) {
   finished_.reserve(num_envs);
+}
+
+void VectorEnv::end_episodes(std::span<const uint8_t>) {
+  throw InputError(spec_.id + ": this environment pipeline cannot end episodes early");
 }
 
 void VectorEnv::copy_step_results(const VectorEnv& inner) {

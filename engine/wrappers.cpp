@@ -16,7 +16,10 @@ WrappedVectorEnv::WrappedVectorEnv(std::unique_ptr<VectorEnv> inner, const Wrapp
       options_(options),
       episode_step_(num_envs_, 0),
       noise_counter_(num_envs_, 0),
-      next_obs_(num_envs_ * obs_dim_) {
+      next_obs_(num_envs_ * obs_dim_),
+      obs_before_(options.shaping ? num_envs_ * obs_dim_ : 0),
+      ended_(options.shaping ? num_envs_ : 0),
+      end_(options.shaping ? num_envs_ : 0) {
   if (options_.action_every < 1) throw InputError("wrappers.action_every must be at least 1");
   if (options_.action_noise < 0) throw InputError("wrappers.action_noise must not be negative");
   if (options_.action_noise > 0 && spec_.action_space.is_discrete())
@@ -76,6 +79,7 @@ void WrappedVectorEnv::step_impl(std::span<const Action> actions, std::vector<Ac
       }
     }
   }
+  if (options_.shaping) std::copy(observations_.begin(), observations_.end(), obs_before_.begin());
   if constexpr (std::is_same_v<Action, float>) {
     if (options_.clip_actions) {
       const Space& box = spec_.action_space;
@@ -95,13 +99,44 @@ void WrappedVectorEnv::step_impl(std::span<const Action> actions, std::vector<Ac
     episode_step_[i] = terminated_[i] || truncated_[i] ? 0 : episode_step_[i] + 1;
   if (options_.shaping) {
     std::copy(observations_.begin(), observations_.end(), next_obs_.begin());
-    for (size_t i = 0; i < num_envs_; ++i)
-      if (terminated_[i] || truncated_[i])
+    for (size_t i = 0; i < num_envs_; ++i) {
+      ended_[i] = terminated_[i] || truncated_[i];
+      if (ended_[i])
         std::memcpy(&next_obs_[i * obs_dim_], &final_obs_[i * obs_dim_], obs_dim_ * sizeof(float));
-    options_.shaping(num_envs_, obs_dim_, next_obs_.data(), rewards_.data());
+    }
+    std::fill(end_.begin(), end_.end(), 0);
+    options_.shaping({num_envs_, obs_dim_, obs_before_.data(), next_obs_.data(), ended_.data(),
+                      rewards_.data(), end_.data()});
+    end_episodes_by_shaping();
   }
   if (options_.reward_scale != 1.0)
     for (double& r : rewards_) r *= options_.reward_scale;
+}
+
+// The inner env ends the episodes shaping asked to end (those that did not
+// end in the step); their new observations, final observations and
+// episode records come back, the shaped rewards stay.
+void WrappedVectorEnv::end_episodes_by_shaping() {
+  bool any = false;
+  for (size_t i = 0; i < num_envs_; ++i) {
+    end_[i] = end_[i] && !ended_[i];
+    any = any || end_[i];
+  }
+  if (!any) return;
+  inner_->end_episodes(end_);
+  std::copy(inner_->observations().begin(), inner_->observations().end(), observations_.begin());
+  std::copy(inner_->observations_u8().begin(), inner_->observations_u8().end(), obs_u8_.begin());
+  const auto final_obs = inner_->final_observations();
+  const auto final_u8 = inner_->final_observations_u8();
+  for (size_t i = 0; i < num_envs_; ++i) {
+    if (!end_[i]) continue;
+    const size_t row = i * obs_dim_;
+    if (!final_obs.empty()) std::copy_n(&final_obs[row], obs_dim_, &final_obs_[row]);
+    if (!final_u8.empty()) std::copy_n(&final_u8[row], obs_dim_, &final_obs_u8_[row]);
+    terminated_[i] = 1;
+    episode_step_[i] = 0;
+  }
+  finished_.assign(inner_->finished_episodes().begin(), inner_->finished_episodes().end());
 }
 
 void WrappedVectorEnv::step(std::span<const int32_t> actions) {

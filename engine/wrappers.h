@@ -12,8 +12,10 @@
 //     their way to the environment (Gymnasium's ClipAction, as CleanRL); the
 //     executed actions reported stay the unclipped ones the agent drew, whose
 //     log-probability the algorithm uses;
-//   - reward shaping: a batch function of the next observation (the final one
-//     where an episode ended) that rewrites the rewards;
+//   - reward shaping: a batch function of the observations before and after
+//     the step (the final one where an episode ended) that rewrites the
+//     rewards and may end episodes the environment would continue (the
+//     inner env's end_episodes);
 //   - reward_scale: rewards multiplied by a constant (the book's rewards / 100).
 // The rewards the wrapper outputs are the training rewards; the episode
 // statistics (finished_episodes) stay those of the unwrapped environment, so
@@ -27,9 +29,16 @@
 
 namespace lockstep {
 
-// rewards[i] for n instances, from next_obs[i * obs_dim ...] (already the final
-// observation where an episode ended).
-using RewardShaping = void (*)(size_t n, size_t obs_dim, const float* next_obs, double* rewards);
+// One step's batch for a shaping function: n instances' rows of obs_dim.
+struct ShapingBatch {
+  size_t n = 0, obs_dim = 0;
+  const float* obs = nullptr;       // before the step
+  const float* next_obs = nullptr;  // after it: the final observation where an episode ended
+  const uint8_t* ended = nullptr;   // the environment ended the episode in this step
+  double* rewards = nullptr;        // rewritten in place
+  uint8_t* end = nullptr;           // set to 1 to end the episode here (0 on entry)
+};
+using RewardShaping = void (*)(const ShapingBatch& batch);
 
 struct WrapperOptions {
   int action_every = 1;
@@ -60,6 +69,7 @@ class WrappedVectorEnv final : public VectorEnv {
   template <class Action>
   void step_impl(std::span<const Action> actions, std::vector<Action>& executed);
   void copy_outputs();
+  void end_episodes_by_shaping();
 
   std::unique_ptr<VectorEnv> inner_;
   WrapperOptions options_;
@@ -69,6 +79,8 @@ class WrappedVectorEnv final : public VectorEnv {
   std::vector<int32_t> episode_step_;    // steps since the instance's last reset
   std::vector<uint64_t> noise_counter_;  // words used of each instance's noise stream
   std::vector<float> next_obs_;          // scratch: the observation after the step
+  std::vector<float> obs_before_;        // scratch: the observation before it (with shaping)
+  std::vector<uint8_t> ended_, end_;     // scratch: who ended in the step, who shaping ends
 };
 
 }  // namespace lockstep

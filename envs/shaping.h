@@ -11,7 +11,15 @@ namespace lockstep::envs {
 // on the next position p and velocity v:
 //   +5 (p + 0.4) if p > -0.4;  +100 p if p > 0.1;  +5 (-0.7 - p) if p < -0.7;
 //   +4000 (|v| - 0.02) if p < 0.3 and |v| > 0.02.
-void book_mountain_car_shaping(size_t n, size_t obs_dim, const float* next_obs, double* rewards);
+void book_mountain_car_shaping(const ShapingBatch& batch);
+
+// The book's LunarLander shaping (chapter 6), on steps the environment did
+// not end itself (its own ends keep their +-100): the episode ends with
+// reward -1 when the lander's y (observation 1, 0 at the pad's height) falls
+// below 0, and with -0.5 when it moved less than 1e-4 (the distance between
+// its (x, y) before and after the step). The book gives no more than that;
+// reading "reward -1" as replacing the step's reward is ours.
+void book_lunar_lander_shaping(const ShapingBatch& batch);
 
 // nullptr for "none"; InputError naming the known names otherwise. Checks that
 // the shaping fits the environment id.

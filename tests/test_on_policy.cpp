@@ -252,7 +252,10 @@ TEST(OnPolicy, WrapperHoldsActionsShapesAndScalesRewardsButLogsTrueReturns) {
     reference->step(env.executed_float_actions());
     for (size_t i = 0; i < 2; ++i) {
       double shaped = reference->rewards()[i];
-      envs::book_mountain_car_shaping(1, 2, &reference->observations()[i * 2], &shaped);
+      const uint8_t ended = 0;
+      uint8_t end = 0;
+      envs::book_mountain_car_shaping(
+          {1, 2, nullptr, &reference->observations()[i * 2], &ended, &shaped, &end});
       EXPECT_DOUBLE_EQ(env.rewards()[i], 0.5 * shaped);
       EXPECT_EQ(env.observations()[i * 2], reference->observations()[i * 2]);
     }
@@ -278,7 +281,10 @@ TEST(OnPolicy, WrapperHoldsActionsShapesAndScalesRewardsButLogsTrueReturns) {
 TEST(OnPolicy, BookShapingFollowsTheBooksTerms) {
   const float next_obs[] = {0.2f, 0.05f, -0.8f, -0.01f};
   double rewards[] = {-0.1, 0.0};
-  envs::book_mountain_car_shaping(2, 2, next_obs, rewards);
+  const uint8_t ended[] = {0, 0};
+  uint8_t end[] = {0, 0};
+  envs::book_mountain_car_shaping({2, 2, nullptr, next_obs, ended, rewards, end});
+  EXPECT_EQ(end[0] | end[1], 0);
   const double p = 0.2f, v = 0.05f, q = -0.8f;
   EXPECT_DOUBLE_EQ(rewards[0], -0.1 + 5 * (p + 0.4) + 100 * p + 4000 * (v - 0.02));
   EXPECT_DOUBLE_EQ(rewards[1], 5 * (-0.7 - q));
@@ -494,3 +500,119 @@ TEST(OnPolicy, BadConfigsNameTheKey) {
 }
 
 }  // namespace
+
+// --- Episodes a wrapper ends (the book's LunarLander shaping) --------------------------------
+
+TEST(OnPolicy, EndEpisodesMergesWithTheStepsOwnEndsInInstanceOrder) {
+  ThreadPool pool(2);
+  VectorEnvOptions options;
+  options.num_envs = 8;
+  options.shard_size = 3;
+  auto env = envs::make_vector_env("CartPole-v1", options, pool);
+  env->reset(2);
+  const std::vector<int32_t> left(8, 0);
+  // Pushing left ends every episode within ~10 steps; stop at the first step that ends some.
+  int t = 0;
+  do {
+    env->step(std::span<const int32_t>(left));
+    ASSERT_LT(++t, 100);
+  } while (env->finished_episodes().empty());
+  std::vector<uint8_t> natural(env->terminated().begin(), env->terminated().end());
+  const std::vector<float> before(env->observations().begin(), env->observations().end());
+  std::vector<uint8_t> end(8, 0);
+  end[1] = end[3] = end[6] = 1;
+  for (size_t i = 0; i < 8; ++i) end[i] = end[i] || natural[i];  // flagging an ended one: no-op
+  env->end_episodes(end);
+  const auto finished = env->finished_episodes();
+  size_t expected = 0;
+  for (size_t i = 0; i < 8; ++i) expected += end[i];
+  ASSERT_EQ(finished.size(), expected);
+  for (size_t k = 0; k + 1 < finished.size(); ++k)
+    EXPECT_LT(finished[k].instance, finished[k + 1].instance);
+  for (const EpisodeEnd& e : finished) {
+    EXPECT_TRUE(e.terminated);
+    EXPECT_EQ(e.length, t) << e.instance;  // every instance started at the same reset
+    EXPECT_EQ(env->terminated()[e.instance], 1);
+    if (!natural[e.instance]) {
+      // Ended here: its last observation is the final one, and a new episode began.
+      for (size_t k = 0; k < 4; ++k)
+        EXPECT_EQ(env->final_observations()[e.instance * 4 + k], before[e.instance * 4 + k]);
+      EXPECT_NE(env->observations()[e.instance * 4], before[e.instance * 4]);
+    }
+  }
+  EXPECT_THROW(env->end_episodes(std::vector<uint8_t>(3, 1)), InputError);
+}
+
+TEST(OnPolicy, BookLunarLanderShapingEndsBelowThePadAndWhenStuck) {
+  // Rows: falling below the pad; barely moving; below the pad but ended by
+  // the env itself (its reward stands); flying.
+  const float obs[] = {0.1f, 0.02f, 0.3f, 0.3f, 0.1f, 0.5f, 0.0f, 0.4f};
+  const float next[] = {0.1f, -0.01f, 0.30005f, 0.3f, 0.1f, -0.2f, 0.02f, 0.38f};
+  const uint8_t ended[] = {0, 0, 1, 0};
+  double rewards[] = {2.0, 1.0, -100.0, 0.5};
+  uint8_t end[] = {0, 0, 0, 0};
+  envs::book_lunar_lander_shaping({4, 2, obs, next, ended, rewards, end});
+  EXPECT_EQ(rewards[0], -1.0);
+  EXPECT_EQ(end[0], 1);
+  EXPECT_EQ(rewards[1], -0.5);
+  EXPECT_EQ(end[1], 1);
+  EXPECT_EQ(rewards[2], -100.0);
+  EXPECT_EQ(end[2], 0);
+  EXPECT_EQ(rewards[3], 0.5);
+  EXPECT_EQ(end[3], 0);
+  EXPECT_THROW(envs::find_reward_shaping("book_lunar_lander", "CartPole-v1"), InputError);
+}
+
+TEST(OnPolicy, WrapperEndsTheEpisodesShapingEnds) {
+  // Free fall (no-op) over terrain that is often below the pad: the book's
+  // rule ends those episodes when y < 0, before the crash; the episode's
+  // record keeps the environment's own return, and the instance starts over.
+  ThreadPool pool(2);
+  VectorEnvOptions options;
+  options.num_envs = 16;
+  options.shard_size = 5;
+  WrapperOptions w;
+  w.shaping = envs::book_lunar_lander_shaping;
+  WrappedVectorEnv env(envs::make_vector_env("LunarLander-v3", options, pool), w);
+  auto reference = envs::make_vector_env("LunarLander-v3", options, pool);
+  env.reset(6);
+  reference->reset(6);
+  const std::vector<int32_t> noop(16, 0);
+  std::vector<double> true_return(16, 0.0);
+  std::vector<uint8_t> diverged(16, 0);
+  size_t shaped_ends = 0;
+  for (int t = 0; t < 300; ++t) {
+    env.step(std::span<const int32_t>(noop));
+    reference->step(std::span<const int32_t>(noop));
+    for (size_t i = 0; i < 16; ++i) {
+      if (diverged[i]) continue;
+      true_return[i] += reference->rewards()[i];
+      const bool by_env = reference->terminated()[i] || reference->truncated()[i];
+      if (by_env) {
+        EXPECT_EQ(env.rewards()[i], reference->rewards()[i]) << i;  // the env's ends stand
+        diverged[i] = 1;
+        continue;
+      }
+      if (!env.terminated()[i]) {
+        ASSERT_EQ(env.observations()[i * 8 + 1], reference->observations()[i * 8 + 1]) << i;
+        continue;
+      }
+      // Ended by the rule: y < 0 in the final observation, reward -1.
+      ++shaped_ends;
+      diverged[i] = 1;
+      EXPECT_LT(env.final_observations()[i * 8 + 1], 0.0f) << i;
+      EXPECT_EQ(env.rewards()[i], -1.0);
+      bool recorded = false;
+      for (const EpisodeEnd& e : env.finished_episodes())
+        if (e.instance == i) {
+          recorded = true;
+          EXPECT_TRUE(e.terminated);
+          EXPECT_EQ(e.length, t + 1);
+          EXPECT_DOUBLE_EQ(e.episode_return, true_return[i]);
+        }
+      EXPECT_TRUE(recorded) << i;
+      EXPECT_GT(env.observations()[i * 8 + 1], 1.0f) << i;  // a new lander, high up
+    }
+  }
+  EXPECT_GT(shaped_ends, 2u);
+}

@@ -82,6 +82,14 @@ class RunFiles(unittest.TestCase):
             "ppo_lunar_continuous": (f"{CONFIGS}/ppo/lunarlander_continuous.toml",
                                      ["--total-steps", 30 * 16 * 64, "--set", "ppo.rollout_steps=64",
                                       "--set", "ppo.minibatches=4", "--set", "ppo.epochs=2"]),
+            # The book's A2C with its LunarLander shaping, which ends episodes the
+            # env would continue (the wrapper's end_episodes).
+            "a2c_book_lunar": (f"{CONFIGS}/book/a2c_lunarlander.toml",
+                               ["--total-steps", 30 * 16 * 25]),
+            # Racing: the chassis's floats put back into rebuilt worlds on resume.
+            "ppo_racing": (f"{CONFIGS}/ppo/racing.toml",
+                           ["--total-steps", 30 * 16 * 64, "--set", "ppo.rollout_steps=64",
+                            "--set", "ppo.minibatches=4", "--set", "ppo.epochs=2"]),
         }
         cls.reference = {}
         for name, (config, extra) in cls.cases.items():
@@ -129,6 +137,16 @@ class RunFiles(unittest.TestCase):
         gif = f"{self.work}/lander.gif"
         out = run("render", f"{self.work}/ppo_lunar", "--out", gif, "--policy", "heuristic")
         self.assertIn("LunarLander-v3:", out)
+        with open(gif, "rb") as f:
+            self.assertEqual(f.read(6), b"GIF89a")
+        # Racing's driver laps its tracks: ~72 reward a step for the 3000 steps.
+        out = run("eval", f"{self.work}/ppo_racing", "--policy", "heuristic", "--episodes", 4,
+                  "--json")
+        self.assertGreater(json.loads(out)["mean_return"], 150000)
+        gif = f"{self.work}/racing.gif"
+        out = run("render", f"{self.work}/ppo_racing", "--out", gif, "--policy", "heuristic",
+                  "--max-frames", 50)
+        self.assertIn("Racing-v0:", out)
         with open(gif, "rb") as f:
             self.assertEqual(f.read(6), b"GIF89a")
         out = run("eval", f"{self.work}/ppo", "--policy", "heuristic", expect=2)

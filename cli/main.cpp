@@ -287,7 +287,7 @@ int run(int argc, char** argv) {
       ->check(whole(1, 1000));
   render->add_flag("--deterministic", render_options.deterministic,
                    "take the policy's mode instead of sampling");
-  render->add_option("--scale", render_options.scale, "pixels a cell (a scene: a metre)")
+  render->add_option("--scale", render_options.scale, "pixels a cell (a scene: a metre; Racing: 10 m)")
       ->check(whole(2, 64));
   render->add_option("--policy", render_options.policy,
                      "latest (the run's newest checkpoint) or heuristic (the env's scripted "

@@ -166,16 +166,8 @@ class SoaVectorEnv final : public VectorEnv {
     for (size_t i = num_envs_; i-- > 0;) {
       if (!end[i] || (terminated_[i] | truncated_[i])) continue;
       while (from > 0 && finished_[from - 1].instance > i) finished_[--to] = finished_[--from];
-      finished_[--to] = {static_cast<uint32_t>(i), episode_length_[i], episode_return_[i], true};
       terminated_[i] = 1;
-      episode_length_[i] = 0;
-      episode_return_[i] = 0.0;
-      if (!observations_.empty())
-        std::memcpy(&final_obs_[i * obs_dim_], &observations_[i * obs_dim_],
-                    obs_dim_ * sizeof(float));
-      if constexpr (kUInt8)
-        std::memcpy(&final_obs_u8_[i * obs_dim_], &obs_u8_[i * obs_dim_], obs_dim_);
-      reset_instance(i);
+      finished_[--to] = finish_episode(i);
     }
   }
 
@@ -256,18 +248,7 @@ class SoaVectorEnv final : public VectorEnv {
       // Ended episodes go to this shard's own slice of `ended_`, so no other
       // core touches this shard's per-instance data.
       size_t ended = begin;
-      for_each_done(begin, end, [&](size_t i) {
-        ended_[ended++] = {static_cast<uint32_t>(i), episode_length_[i], episode_return_[i],
-                           terminated_[i] != 0};
-        episode_length_[i] = 0;
-        episode_return_[i] = 0.0;
-        if (!observations_.empty())
-          std::memcpy(&final_obs_[i * obs_dim_], &observations_[i * obs_dim_],
-                      obs_dim_ * sizeof(float));
-        if constexpr (kUInt8)
-          std::memcpy(&final_obs_u8_[i * obs_dim_], &obs_u8_[i * obs_dim_], obs_dim_);
-        reset_instance(i);
-      });
+      for_each_done(begin, end, [&](size_t i) { ended_[ended++] = finish_episode(i); });
       shard_ended_[shard] = static_cast<uint32_t>(ended - begin);
     });
     // Concatenate in shard order = instance order, whatever the thread count.
@@ -313,6 +294,22 @@ class SoaVectorEnv final : public VectorEnv {
     }
     for (; i < end; ++i)
       if (terminated[i] | truncated[i]) fn(i);
+  }
+
+  // Instance i's episode ended in this step (terminated_/truncated_ say how):
+  // its record, its last observation kept as the final one, and a reset.
+  EpisodeEnd finish_episode(size_t i) {
+    const EpisodeEnd record{static_cast<uint32_t>(i), episode_length_[i], episode_return_[i],
+                            terminated_[i] != 0};
+    episode_length_[i] = 0;
+    episode_return_[i] = 0.0;
+    if (!observations_.empty())
+      std::memcpy(&final_obs_[i * obs_dim_], &observations_[i * obs_dim_],
+                  obs_dim_ * sizeof(float));
+    if constexpr (kUInt8)
+      std::memcpy(&final_obs_u8_[i * obs_dim_], &obs_u8_[i * obs_dim_], obs_dim_);
+    reset_instance(i);
+    return record;
   }
 
   void reset_instance(size_t i) {

@@ -1,6 +1,7 @@
 #include "algos/registry.h"
 
 #include "algos/a2c.h"
+#include "algos/ddpg.h"
 #include "algos/dqn.h"
 #include "algos/on_policy_trainer.h"
 #include "algos/ppo.h"
@@ -41,6 +42,10 @@ const Algorithm kAlgorithms[] = {
      "batched DQN (CleanRL's dqn.py semantics) and Rainbow's parts: Double, dueling, n-step, "
      "prioritised replay, C51, noisy nets",
      &new_dqn_config},
+    {"ddpg",
+     "DDPG (CleanRL's ddpg_continuous_action.py semantics; the book's chapters 5 and 8): "
+     "Gaussian, Ornstein-Uhlenbeck or no exploration noise",
+     &new_ddpg_config},
     {"tabular", "the book's tabular TD methods, batched over independent agents",
      &new_tabular_config},
 };

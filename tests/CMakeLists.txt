@@ -1,6 +1,6 @@
 include(GoogleTest)
 
-add_executable(lockstep_tests test_config.cpp test_golden.cpp test_lunar_lander.cpp test_racing.cpp test_minatar.cpp test_kernels.cpp test_math.cpp test_on_policy.cpp test_paths.cpp
+add_executable(lockstep_tests test_config.cpp test_golden.cpp test_lunar_lander.cpp test_racing.cpp test_ddpg.cpp test_minatar.cpp test_kernels.cpp test_math.cpp test_on_policy.cpp test_paths.cpp
   test_dqn.cpp test_pinned.cpp test_replay.cpp test_rng.cpp test_state.cpp test_tabular.cpp test_vector_env.cpp)
 target_link_libraries(lockstep_tests PRIVATE lockstep_cli lockstep_kernels lockstep_algos GIF::GIF GTest::gtest_main)
 target_compile_definitions(lockstep_tests PRIVATE LOCKSTEP_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
@@ -268,6 +268,15 @@ cli_test(bad.envcheck_box2d 2 "LunarLander-v3 has no golden transitions to repla
          envcheck LunarLander-v3 ${DATA}/cartpole_transitions.csv)
 cli_test(bench_env_lunar 0 "LunarLander-v3 \\(exact physics\\): 64 instances"
          bench env LunarLander-v3 --num-envs 64 --steps 20 --threads 2)
+# DDPG.
+set(DDPG_PENDULUM ${CONFIGS}/ddpg/pendulum.toml)
+bad_train_test(ddpg_discrete "env_id: DDPG needs continuous \\(Box\\) actions"
+               ${DDPG_PENDULUM} --set env_id=CartPole-v1)
+bad_train_test(ddpg_noise_negative "ddpg.noise_scale must be >= 0, got -0.1" ${DDPG_PENDULUM} --set ddpg.noise_scale=-0.1)
+bad_train_test(ddpg_tau_zero "ddpg.tau must be in \\(0, 1\\], got 0" ${DDPG_PENDULUM} --set ddpg.tau=0)
+bad_train_test(ddpg_tau_above_one "ddpg.tau must be in \\(0, 1\\], got 1.5" ${DDPG_PENDULUM} --set ddpg.tau=1.5)
+bad_train_test(ddpg_batch_above_capacity "ddpg.batch_size: 256 is more than the replay holds"
+               ${DDPG_PENDULUM} --set ddpg.buffer_size=100)
 # Racing (Box2D).
 cli_test(bad.envcheck_racing 2 "Racing-v0 has no golden transitions to replay: it is lockstep's own"
          envcheck Racing-v0 ${DATA}/cartpole_transitions.csv)

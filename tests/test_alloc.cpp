@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "algos/a2c.h"
+#include "algos/ddpg.h"
 #include "algos/dqn.h"
 #include "algos/ppo.h"
 #include "algos/tabular.h"
@@ -256,5 +257,30 @@ TEST(Allocation, DqnIterationsAllocateNothing) {
       trainer.digest();
       EXPECT_EQ(g_allocations.load() - before, 0)
           << (rainbow ? "rainbow parts, " : "dqn, ") << threads << " threads";
+    }
+}
+
+TEST(Allocation, DdpgIterationsAllocateNothing) {
+  for (const char* noise : {"gaussian", "ou"})
+    for (int threads : {1, 2}) {
+      algos::DdpgConfig c;
+      c.env.env_id = "Pendulum-v1";
+      c.env.num_envs = 4;
+      c.env.shard_size = 16;
+      c.total_steps = 4000;
+      c.actor_hidden = c.critic_hidden = {32, 32};
+      c.buffer_size = 800;  // wraps
+      c.batch_size = 32;
+      c.learning_starts = 200;
+      c.iteration_steps = 400;
+      c.noise = noise;
+      ThreadPool pool(threads);
+      algos::DdpgTrainer trainer(c, pool);
+      trainer.iterate();
+      trainer.iterate();
+      const long before = g_allocations.load();
+      for (int k = 0; k < 3; ++k) trainer.iterate();
+      trainer.digest();
+      EXPECT_EQ(g_allocations.load() - before, 0) << noise << ", " << threads << " threads";
     }
 }

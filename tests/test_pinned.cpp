@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "algos/a2c.h"
+#include "algos/ddpg.h"
 #include "algos/dqn.h"
 #include "algos/ppo.h"
 #include "algos/tabular.h"
@@ -129,6 +130,43 @@ TEST(Pinned, DqnRuns) {
       while (trainer.more(0)) trainer.iterate();
       expect_pinned(std::string(pin.preset) + (pin.overrides == rainbow ? " (rainbow parts)" : "") +
                         ", " + std::to_string(threads) + " threads",
+                    trainer.digest().total, pin.digest);
+    }
+}
+
+// DDPG: RL Zoo's Pendulum preset, shortened and with small nets, with
+// Gaussian and Ornstein-Uhlenbeck noise; the replay wraps.
+TEST(Pinned, DdpgRuns) {
+  if (!default_isa()) GTEST_SKIP();
+  const std::vector<std::string> short_run = {
+      "total_steps=3000",
+      "num_envs=2",
+      "ddpg.learning_starts=1000",
+      "ddpg.buffer_size=2000",
+      "ddpg.batch_size=64",
+      "ddpg.iteration_steps=500",
+      "net.actor_hidden=[32, 32]",
+      "net.critic_hidden=[32, 32]",
+      "ddpg.policy_every=2",
+      "shard_size=16"};  // batches of 64 in 4 shards: threads split the networks' work
+  std::vector<std::string> ou = short_run;
+  ou.push_back("ddpg.noise=\"ou\"");
+  ou.push_back("ddpg.noise_scale=0.2");
+  ou.push_back("net.init=\"book\"");
+  const Pin pins[] = {
+      {"ddpg/pendulum.toml", short_run, "4092efe8ee54ee087da67cc80bd6beb2"},
+      {"ddpg/pendulum.toml", ou, "586cca6811a9d9ca67f806049d8011c6"},
+  };
+  for (const Pin& pin : pins)
+    for (int threads : {1, 2}) {
+      ThreadPool pool(threads);
+      algos::DdpgTrainer trainer(runner::read_config_as<algos::DdpgConfig>(
+                                     preset(pin.preset, pin.overrides), pin.preset, "ddpg"),
+                                 pool);
+      while (trainer.more(0)) trainer.iterate();
+      expect_pinned(std::string(pin.preset) +
+                        (pin.overrides == ou ? " (OU noise, book init)" : "") + ", " +
+                        std::to_string(threads) + " threads",
                     trainer.digest().total, pin.digest);
     }
 }

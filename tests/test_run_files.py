@@ -86,6 +86,14 @@ class RunFiles(unittest.TestCase):
             # env would continue (the wrapper's end_episodes).
             "a2c_book_lunar": (f"{CONFIGS}/book/a2c_lunarlander.toml",
                                ["--total-steps", 30 * 16 * 25]),
+            # DDPG: actor, critic, their targets and optimisers, OU noise per instance,
+            # a replay that wraps.
+            "ddpg": (f"{CONFIGS}/ddpg/pendulum.toml",
+                     ["--total-steps", 30 * 200, "--set", "num_envs=2",
+                      "--set", "ddpg.learning_starts=1000", "--set", "ddpg.buffer_size=2000",
+                      "--set", "ddpg.iteration_steps=200", "--set", "ddpg.noise=\"ou\"",
+                      "--set", "net.actor_hidden=[32, 32]", "--set", "net.critic_hidden=[32, 32]",
+                      "--set", "shard_size=16"]),
             # Racing: the chassis's floats put back into rebuilt worlds on resume.
             "ppo_racing": (f"{CONFIGS}/ppo/racing.toml",
                            ["--total-steps", 30 * 16 * 64, "--set", "ppo.rollout_steps=64",

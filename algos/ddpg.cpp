@@ -1,0 +1,440 @@
+// DDPG, top to bottom: the config's checks, the nets, the deterministic
+// policy gradient, the trainer (act with noise, store, update the critic,
+// then every policy_every updates the actor and the targets), the acting
+// policy for eval and export, and the registry's entry.
+//
+// Determinism: random actions and noise come from (seed, Explore, instance)
+// at the vector step, replay batches from (seed, ReplaySample, update);
+// networks cut batches into shards fixed by the config (env.shard_size).
+// Nothing depends on --threads.
+#include "algos/ddpg.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "engine/error.h"
+#include "engine/memory.h"
+#include "engine/rng.h"
+#include "kernels/losses.h"
+#include "kernels/params.h"
+
+namespace lockstep::algos {
+namespace {
+
+// Words of an instance's exploration stream per vector step: a uniform or
+// a normal draw (two doubles: four words) for each action dimension.
+uint64_t explore_words(size_t action_dim) {
+  return 4 * static_cast<uint64_t>(action_dim);
+}
+
+ReplaySpec replay_spec(const DdpgConfig& c, const EnvSpec& spec) {
+  ReplaySpec r;
+  r.instances = c.env.num_envs;
+  r.capacity = c.buffer_size;
+  r.obs_dim = spec.observation_space.flat_size();
+  r.max_episode_steps =
+      c.env.max_episode_steps >= 0 ? c.env.max_episode_steps : spec.max_episode_steps;
+  r.action_dim = spec.action_space.flat_size();
+  r.discrete = false;
+  r.gamma = c.gamma;
+  return r;
+}
+
+// Layers of `units` on `inputs` features, then `outputs` (tanh for the actor).
+kernels::NetSpec mlp(const DdpgConfig& c, std::string name, size_t inputs,
+                     const std::vector<size_t>& hidden, size_t outputs,
+                     kernels::Activation output_activation) {
+  kernels::NetSpec net;
+  net.name = std::move(name);
+  net.input_shape = {inputs};
+  const kernels::Activation act = kernels::parse_activation(c.activation);
+  size_t fan_in = inputs;
+  const auto add = [&](size_t units, kernels::Activation activation, bool last) {
+    kernels::LayerSpec layer = kernels::dense(units, activation);
+    const auto bound = static_cast<float>(1.0 / std::sqrt(static_cast<double>(fan_in)));
+    if (c.init == "book") {
+      layer.weight_init = last ? kernels::InitSpec{kernels::Init::Uniform, 1.0f, -3e-3f, 3e-3f}
+                               : kernels::InitSpec{kernels::Init::XavierUniform, 1.0f, 0, 0};
+      layer.bias_init = last ? kernels::InitSpec{kernels::Init::Uniform, 1.0f, -3e-3f, 3e-3f}
+                             : kernels::InitSpec{kernels::Init::Constant, 1.0f, 0.01f, 0};
+    } else {  // nn.Linear: U(-1/sqrt(fan_in), 1/sqrt(fan_in)) for weights and biases
+      layer.weight_init = {kernels::Init::Uniform, 1.0f, -bound, bound};
+      layer.bias_init = {kernels::Init::Uniform, 1.0f, -bound, bound};
+    }
+    net.layers.push_back(layer);
+    fan_in = units;
+  };
+  for (size_t units : hidden) add(units, act, false);
+  add(outputs, output_activation, true);
+  return net;
+}
+
+}  // namespace
+
+kernels::NetSpec ddpg_actor_spec(const DdpgConfig& c, size_t obs_dim, size_t action_dim) {
+  return mlp(c, "actor", obs_dim, c.actor_hidden, action_dim, kernels::Activation::Tanh);
+}
+
+kernels::NetSpec ddpg_critic_spec(const DdpgConfig& c, size_t obs_dim, size_t action_dim) {
+  return mlp(c, "critic", obs_dim + action_dim, c.critic_hidden, 1, kernels::Activation::Identity);
+}
+
+void validate(const DdpgConfig& c) {
+  DdpgConfig declared = c;
+  config::RangeCheck range_check;
+  visit_fields(range_check, declared);
+  validate(c.env);
+  const EnvSpec spec = observed_spec(c.env);
+  if (spec.action_space.is_discrete())
+    throw InputError("env_id: DDPG needs continuous (Box) actions; " + c.env.env_id + " has " +
+                     spec.action_space.describe());
+  if (spec.observation_space.is_discrete() || spec.observation_space.dtype != Dtype::Float32)
+    throw InputError("env_id: DDPG's networks need float Box observations; " + c.env.env_id +
+                     " has " + spec.observation_space.describe());
+  for (size_t k = 0; k < spec.action_space.flat_size(); ++k)
+    if (!std::isfinite(spec.action_space.low[k]) || !std::isfinite(spec.action_space.high[k]))
+      throw InputError("env_id: DDPG scales its tanh output to the action bounds; " + c.env.env_id +
+                       "'s action " + std::to_string(k) + " is unbounded");
+  if (c.env.normalize_obs || c.env.normalize_reward)
+    throw InputError("env.normalize_obs / env.normalize_reward: not supported by ddpg");
+  if (c.buffer_size / c.env.num_envs < 2)
+    throw InputError("ddpg.buffer_size: " + std::to_string(c.buffer_size) +
+                     " rows hold fewer than two steps of " + std::to_string(c.env.num_envs) +
+                     " instances");
+  if (c.batch_size > c.buffer_size)
+    throw InputError("ddpg.batch_size: " + std::to_string(c.batch_size) +
+                     " is more than the replay holds (ddpg.buffer_size " +
+                     std::to_string(c.buffer_size) + ")");
+  if (c.learning_starts >= c.total_steps)
+    throw InputError("ddpg.learning_starts: " + std::to_string(c.learning_starts) +
+                     " is not below total_steps " + std::to_string(c.total_steps) +
+                     " (no update would run)");
+  if (c.learning_starts < std::max<uint64_t>(c.batch_size, 2 * c.env.num_envs))
+    throw InputError("ddpg.learning_starts: " + std::to_string(c.learning_starts) +
+                     " steps do not fill one batch (ddpg.batch_size " +
+                     std::to_string(c.batch_size) + ") of complete rows");
+  const auto rows = static_cast<long double>(c.buffer_size / c.env.num_envs * c.env.num_envs);
+  MemoryBudget()
+      .add("the replay", {rows, static_cast<long double>(replay_spec(c, spec).bytes_per_row())})
+      .check("this config (ddpg.buffer_size)");
+}
+
+double policy_gradient(ThreadPool& pool, kernels::Network& actor, kernels::Network& critic,
+                       std::span<const float> obs, size_t batch, std::span<const float> scale,
+                       std::span<const float> bias, std::span<float> critic_input,
+                       std::span<float> d_actor) {
+  const size_t d = actor.input_size(), ad = actor.output_size(), width = d + ad;
+  actor.forward(pool, obs.data(), batch);
+  const auto raw = actor.output();  // tanh outputs
+  for (size_t b = 0; b < batch; ++b) {
+    std::copy_n(&obs[b * d], d, &critic_input[b * width]);
+    for (size_t k = 0; k < ad; ++k)
+      critic_input[b * width + d + k] = scale[k] * raw[b * ad + k] + bias[k];
+  }
+  critic.forward(pool, critic_input.data(), batch);
+  double q_sum = 0;
+  for (size_t b = 0; b < batch; ++b) q_sum += critic.output()[b];
+  // d(-mean Q)/dQ_b = -1/B; through the critic to its action inputs, then
+  // the scale, then the actor (whose tanh the backward pass differentiates).
+  std::fill_n(d_actor.begin(), batch, -1.0f / static_cast<float>(batch));
+  critic.backward(pool, d_actor.data(), true);
+  const auto dq_dinput = critic.input_grad();
+  for (size_t b = 0; b < batch; ++b)
+    for (size_t k = 0; k < ad; ++k) d_actor[b * ad + k] = dq_dinput[b * width + d + k] * scale[k];
+  actor.backward(pool, d_actor.data());
+  return q_sum / static_cast<double>(batch);
+}
+
+void ou_step(std::span<double> x, double theta, double sigma, double dt, RngStream& rng) {
+  const double diffusion = sigma * std::sqrt(dt);
+  for (double& value : x) value += theta * (0.0 - value) * dt + diffusion * rng.normal();
+}
+
+// --- The trainer -----------------------------------------------------------------------------
+
+DdpgTrainer::DdpgTrainer(const DdpgConfig& c, ThreadPool& pool)
+    : config_(c),
+      pool_(pool),
+      env_((validate(c), c.env), pool, c.seed, true),
+      obs_dim_(env_.spec().observation_space.flat_size()),
+      action_dim_(env_.spec().action_space.flat_size()),
+      actor_(ddpg_actor_spec(c, obs_dim_, action_dim_), std::max(c.batch_size, c.env.num_envs),
+             c.env.shard_size, c.seed),
+      critic_(ddpg_critic_spec(c, obs_dim_, action_dim_), c.batch_size, c.env.shard_size, c.seed),
+      actor_target_(ddpg_actor_spec(c, obs_dim_, action_dim_), c.batch_size, c.env.shard_size,
+                    c.seed),
+      critic_target_(ddpg_critic_spec(c, obs_dim_, action_dim_), c.batch_size, c.env.shard_size,
+                     c.seed),
+      actor_blocks_{actor_.params()},
+      critic_blocks_{critic_.params()},
+      actor_grads_{actor_.grads()},
+      critic_grads_{critic_.grads()},
+      actor_optimizer_(c.actor_optim, actor_blocks_, 1),
+      critic_optimizer_(c.critic_optim, critic_blocks_, 1),
+      replay_(replay_spec(c, env_.spec())),
+      batch_(replay_.spec(), c.batch_size) {
+  const size_t n = c.env.num_envs, B = c.batch_size;
+  const Space& box = env_.spec().action_space;
+  for (size_t k = 0; k < action_dim_; ++k) {
+    scale_.push_back(static_cast<float>((box.high[k] - box.low[k]) / 2));
+    bias_.push_back(static_cast<float>((box.high[k] + box.low[k]) / 2));
+  }
+  std::copy(actor_.params().begin(), actor_.params().end(), actor_target_.params().begin());
+  std::copy(critic_.params().begin(), critic_.params().end(), critic_target_.params().begin());
+  ou_.assign(n * action_dim_, 0.0);
+  obs_before_.resize(n * obs_dim_);
+  actions_.resize(n * action_dim_);
+  terminal_.resize(n);
+  critic_input_.resize(B * (obs_dim_ + action_dim_));
+  targets_.resize(B);
+  d_q_.resize(B);
+  d_actor_.resize(B * std::max<size_t>(action_dim_, 1));
+  episodes_.reserve(c.steps_per_iteration());
+  metrics_.assign(metric_names().size(), 0.0);
+  env_.reset();
+  const auto params = [](const char* name, kernels::Network& net) {
+    return BufferView{name, Dtype::Float32, net.params().data(), net.params().size(),
+                      StatePart::Parameters};
+  };
+  state_ = {params("actor_params", actor_), params("critic_params", critic_),
+            params("actor_target_params", actor_target_),
+            params("critic_target_params", critic_target_)};
+  for (BufferView b : actor_optimizer_.state_buffers()) {
+    b.name = "actor_" + b.name;
+    state_.push_back(b);
+  }
+  for (BufferView b : critic_optimizer_.state_buffers()) {
+    b.name = "critic_" + b.name;
+    state_.push_back(b);
+  }
+  for (const BufferView& b : env_.state_buffers()) state_.push_back(b);
+  for (const BufferView& b : replay_.state_buffers()) state_.push_back(b);
+  state_.push_back(view_of("ou_noise", ou_, StatePart::Rng));
+  state_.push_back(view_of("counters", counters_, StatePart::Rng));
+}
+
+DdpgTrainer::~DdpgTrainer() = default;
+
+const std::vector<std::string>& DdpgTrainer::metric_names() const {
+  static const std::vector<std::string> names = {"critic_loss", "q_mean", "updates",
+                                                 "actor_updates"};
+  return names;
+}
+
+Digest128 DdpgTrainer::param_digest() const {
+  Hasher h;
+  h.update(actor_.params());
+  h.update(critic_.params());
+  return h.finish();
+}
+
+bool DdpgTrainer::more(uint64_t until_steps) const {
+  return iteration() < planned_iterations() && (until_steps == 0 || steps() < until_steps);
+}
+
+void DdpgTrainer::iterate() {
+  episodes_.clear();
+  critic_loss_sum_ = q_sum_ = 0;
+  iteration_updates_ = iteration_actor_updates_ = 0;
+  const uint64_t first = steps() / config_.env.num_envs;
+  for (uint64_t t = 0; t < config_.vector_steps_per_iteration(); ++t) act(first + t);
+  ++counters_[0];
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  metrics_ = {
+      iteration_updates_ ? critic_loss_sum_ / static_cast<double>(iteration_updates_) : nan,
+      iteration_actor_updates_ ? q_sum_ / static_cast<double>(iteration_actor_updates_) : nan,
+      static_cast<double>(iteration_updates_), static_cast<double>(iteration_actor_updates_)};
+}
+
+// One vector step: uniform random actions until learning_starts, then the
+// actor's with noise, clipped to the bounds; the step's rows into the
+// replay; then the training points that fall in it.
+void DdpgTrainer::act(uint64_t vector_step) {
+  const size_t n = config_.env.num_envs, ad = action_dim_;
+  const uint64_t first_step = steps();
+  const Space& box = env_.spec().action_space;
+  const auto obs = env_.observations();
+  if (first_step < config_.learning_starts) {
+    PhaseTimer timer(times_.sampling);
+    for (size_t i = 0; i < n; ++i) {
+      RngStream rng(config_.seed, StreamPurpose::Explore, static_cast<uint32_t>(i),
+                    vector_step * explore_words(ad));
+      for (size_t k = 0; k < ad; ++k)
+        actions_[i * ad + k] = static_cast<float>(rng.uniform(box.low[k], box.high[k]));
+    }
+  } else {
+    {
+      PhaseTimer timer(times_.forward);
+      actor_.forward(pool_, obs.data(), n);
+    }
+    PhaseTimer timer(times_.sampling);
+    const auto raw = actor_.output();
+    for (size_t i = 0; i < n; ++i) {
+      RngStream rng(config_.seed, StreamPurpose::Explore, static_cast<uint32_t>(i),
+                    vector_step * explore_words(ad));
+      double* ou = &ou_[i * ad];
+      if (config_.noise == "ou")
+        ou_step({ou, ad}, config_.ou_theta, config_.noise_scale, config_.ou_dt, rng);
+      for (size_t k = 0; k < ad; ++k) {
+        double noise = 0;
+        if (config_.noise == "gaussian") noise = config_.noise_scale * rng.normal();
+        if (config_.noise == "ou") noise = ou[k];
+        const double a = scale_[k] * (raw[i * ad + k] + noise) + bias_[k];
+        actions_[i * ad + k] = static_cast<float>(std::clamp(a, box.low[k], box.high[k]));
+      }
+    }
+  }
+  std::copy(obs.begin(), obs.end(), obs_before_.begin());
+  {
+    PhaseTimer timer(times_.env);
+    env_.step(std::span<const float>(actions_));
+  }
+  WrappedVectorEnv& env = env_.env();
+  const auto terminated = env.terminated(), truncated = env.truncated();
+  {
+    PhaseTimer timer(times_.shuffle);  // the replay's share
+    // A time limit is bootstrapped from its final observation unless the
+    // config treats it as a termination.
+    for (size_t i = 0; i < n; ++i)
+      terminal_[i] = terminated[i] || (truncated[i] && !config_.env.bootstrap_truncated);
+    replay_.add(obs_before_, env.executed_float_actions(), env.rewards(), terminal_, truncated,
+                env.final_observations());
+  }
+  counters_[1] += n;
+  for (const EpisodeEnd& e : env.finished_episodes()) {
+    episodes_.push_back({steps(), e.instance, e.length, e.episode_return, e.terminated});
+    std::fill_n(&ou_[e.instance * ad], ad, 0.0);  // a new episode's noise starts at 0
+    ++counters_[3];
+  }
+  for (uint64_t g = first_step; g < first_step + n; ++g) {
+    if (g < config_.learning_starts || g % config_.train_every != 0) continue;
+    for (size_t k = 0; k < config_.gradient_steps; ++k) update();
+  }
+}
+
+// A critic step on a sampled batch; every policy_every of them, an actor
+// step on the same batch and the targets' Polyak step.
+void DdpgTrainer::update() {
+  const uint64_t u = counters_[2];
+  const size_t B = config_.batch_size, d = obs_dim_, ad = action_dim_, width = d + ad;
+  {
+    PhaseTimer timer(times_.sampling);
+    replay_.sample(config_.seed, u, B, 1.0, batch_);
+  }
+  {
+    // y = r + gamma (1 - terminal) Q'(s', mu'(s')).
+    PhaseTimer timer(times_.forward);
+    actor_target_.forward(pool_, batch_.next_obs.data(), B);
+    const auto next_raw = actor_target_.output();
+    for (size_t b = 0; b < B; ++b) {
+      std::copy_n(&batch_.next_obs[b * d], d, &critic_input_[b * width]);
+      for (size_t k = 0; k < ad; ++k)
+        critic_input_[b * width + d + k] = scale_[k] * next_raw[b * ad + k] + bias_[k];
+    }
+    critic_target_.forward(pool_, critic_input_.data(), B);
+    for (size_t b = 0; b < B; ++b)
+      targets_[b] = batch_.returns[b] + batch_.discounts[b] * critic_target_.output()[b];
+    for (size_t b = 0; b < B; ++b) {
+      std::copy_n(&batch_.obs[b * d], d, &critic_input_[b * width]);
+      std::copy_n(&batch_.float_actions[b * ad], ad, &critic_input_[b * width + d]);
+    }
+    critic_.forward(pool_, critic_input_.data(), B);
+  }
+  {
+    PhaseTimer timer(times_.backward);
+    critic_loss_sum_ += kernels::mse_loss(critic_.output(), targets_, d_q_);
+    critic_.backward(pool_, d_q_.data());
+  }
+  {
+    PhaseTimer timer(times_.optimizer);
+    critic_optimizer_.step(critic_blocks_, critic_grads_, u);
+  }
+  ++iteration_updates_;
+  ++counters_[2];
+  if (u % config_.policy_every != 0) return;
+  {
+    PhaseTimer timer(times_.backward);
+    q_sum_ += policy_gradient(pool_, actor_, critic_, batch_.obs, B, scale_, bias_, critic_input_,
+                              d_actor_);
+  }
+  {
+    PhaseTimer timer(times_.optimizer);
+    actor_optimizer_.step(actor_blocks_, actor_grads_, counters_[4]);
+    const auto tau = static_cast<float>(config_.tau);
+    kernels::polyak_update(actor_.params(), actor_target_.params(), tau);
+    kernels::polyak_update(critic_.params(), critic_target_.params(), tau);
+  }
+  ++iteration_actor_updates_;
+  ++counters_[4];
+}
+
+// --- Acting (eval, export) -------------------------------------------------------------------
+
+namespace {
+
+// The trained actor on fresh environments: mu(s) (deterministic), or with
+// the training's Gaussian noise.
+class DdpgActor final : public Actor {
+ public:
+  DdpgActor(const DdpgConfig& c, ThreadPool& pool, size_t instances, uint64_t seed, ActorUse use)
+      : config_(c),
+        pool_(pool),
+        seed_(seed),
+        purpose_(use == ActorUse::Export ? StreamPurpose::ExportActions
+                                         : StreamPurpose::Evaluation),
+        env_(with_instances(c.env, instances), pool, seed, false,
+             use == ActorUse::Export ? StreamPurpose::ExportReset : StreamPurpose::EvalReset,
+             purpose_),
+        actor_(ddpg_actor_spec(c, env_.spec().observation_space.flat_size(),
+                               env_.spec().action_space.flat_size()),
+               instances, c.env.shard_size, c.seed) {}
+  const EnvSpec& env_spec() const override { return env_.spec(); }
+  std::vector<BufferView> checkpoint_buffers() override {
+    return {{"actor_params", Dtype::Float32, actor_.params().data(), actor_.params().size(),
+             StatePart::Parameters}};
+  }
+  void reset() override { env_.reset(); }
+  void draw_actions(uint64_t vector_step, bool deterministic, std::span<int32_t>,
+                    std::span<float> actions) override {
+    const Space& box = env_.spec().action_space;
+    const size_t ad = box.flat_size(), n = actions.size() / ad;
+    actor_.forward(pool_, env_.observations().data(), n);
+    const auto raw = actor_.output();
+    const double noise_scale = deterministic || config_.noise == "none" ? 0.0 : config_.noise_scale;
+    for (size_t i = 0; i < n; ++i) {
+      RngStream rng(seed_, purpose_, static_cast<uint32_t>(i), vector_step * explore_words(ad));
+      for (size_t k = 0; k < ad; ++k) {
+        const double half = (box.high[k] - box.low[k]) / 2, centre = (box.high[k] + box.low[k]) / 2;
+        const double noise = noise_scale > 0 ? noise_scale * rng.normal() : 0.0;
+        actions[i * ad + k] = static_cast<float>(
+            std::clamp(half * (raw[i * ad + k] + noise) + centre, box.low[k], box.high[k]));
+      }
+    }
+  }
+  void step(std::span<const int32_t>) override {
+    throw InputError(config_.env.env_id + ": DDPG acts in continuous action spaces");
+  }
+  void step(std::span<const float> actions) override { env_.step(actions); }
+  WrappedVectorEnv& env() override { return env_.env(); }
+
+ private:
+  static EnvConfig with_instances(EnvConfig c, size_t instances) {
+    c.num_envs = instances;
+    return c;
+  }
+  const DdpgConfig config_;
+  ThreadPool& pool_;
+  uint64_t seed_;
+  StreamPurpose purpose_;
+  OnPolicyEnv env_;
+  kernels::Network actor_;
+};
+
+}  // namespace
+
+std::unique_ptr<AlgorithmConfig> new_ddpg_config() {
+  return std::make_unique<ConfigOf<DdpgConfig, DdpgTrainer, DdpgActor>>();
+}
+
+}  // namespace lockstep::algos

@@ -1,0 +1,182 @@
+#pragma once
+// DDPG (Lillicrap et al. 2016; the book's chapters 5 and 8; CleanRL's
+// ddpg_continuous_action.py semantics): a deterministic actor mu(s) with a
+// tanh output scaled to the action bounds, a critic Q(s, a) on the
+// concatenation of observation and action, target copies of both that
+// follow by Polyak averaging, and exploration noise on the executed action
+// (Gaussian, Ornstein-Uhlenbeck per instance, or none: the book's listing).
+// N instances step in lockstep into the shared replay (engine/replay.h).
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "algos/algorithm.h"
+#include "algos/env_pipeline.h"
+#include "algos/optimizer.h"
+#include "engine/config_fields.h"
+#include "engine/replay.h"
+#include "kernels/network.h"
+
+namespace lockstep::algos {
+
+struct DdpgConfig {
+  EnvConfig env;  // num_envs instances; the same [env] and [wrappers] keys as PPO's
+  uint64_t total_steps = 1'000'000;  // environment steps over all instances
+  uint64_t seed = 1;
+  // [net]: CleanRL's 256-256 ReLU nets with nn.Linear's initialisation
+  // ("torch"), or the paper's and the book's ("book": Xavier weights, biases
+  // 0.01, the last layers U(-3e-3, 3e-3)).
+  std::vector<size_t> actor_hidden{256, 256}, critic_hidden{256, 256};
+  std::string activation = "relu";
+  std::string init = "torch";
+  OptimizerConfig actor_optim = default_optim(3e-4);   // [actor]
+  OptimizerConfig critic_optim = default_optim(3e-4);  // [critic]
+  size_t buffer_size = 1'000'000;                      // replay rows over all instances
+  size_t batch_size = 256;
+  uint64_t learning_starts = 25'000;  // environment steps of uniform random actions first
+  uint64_t train_every = 1;           // environment steps between training points
+  size_t gradient_steps = 1;          // critic updates per training point
+  uint64_t policy_every =
+      2;               // critic updates per actor and target update (CleanRL's policy_frequency)
+  double tau = 0.005;  // Polyak step of the targets
+  double gamma = 0.99;
+  // Exploration on the executed action, in units of the action's half range:
+  // gaussian N(0, noise_scale), ou (Ornstein-Uhlenbeck, sigma = noise_scale,
+  // per instance and action, restarted at 0 each episode) or none.
+  std::string noise = "gaussian";
+  double noise_scale = 0.1;
+  double ou_theta = 0.15, ou_dt = 1e-2;
+  uint64_t iteration_steps = 1000;  // environment steps per iteration (a log row)
+
+  static OptimizerConfig default_optim(double lr) {
+    OptimizerConfig o;
+    o.lr = lr;
+    o.anneal_lr = false;
+    o.adam_eps = 1e-8;  // torch.optim.Adam's default (CleanRL)
+    o.max_grad_norm = 0;
+    return o;
+  }
+  uint64_t vector_steps_per_iteration() const {
+    return std::max<uint64_t>(1, (iteration_steps + env.num_envs - 1) / env.num_envs);
+  }
+  uint64_t steps_per_iteration() const { return vector_steps_per_iteration() * env.num_envs; }
+  uint64_t iterations() const {
+    return (total_steps + steps_per_iteration() - 1) / steps_per_iteration();
+  }
+};
+
+template <class V>
+void visit_fields(V& v, DdpgConfig& c) {
+  using namespace config;
+  visit_fields(v, c.env);
+  v("total_steps", c.total_steps, "environment steps over all instances",
+    between(1, static_cast<double>(uint64_t{1} << 50)));
+  v("seed", c.seed, "every random stream's seed");
+  v("net.actor_hidden", c.actor_hidden, "the actor's hidden layers");
+  v("net.critic_hidden", c.critic_hidden, "the critic's hidden layers (on observation + action)");
+  v("net.activation", c.activation, "hidden activation",
+    OneOf{"relu", "tanh", "elu", "sigmoid", "softplus"});
+  v("net.init", c.init,
+    "torch (nn.Linear's default) or book (Xavier, biases 0.01, last layers U(-3e-3, 3e-3))",
+    OneOf{"torch", "book"});
+  visit_fields(v, c.actor_optim, "actor");
+  visit_fields(v, c.critic_optim, "critic");
+  v("ddpg.buffer_size", c.buffer_size, "replay rows over all instances",
+    between(1, static_cast<double>(uint64_t{1} << 32)));
+  v("ddpg.batch_size", c.batch_size, "rows per gradient step", between(1, 1 << 20));
+  v("ddpg.learning_starts", c.learning_starts,
+    "environment steps of uniform random actions before the first update");
+  v("ddpg.train_every", c.train_every, "environment steps between training points",
+    between(1, static_cast<double>(uint64_t{1} << 40)));
+  v("ddpg.gradient_steps", c.gradient_steps, "critic updates per training point",
+    between(1, 1 << 16));
+  v("ddpg.policy_every", c.policy_every, "critic updates per actor and target update",
+    between(1, 1 << 16));
+  v("ddpg.tau", c.tau, "the targets' Polyak step, in (0, 1]", step_size);
+  v("ddpg.gamma", c.gamma, "discount", unit_interval);
+  v("ddpg.noise", c.noise, "exploration noise: gaussian, ou (Ornstein-Uhlenbeck) or none",
+    OneOf{"gaussian", "ou", "none"});
+  v("ddpg.noise_scale", c.noise_scale,
+    "the noise's standard deviation (OU: sigma), in half ranges of the action", non_negative);
+  v("ddpg.ou_theta", c.ou_theta, "OU: the pull towards 0", positive);
+  v("ddpg.ou_dt", c.ou_dt, "OU: the time step", positive);
+  v("ddpg.iteration_steps", c.iteration_steps, "environment steps per iteration (a log row)",
+    between(1, static_cast<double>(uint64_t{1} << 32)));
+}
+
+// What the declared checks cannot say, naming the key.
+void validate(const DdpgConfig& config);
+
+// The nets: the actor on obs_dim inputs to action_dim tanh outputs, the
+// critic on obs_dim + action_dim inputs to one value.
+kernels::NetSpec ddpg_actor_spec(const DdpgConfig& c, size_t obs_dim, size_t action_dim);
+kernels::NetSpec ddpg_critic_spec(const DdpgConfig& c, size_t obs_dim, size_t action_dim);
+
+// The deterministic policy gradient (Silver et al. 2014) of a batch of B
+// observations: the actor's parameter gradient of -mean_b Q(s_b, mu(s_b)),
+// mu = scale x tanh-output + bias, into actor.grads(). `critic_input` is
+// B x (obs_dim + action_dim) scratch; the critic's own grads are clobbered.
+// Returns mean_b Q(s_b, mu(s_b)).
+double policy_gradient(ThreadPool& pool, kernels::Network& actor, kernels::Network& critic,
+                       std::span<const float> obs, size_t batch, std::span<const float> scale,
+                       std::span<const float> bias, std::span<float> critic_input,
+                       std::span<float> d_actor);
+
+// One Ornstein-Uhlenbeck step of x (in place): x + theta (0 - x) dt + sigma sqrt(dt) N(0, 1).
+void ou_step(std::span<double> x, double theta, double sigma, double dt, RngStream& rng);
+
+class DdpgTrainer final : public Trainer {
+ public:
+  DdpgTrainer(const DdpgConfig& config, ThreadPool& pool);
+  ~DdpgTrainer() override;
+
+  const EnvSpec& env_spec() const override { return env_.spec(); }
+  bool more(uint64_t until_steps) const override;
+  void iterate() override;
+  uint64_t iteration() const override { return counters_[0]; }
+  uint64_t steps() const override { return counters_[1]; }
+  uint64_t planned_iterations() const override { return config_.iterations(); }
+  uint64_t steps_per_iteration() const override { return config_.steps_per_iteration(); }
+  uint64_t episodes_done() const override { return counters_[3]; }
+  std::span<const EpisodeRecord> episodes() const override { return episodes_; }
+  const std::vector<std::string>& metric_names() const override;
+  std::span<const double> metrics() const override { return metrics_; }
+  StateDigest digest() override { return digest_of(state_); }
+  std::vector<BufferView> state() override { return state_; }
+  Digest128 param_digest() const override;
+  const PhaseTimes& times() const override { return times_; }
+
+ private:
+  void act(uint64_t vector_step);
+  void update();
+
+  const DdpgConfig config_;
+  ThreadPool& pool_;
+  OnPolicyEnv env_;
+  size_t obs_dim_, action_dim_;
+  kernels::Network actor_, critic_, actor_target_, critic_target_;
+  // The optimisers' blocks (spans into buffers that never move).
+  std::vector<std::span<float>> actor_blocks_, critic_blocks_, actor_grads_, critic_grads_;
+  BlockOptimizer actor_optimizer_, critic_optimizer_;
+  ReplayBuffer replay_;
+  ReplayBatch batch_;
+  // {iteration, environment steps, critic updates, episodes, actor updates}
+  std::vector<uint64_t> counters_{0, 0, 0, 0, 0};
+  std::vector<double> ou_;  // N x action_dim: each instance's OU state
+  std::vector<BufferView> state_;
+  std::vector<float> scale_, bias_;  // the action's half range and centre
+  // Scratch, preallocated.
+  std::vector<float> obs_before_, actions_, critic_input_, targets_, d_q_, d_actor_;
+  std::vector<uint8_t> terminal_;  // terminated (or truncated, without bootstrap_truncated)
+  std::vector<EpisodeRecord> episodes_;
+  std::vector<double> metrics_;
+  double critic_loss_sum_ = 0, q_sum_ = 0;
+  uint64_t iteration_updates_ = 0, iteration_actor_updates_ = 0;
+  PhaseTimes times_;
+};
+
+std::unique_ptr<AlgorithmConfig> new_ddpg_config();
+
+}  // namespace lockstep::algos

@@ -1,0 +1,127 @@
+// DDPG's parts (algos/ddpg.h): the deterministic policy gradient against
+// finite differences through the critic, the Ornstein-Uhlenbeck process's
+// statistics, and the config's refusals.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "algos/ddpg.h"
+#include "engine/error.h"
+#include "engine/rng.h"
+#include "engine/thread_pool.h"
+
+namespace lockstep {
+namespace {
+
+// -mean_b Q(s_b, mu(s_b)) by forward passes alone, in double.
+double policy_loss(ThreadPool& pool, kernels::Network& actor, kernels::Network& critic,
+                   const std::vector<float>& obs, size_t batch, const std::vector<float>& scale,
+                   const std::vector<float>& bias) {
+  const size_t d = actor.input_size(), ad = actor.output_size();
+  actor.forward(pool, obs.data(), batch);
+  std::vector<float> input(batch * (d + ad));
+  for (size_t b = 0; b < batch; ++b) {
+    for (size_t k = 0; k < d; ++k) input[b * (d + ad) + k] = obs[b * d + k];
+    for (size_t k = 0; k < ad; ++k)
+      input[b * (d + ad) + d + k] = scale[k] * actor.output()[b * ad + k] + bias[k];
+  }
+  critic.forward(pool, input.data(), batch);
+  double sum = 0;
+  for (size_t b = 0; b < batch; ++b) sum += critic.output()[b];
+  return -sum / static_cast<double>(batch);
+}
+
+TEST(Ddpg, PolicyGradientMatchesFiniteDifferencesThroughTheCritic) {
+  ThreadPool pool(2);
+  algos::DdpgConfig c;
+  c.actor_hidden = {8, 6};
+  c.critic_hidden = {7};
+  c.activation = "tanh";  // smooth, so central differences are accurate
+  constexpr size_t d = 3, ad = 2, B = 5;
+  kernels::Network actor(algos::ddpg_actor_spec(c, d, ad), B, 2, 11);
+  kernels::Network critic(algos::ddpg_critic_spec(c, d, ad), B, 2, 12);
+  RngStream rng(3, StreamPurpose::Test, 0);
+  std::vector<float> obs(B * d);
+  for (float& x : obs) x = static_cast<float>(rng.uniform(-1, 1));
+  const std::vector<float> scale = {2.0f, 0.5f}, bias = {0.0f, 0.25f};
+  std::vector<float> critic_input(B * (d + ad)), d_actor(B * ad);
+  algos::policy_gradient(pool, actor, critic, obs, B, scale, bias, critic_input, d_actor);
+  const std::vector<float> analytic(actor.grads().begin(), actor.grads().end());
+  double worst = 0;
+  for (size_t p = 0; p < actor.num_params(); ++p) {
+    const float saved = actor.params()[p];
+    constexpr float h = 1e-2f;
+    actor.params()[p] = saved + h;
+    const double up = policy_loss(pool, actor, critic, obs, B, scale, bias);
+    actor.params()[p] = saved - h;
+    const double down = policy_loss(pool, actor, critic, obs, B, scale, bias);
+    actor.params()[p] = saved;
+    const double numeric = (up - down) / (2.0 * h);
+    worst = std::max(worst, std::abs(numeric - analytic[p]));
+    EXPECT_NEAR(analytic[p], numeric, 2e-3 + 2e-2 * std::abs(numeric)) << "parameter " << p;
+  }
+  std::printf("DPG gradient: worst |analytic - numeric| %.2e over %zu parameters\n", worst,
+              actor.num_params());
+}
+
+TEST(Ddpg, OrnsteinUhlenbeckHasItsStationaryStatistics) {
+  // x' = x + theta (0 - x) dt + sigma sqrt(dt) N: stationary mean 0, variance
+  // sigma^2 dt / (1 - (1 - theta dt)^2), lag-one correlation 1 - theta dt.
+  constexpr double theta = 0.15, sigma = 0.2, dt = 0.5;
+  constexpr size_t chains = 4000, steps = 400;
+  std::vector<double> x(chains, 0.0), previous(chains);
+  RngStream rng(5, StreamPurpose::Test, 1);
+  double sum = 0, square = 0, lagged = 0;
+  size_t count = 0;
+  for (size_t t = 0; t < steps; ++t) {
+    previous = x;
+    algos::ou_step(x, theta, sigma, dt, rng);
+    if (t < 200) continue;  // past the burn-in (the correlation time is 1 / (theta dt) ~ 13)
+    for (size_t i = 0; i < chains; ++i) {
+      sum += x[i];
+      square += x[i] * x[i];
+      lagged += x[i] * previous[i];
+      ++count;
+    }
+  }
+  const double mean = sum / count, variance = square / count - mean * mean;
+  const double expected = sigma * sigma * dt / (1 - (1 - theta * dt) * (1 - theta * dt));
+  EXPECT_NEAR(mean, 0.0, 0.02 * std::sqrt(expected));
+  EXPECT_NEAR(variance, expected, 0.03 * expected);
+  EXPECT_NEAR(lagged / square, 1 - theta * dt, 0.01);
+}
+
+TEST(Ddpg, ConfigsItCannotTrainAreRefused) {
+  const auto refused = [](algos::DdpgConfig c, const std::string& expected) {
+    try {
+      algos::validate(c);
+      ADD_FAILURE() << "accepted: " << expected;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
+    }
+  };
+  algos::DdpgConfig c;
+  c.env.env_id = "Pendulum-v1";
+  c.total_steps = 5000;
+  c.learning_starts = 1000;
+  algos::validate(c);  // the base is fine
+  algos::DdpgConfig discrete = c;
+  discrete.env.env_id = "CartPole-v1";
+  refused(discrete, "DDPG needs continuous (Box) actions");
+  algos::DdpgConfig noise = c;
+  noise.noise_scale = -0.1;
+  refused(noise, "ddpg.noise_scale");
+  algos::DdpgConfig tau = c;
+  tau.tau = 0;
+  refused(tau, "ddpg.tau");
+  tau.tau = 1.5;
+  refused(tau, "ddpg.tau");
+  algos::DdpgConfig batch = c;
+  batch.buffer_size = 100;
+  batch.batch_size = 256;
+  refused(batch, "ddpg.batch_size: 256 is more than the replay holds");
+}
+
+}  // namespace
+}  // namespace lockstep

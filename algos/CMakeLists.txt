@@ -1,4 +1,4 @@
-add_library(lockstep_algos a2c.cpp actor_critic.cpp ddpg.cpp dqn.cpp env_pipeline.cpp on_policy.cpp optimizer.cpp ppo.cpp q_network.cpp
+add_library(lockstep_algos a2c.cpp actor_critic.cpp ddpg.cpp dqn.cpp env_pipeline.cpp on_policy.cpp optimizer.cpp ppo.cpp q_network.cpp td3.cpp
   registry.cpp rollout.cpp
   tabular.cpp)
 target_link_libraries(lockstep_algos PUBLIC lockstep_envs lockstep_kernels)

@@ -114,6 +114,7 @@ void validate_config(const Config& config) {
 template <class Config, class TrainerT, class ActorT>
 class ConfigOf final : public AlgorithmConfig {
  public:
+  explicit ConfigOf(Config defaults = {}) : config_(std::move(defaults)) {}
   void visit(config::FieldVisitor& visitor) override { visit_fields(visitor, config_); }
   void validate() const override { validate_config(config_); }
   uint64_t seed() const override { return config_.seed; }

@@ -76,8 +76,10 @@ kernels::NetSpec ddpg_actor_spec(const DdpgConfig& c, size_t obs_dim, size_t act
   return mlp(c, "actor", obs_dim, c.actor_hidden, action_dim, kernels::Activation::Tanh);
 }
 
-kernels::NetSpec ddpg_critic_spec(const DdpgConfig& c, size_t obs_dim, size_t action_dim) {
-  return mlp(c, "critic", obs_dim + action_dim, c.critic_hidden, 1, kernels::Activation::Identity);
+kernels::NetSpec ddpg_critic_spec(const DdpgConfig& c, size_t obs_dim, size_t action_dim,
+                                  std::string name) {
+  return mlp(c, std::move(name), obs_dim + action_dim, c.critic_hidden, 1,
+             kernels::Activation::Identity);
 }
 
 void validate(const DdpgConfig& c) {
@@ -86,38 +88,40 @@ void validate(const DdpgConfig& c) {
   visit_fields(range_check, declared);
   validate(c.env);
   const EnvSpec spec = observed_spec(c.env);
+  const std::string name = c.table == "td3" ? "TD3" : "DDPG";
   if (spec.action_space.is_discrete())
-    throw InputError("env_id: DDPG needs continuous (Box) actions; " + c.env.env_id + " has " +
-                     spec.action_space.describe());
+    throw InputError("env_id: " + name + " needs continuous (Box) actions; " + c.env.env_id +
+                     " has " + spec.action_space.describe());
   if (spec.observation_space.is_discrete() || spec.observation_space.dtype != Dtype::Float32)
-    throw InputError("env_id: DDPG's networks need float Box observations; " + c.env.env_id +
-                     " has " + spec.observation_space.describe());
+    throw InputError("env_id: " + name + "'s networks need float Box observations; " +
+                     c.env.env_id + " has " + spec.observation_space.describe());
   for (size_t k = 0; k < spec.action_space.flat_size(); ++k)
     if (!std::isfinite(spec.action_space.low[k]) || !std::isfinite(spec.action_space.high[k]))
-      throw InputError("env_id: DDPG scales its tanh output to the action bounds; " + c.env.env_id +
-                       "'s action " + std::to_string(k) + " is unbounded");
+      throw InputError("env_id: " + name + " scales its tanh output to the action bounds; " +
+                       c.env.env_id + "'s action " + std::to_string(k) + " is unbounded");
   if (c.env.normalize_obs || c.env.normalize_reward)
-    throw InputError("env.normalize_obs / env.normalize_reward: not supported by ddpg");
+    throw InputError("env.normalize_obs / env.normalize_reward: not supported by " + c.table);
+  const std::string t = c.table;
   if (c.buffer_size / c.env.num_envs < 2)
-    throw InputError("ddpg.buffer_size: " + std::to_string(c.buffer_size) +
+    throw InputError(t + ".buffer_size: " + std::to_string(c.buffer_size) +
                      " rows hold fewer than two steps of " + std::to_string(c.env.num_envs) +
                      " instances");
   if (c.batch_size > c.buffer_size)
-    throw InputError("ddpg.batch_size: " + std::to_string(c.batch_size) +
-                     " is more than the replay holds (ddpg.buffer_size " +
+    throw InputError(t + ".batch_size: " + std::to_string(c.batch_size) +
+                     " is more than the replay holds (" + t + ".buffer_size " +
                      std::to_string(c.buffer_size) + ")");
   if (c.learning_starts >= c.total_steps)
-    throw InputError("ddpg.learning_starts: " + std::to_string(c.learning_starts) +
+    throw InputError(t + ".learning_starts: " + std::to_string(c.learning_starts) +
                      " is not below total_steps " + std::to_string(c.total_steps) +
                      " (no update would run)");
   if (c.learning_starts < std::max<uint64_t>(c.batch_size, 2 * c.env.num_envs))
-    throw InputError("ddpg.learning_starts: " + std::to_string(c.learning_starts) +
-                     " steps do not fill one batch (ddpg.batch_size " +
+    throw InputError(t + ".learning_starts: " + std::to_string(c.learning_starts) +
+                     " steps do not fill one batch (" + t + ".batch_size " +
                      std::to_string(c.batch_size) + ") of complete rows");
   const auto rows = static_cast<long double>(c.buffer_size / c.env.num_envs * c.env.num_envs);
   MemoryBudget()
       .add("the replay", {rows, static_cast<long double>(replay_spec(c, spec).bytes_per_row())})
-      .check("this config (ddpg.buffer_size)");
+      .check("this config (" + t + ".buffer_size)");
 }
 
 double policy_gradient(ThreadPool& pool, kernels::Network& actor, kernels::Network& critic,
@@ -166,12 +170,19 @@ DdpgTrainer::DdpgTrainer(const DdpgConfig& c, ThreadPool& pool)
                     c.seed),
       critic_target_(ddpg_critic_spec(c, obs_dim_, action_dim_), c.batch_size, c.env.shard_size,
                      c.seed),
+      critic2_(ddpg_critic_spec(c, obs_dim_, action_dim_, "critic2"),
+               c.twin_critics ? c.batch_size : 1, c.env.shard_size, c.seed),
+      critic2_target_(ddpg_critic_spec(c, obs_dim_, action_dim_, "critic2"),
+                      c.twin_critics ? c.batch_size : 1, c.env.shard_size, c.seed),
       actor_blocks_{actor_.params()},
       critic_blocks_{critic_.params()},
       actor_grads_{actor_.grads()},
       critic_grads_{critic_.grads()},
+      critic2_blocks_{critic2_.params()},
+      critic2_grads_{critic2_.grads()},
       actor_optimizer_(c.actor_optim, actor_blocks_, 1),
       critic_optimizer_(c.critic_optim, critic_blocks_, 1),
+      critic2_optimizer_(c.critic_optim, critic2_blocks_, 1),
       replay_(replay_spec(c, env_.spec())),
       batch_(replay_.spec(), c.batch_size) {
   const size_t n = c.env.num_envs, B = c.batch_size;
@@ -182,12 +193,15 @@ DdpgTrainer::DdpgTrainer(const DdpgConfig& c, ThreadPool& pool)
   }
   std::copy(actor_.params().begin(), actor_.params().end(), actor_target_.params().begin());
   std::copy(critic_.params().begin(), critic_.params().end(), critic_target_.params().begin());
+  std::copy(critic2_.params().begin(), critic2_.params().end(), critic2_target_.params().begin());
   ou_.assign(n * action_dim_, 0.0);
   obs_before_.resize(n * obs_dim_);
   actions_.resize(n * action_dim_);
   terminal_.resize(n);
   critic_input_.resize(B * (obs_dim_ + action_dim_));
   targets_.resize(B);
+  next_actions_.resize(B * action_dim_);
+  next_q1_.resize(c.twin_critics ? B : 0);
   d_q_.resize(B);
   d_actor_.resize(B * std::max<size_t>(action_dim_, 1));
   episodes_.reserve(c.steps_per_iteration());
@@ -200,14 +214,19 @@ DdpgTrainer::DdpgTrainer(const DdpgConfig& c, ThreadPool& pool)
   state_ = {params("actor_params", actor_), params("critic_params", critic_),
             params("actor_target_params", actor_target_),
             params("critic_target_params", critic_target_)};
-  for (BufferView b : actor_optimizer_.state_buffers()) {
-    b.name = "actor_" + b.name;
-    state_.push_back(b);
+  if (c.twin_critics) {
+    state_.push_back(params("critic2_params", critic2_));
+    state_.push_back(params("critic2_target_params", critic2_target_));
   }
-  for (BufferView b : critic_optimizer_.state_buffers()) {
-    b.name = "critic_" + b.name;
-    state_.push_back(b);
-  }
+  const auto add_optimizer = [&](const std::string& prefix, BlockOptimizer& optimizer) {
+    for (BufferView b : optimizer.state_buffers()) {
+      b.name = prefix + b.name;
+      state_.push_back(b);
+    }
+  };
+  add_optimizer("actor_", actor_optimizer_);
+  add_optimizer("critic_", critic_optimizer_);
+  if (c.twin_critics) add_optimizer("critic2_", critic2_optimizer_);
   for (const BufferView& b : env_.state_buffers()) state_.push_back(b);
   for (const BufferView& b : replay_.state_buffers()) state_.push_back(b);
   state_.push_back(view_of("ou_noise", ou_, StatePart::Rng));
@@ -323,18 +342,32 @@ void DdpgTrainer::update() {
     replay_.sample(config_.seed, u, B, 1.0, batch_);
   }
   {
-    // y = r + gamma (1 - terminal) Q'(s', mu'(s')).
+    // y = r + gamma (1 - terminal) Q'(s', a'), a' = mu'(s') (TD3: smoothed,
+    // and Q' the smaller of the two target critics').
     PhaseTimer timer(times_.forward);
     actor_target_.forward(pool_, batch_.next_obs.data(), B);
     const auto next_raw = actor_target_.output();
+    if (config_.target_noise > 0) {
+      smoothed_target_actions(next_raw, scale_, bias_, env_.spec().action_space,
+                              config_.target_noise, config_.target_noise_clip, config_.seed, u,
+                              next_actions_);
+    } else {
+      for (size_t j = 0; j < B * ad; ++j)
+        next_actions_[j] = scale_[j % ad] * next_raw[j] + bias_[j % ad];
+    }
     for (size_t b = 0; b < B; ++b) {
       std::copy_n(&batch_.next_obs[b * d], d, &critic_input_[b * width]);
-      for (size_t k = 0; k < ad; ++k)
-        critic_input_[b * width + d + k] = scale_[k] * next_raw[b * ad + k] + bias_[k];
+      std::copy_n(&next_actions_[b * ad], ad, &critic_input_[b * width + d]);
     }
     critic_target_.forward(pool_, critic_input_.data(), B);
-    for (size_t b = 0; b < B; ++b)
-      targets_[b] = batch_.returns[b] + batch_.discounts[b] * critic_target_.output()[b];
+    if (config_.twin_critics) {
+      std::copy_n(critic_target_.output().begin(), B, next_q1_.begin());
+      critic2_target_.forward(pool_, critic_input_.data(), B);
+      twin_targets(next_q1_, critic2_target_.output(), batch_.returns, batch_.discounts, targets_);
+    } else {
+      for (size_t b = 0; b < B; ++b)
+        targets_[b] = batch_.returns[b] + batch_.discounts[b] * critic_target_.output()[b];
+    }
     for (size_t b = 0; b < B; ++b) {
       std::copy_n(&batch_.obs[b * d], d, &critic_input_[b * width]);
       std::copy_n(&batch_.float_actions[b * ad], ad, &critic_input_[b * width + d]);
@@ -350,6 +383,13 @@ void DdpgTrainer::update() {
     PhaseTimer timer(times_.optimizer);
     critic_optimizer_.step(critic_blocks_, critic_grads_, u);
   }
+  if (config_.twin_critics) {  // the second critic on the same inputs and targets
+    PhaseTimer timer(times_.backward);
+    critic2_.forward(pool_, critic_input_.data(), B);
+    critic_loss_sum_ += kernels::mse_loss(critic2_.output(), targets_, d_q_);
+    critic2_.backward(pool_, d_q_.data());
+    critic2_optimizer_.step(critic2_blocks_, critic2_grads_, u);
+  }
   ++iteration_updates_;
   ++counters_[2];
   if (u % config_.policy_every != 0) return;
@@ -364,6 +404,8 @@ void DdpgTrainer::update() {
     const auto tau = static_cast<float>(config_.tau);
     kernels::polyak_update(actor_.params(), actor_target_.params(), tau);
     kernels::polyak_update(critic_.params(), critic_target_.params(), tau);
+    if (config_.twin_critics)
+      kernels::polyak_update(critic2_.params(), critic2_target_.params(), tau);
   }
   ++iteration_actor_updates_;
   ++counters_[4];
@@ -433,8 +475,8 @@ class DdpgActor final : public Actor {
 
 }  // namespace
 
-std::unique_ptr<AlgorithmConfig> new_ddpg_config() {
-  return std::make_unique<ConfigOf<DdpgConfig, DdpgTrainer, DdpgActor>>();
+std::unique_ptr<AlgorithmConfig> new_ddpg_config(DdpgConfig defaults) {
+  return std::make_unique<ConfigOf<DdpgConfig, DdpgTrainer, DdpgActor>>(std::move(defaults));
 }
 
 }  // namespace lockstep::algos

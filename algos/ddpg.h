@@ -21,8 +21,13 @@
 
 namespace lockstep::algos {
 
+// TD3 (Fujimoto et al. 2018) is this trainer with its three changes on:
+// twin critics (the target takes the smaller), target policy smoothing
+// (clipped noise on the target action) and delayed actor updates
+// (policy_every 2); algos/td3.cpp has its defaults and its target.
 struct DdpgConfig {
-  EnvConfig env;  // num_envs instances; the same [env] and [wrappers] keys as PPO's
+  std::string table = "ddpg";  // the keys' table: ddpg or td3
+  EnvConfig env;               // num_envs instances; the same [env] and [wrappers] keys as PPO's
   uint64_t total_steps = 1'000'000;  // environment steps over all instances
   uint64_t seed = 1;
   // [net]: CleanRL's 256-256 ReLU nets with nn.Linear's initialisation
@@ -42,6 +47,9 @@ struct DdpgConfig {
       2;               // critic updates per actor and target update (CleanRL's policy_frequency)
   double tau = 0.005;  // Polyak step of the targets
   double gamma = 0.99;
+  bool twin_critics = false;       // TD3: two critics, the target takes their minimum
+  double target_noise = 0.0;       // TD3: N(0, this) on the target action, in half ranges
+  double target_noise_clip = 0.5;  // ... clipped to +- this
   // Exploration on the executed action, in units of the action's half range:
   // gaussian N(0, noise_scale), ou (Ornstein-Uhlenbeck, sigma = noise_scale,
   // per instance and action, restarted at 0 each episode) or none.
@@ -70,6 +78,7 @@ struct DdpgConfig {
 template <class V>
 void visit_fields(V& v, DdpgConfig& c) {
   using namespace config;
+  const std::string t = c.table;
   visit_fields(v, c.env);
   v("total_steps", c.total_steps, "environment steps over all instances",
     between(1, static_cast<double>(uint64_t{1} << 50)));
@@ -83,26 +92,30 @@ void visit_fields(V& v, DdpgConfig& c) {
     OneOf{"torch", "book"});
   visit_fields(v, c.actor_optim, "actor");
   visit_fields(v, c.critic_optim, "critic");
-  v("ddpg.buffer_size", c.buffer_size, "replay rows over all instances",
+  v(t + ".buffer_size", c.buffer_size, "replay rows over all instances",
     between(1, static_cast<double>(uint64_t{1} << 32)));
-  v("ddpg.batch_size", c.batch_size, "rows per gradient step", between(1, 1 << 20));
-  v("ddpg.learning_starts", c.learning_starts,
+  v(t + ".batch_size", c.batch_size, "rows per gradient step", between(1, 1 << 20));
+  v(t + ".learning_starts", c.learning_starts,
     "environment steps of uniform random actions before the first update");
-  v("ddpg.train_every", c.train_every, "environment steps between training points",
+  v(t + ".train_every", c.train_every, "environment steps between training points",
     between(1, static_cast<double>(uint64_t{1} << 40)));
-  v("ddpg.gradient_steps", c.gradient_steps, "critic updates per training point",
+  v(t + ".gradient_steps", c.gradient_steps, "critic updates per training point",
     between(1, 1 << 16));
-  v("ddpg.policy_every", c.policy_every, "critic updates per actor and target update",
+  v(t + ".policy_every", c.policy_every, "critic updates per actor and target update",
     between(1, 1 << 16));
-  v("ddpg.tau", c.tau, "the targets' Polyak step, in (0, 1]", step_size);
-  v("ddpg.gamma", c.gamma, "discount", unit_interval);
-  v("ddpg.noise", c.noise, "exploration noise: gaussian, ou (Ornstein-Uhlenbeck) or none",
+  v(t + ".tau", c.tau, "the targets' Polyak step, in (0, 1]", step_size);
+  v(t + ".gamma", c.gamma, "discount", unit_interval);
+  v(t + ".twin_critics", c.twin_critics, "two critics; targets take the smaller (TD3)");
+  v(t + ".target_noise", c.target_noise,
+    "N(0, this) on the target action, in half ranges (TD3's smoothing; 0: none)", non_negative);
+  v(t + ".target_noise_clip", c.target_noise_clip, "... clipped to +- this", non_negative);
+  v(t + ".noise", c.noise, "exploration noise: gaussian, ou (Ornstein-Uhlenbeck) or none",
     OneOf{"gaussian", "ou", "none"});
-  v("ddpg.noise_scale", c.noise_scale,
+  v(t + ".noise_scale", c.noise_scale,
     "the noise's standard deviation (OU: sigma), in half ranges of the action", non_negative);
-  v("ddpg.ou_theta", c.ou_theta, "OU: the pull towards 0", positive);
-  v("ddpg.ou_dt", c.ou_dt, "OU: the time step", positive);
-  v("ddpg.iteration_steps", c.iteration_steps, "environment steps per iteration (a log row)",
+  v(t + ".ou_theta", c.ou_theta, "OU: the pull towards 0", positive);
+  v(t + ".ou_dt", c.ou_dt, "OU: the time step", positive);
+  v(t + ".iteration_steps", c.iteration_steps, "environment steps per iteration (a log row)",
     between(1, static_cast<double>(uint64_t{1} << 32)));
 }
 
@@ -112,7 +125,8 @@ void validate(const DdpgConfig& config);
 // The nets: the actor on obs_dim inputs to action_dim tanh outputs, the
 // critic on obs_dim + action_dim inputs to one value.
 kernels::NetSpec ddpg_actor_spec(const DdpgConfig& c, size_t obs_dim, size_t action_dim);
-kernels::NetSpec ddpg_critic_spec(const DdpgConfig& c, size_t obs_dim, size_t action_dim);
+kernels::NetSpec ddpg_critic_spec(const DdpgConfig& c, size_t obs_dim, size_t action_dim,
+                                  std::string name = "critic");
 
 // The deterministic policy gradient (Silver et al. 2014) of a batch of B
 // observations: the actor's parameter gradient of -mean_b Q(s_b, mu(s_b)),
@@ -157,9 +171,11 @@ class DdpgTrainer final : public Trainer {
   OnPolicyEnv env_;
   size_t obs_dim_, action_dim_;
   kernels::Network actor_, critic_, actor_target_, critic_target_;
+  kernels::Network critic2_, critic2_target_;  // TD3's second critic (one unit wide otherwise)
   // The optimisers' blocks (spans into buffers that never move).
   std::vector<std::span<float>> actor_blocks_, critic_blocks_, actor_grads_, critic_grads_;
-  BlockOptimizer actor_optimizer_, critic_optimizer_;
+  std::vector<std::span<float>> critic2_blocks_, critic2_grads_;
+  BlockOptimizer actor_optimizer_, critic_optimizer_, critic2_optimizer_;
   ReplayBuffer replay_;
   ReplayBatch batch_;
   // {iteration, environment steps, critic updates, episodes, actor updates}
@@ -169,6 +185,7 @@ class DdpgTrainer final : public Trainer {
   std::vector<float> scale_, bias_;  // the action's half range and centre
   // Scratch, preallocated.
   std::vector<float> obs_before_, actions_, critic_input_, targets_, d_q_, d_actor_;
+  std::vector<float> next_actions_, next_q1_;  // the target action; the first target critic's Q
   std::vector<uint8_t> terminal_;  // terminated (or truncated, without bootstrap_truncated)
   std::vector<EpisodeRecord> episodes_;
   std::vector<double> metrics_;
@@ -177,6 +194,21 @@ class DdpgTrainer final : public Trainer {
   PhaseTimes times_;
 };
 
-std::unique_ptr<AlgorithmConfig> new_ddpg_config();
+// The registry's entry: DDPG's defaults, or another algorithm's (TD3's).
+std::unique_ptr<AlgorithmConfig> new_ddpg_config(DdpgConfig defaults = {});
+
+// TD3's parts (algos/td3.cpp).
+DdpgConfig td3_defaults();
+// The target actions a' = clip(mu'(s') + clip(N(0, sigma), -c, c), bounds):
+// mu' from the target actor's tanh outputs `raw` (B x action_dim), the noise
+// in half ranges from (seed, TargetNoise, update).
+void smoothed_target_actions(std::span<const float> raw, std::span<const float> scale,
+                             std::span<const float> bias, const Space& box, double sigma,
+                             double clip, uint64_t seed, uint64_t update, std::span<float> actions);
+// y_b = returns_b + discounts_b min(q1_b, q2_b).
+void twin_targets(std::span<const float> q1, std::span<const float> q2,
+                  std::span<const float> returns, std::span<const float> discounts,
+                  std::span<float> targets);
+std::unique_ptr<AlgorithmConfig> new_td3_config();
 
 }  // namespace lockstep::algos

@@ -91,7 +91,8 @@ void visit_fields(V& v, EnvConfig& c) {
     non_negative);
   v("wrappers.clip_actions", c.clip_actions, "clip actions to the space (CleanRL's ClipAction)");
   v("wrappers.reward_scale", c.reward_scale, "training rewards are multiplied by this");
-  v("wrappers.reward_shaping", c.reward_shaping, "none, book_mountain_car or book_lunar_lander (training only)");
+  v("wrappers.reward_shaping", c.reward_shaping,
+    "none, book_mountain_car or book_lunar_lander (training only)");
 }
 // What the declared checks cannot say: fast physics, noise and clipping need
 // the environment's kind; the shaping must exist. `env_id` must be registered.

@@ -45,7 +45,11 @@ const Algorithm kAlgorithms[] = {
     {"ddpg",
      "DDPG (CleanRL's ddpg_continuous_action.py semantics; the book's chapters 5 and 8): "
      "Gaussian, Ornstein-Uhlenbeck or no exploration noise",
-     &new_ddpg_config},
+     [] { return new_ddpg_config(); }},
+    {"td3",
+     "TD3 (CleanRL's td3_continuous_action.py semantics): DDPG with twin critics, target policy "
+     "smoothing and delayed actor updates",
+     &new_td3_config},
     {"tabular", "the book's tabular TD methods, batched over independent agents",
      &new_tabular_config},
 };

@@ -35,6 +35,7 @@ enum class StreamPurpose : uint32_t {
   EnvStep = 14,        // draws inside an env step (sticky actions), index = env instance
   EvalStep = 15,       // ... of `lockstep eval`'s environments
   ExportStep = 16,     // ... of `lockstep export`'s
+  TargetNoise = 17,    // TD3's target policy smoothing, index = the update
   Test = 0xFFFF,       // unit tests
 };
 

@@ -30,14 +30,15 @@ std::unique_ptr<algos::AlgorithmConfig> read_algorithm_config(io::Config& config
 
 // An algorithm's own config struct (PpoConfig, TabularConfig, ...) from TOML
 // text, read and validated as `lockstep train` reads it; `algo` must be the
-// text's algorithm. For tests and tools that need the struct itself.
+// text's algorithm, `defaults` its registry entry's (TD3's DdpgConfig). For
+// tests and tools that need the struct itself.
 template <class AlgoConfig>
 AlgoConfig read_config_as(const std::string& text, const std::string& source,
-                          const std::string& algo) {
+                          const std::string& algo, AlgoConfig defaults = {}) {
   io::Config config = io::Config::parse(text, source);
   if (read_algo(config) != algo) throw InputError(source + ": not a " + algo + " config");
   config.require("env_id");
-  AlgoConfig c;
+  AlgoConfig c = std::move(defaults);
   io::ConfigReader reader(config);
   visit_fields(reader, c);
   config.finish();

@@ -277,6 +277,10 @@ bad_train_test(ddpg_tau_zero "ddpg.tau must be in \\(0, 1\\], got 0" ${DDPG_PEND
 bad_train_test(ddpg_tau_above_one "ddpg.tau must be in \\(0, 1\\], got 1.5" ${DDPG_PENDULUM} --set ddpg.tau=1.5)
 bad_train_test(ddpg_batch_above_capacity "ddpg.batch_size: 256 is more than the replay holds"
                ${DDPG_PENDULUM} --set ddpg.buffer_size=100)
+set(TD3_PENDULUM ${CONFIGS}/td3/pendulum.toml)
+bad_train_test(td3_discrete "env_id: TD3 needs continuous \\(Box\\) actions" ${TD3_PENDULUM} --set env_id=CartPole-v1)
+bad_train_test(td3_noise_clip_negative "td3.target_noise_clip must be >= 0, got -1"
+               ${TD3_PENDULUM} --set td3.target_noise_clip=-1)
 # Racing (Box2D).
 cli_test(bad.envcheck_racing 2 "Racing-v0 has no golden transitions to replay: it is lockstep's own"
          envcheck Racing-v0 ${DATA}/cartpole_transitions.csv)

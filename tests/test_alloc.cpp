@@ -261,9 +261,10 @@ TEST(Allocation, DqnIterationsAllocateNothing) {
 }
 
 TEST(Allocation, DdpgIterationsAllocateNothing) {
-  for (const char* noise : {"gaussian", "ou"})
+  for (const char* noise : {"gaussian", "ou", "td3"})
     for (int threads : {1, 2}) {
-      algos::DdpgConfig c;
+      const bool td3 = std::string(noise) == "td3";
+      algos::DdpgConfig c = td3 ? algos::td3_defaults() : algos::DdpgConfig{};
       c.env.env_id = "Pendulum-v1";
       c.env.num_envs = 4;
       c.env.shard_size = 16;
@@ -273,7 +274,7 @@ TEST(Allocation, DdpgIterationsAllocateNothing) {
       c.batch_size = 32;
       c.learning_starts = 200;
       c.iteration_steps = 400;
-      c.noise = noise;
+      if (!td3) c.noise = noise;
       ThreadPool pool(threads);
       algos::DdpgTrainer trainer(c, pool);
       trainer.iterate();

@@ -125,3 +125,54 @@ TEST(Ddpg, ConfigsItCannotTrainAreRefused) {
 
 }  // namespace
 }  // namespace lockstep
+
+namespace lockstep {
+namespace {
+
+TEST(Td3, TwinTargetsTakeTheSmallerCritic) {
+  const std::vector<float> q1 = {1.0f, -2.0f, 5.0f}, q2 = {3.0f, -1.0f, 4.0f};
+  const std::vector<float> returns = {0.5f, 0.5f, 1.0f}, discounts = {0.9f, 0.0f, 0.5f};
+  std::vector<float> y(3);
+  algos::twin_targets(q1, q2, returns, discounts, y);
+  EXPECT_FLOAT_EQ(y[0], 0.5f + 0.9f * 1.0f);
+  EXPECT_FLOAT_EQ(y[1], 0.5f);  // terminal: no bootstrap
+  EXPECT_FLOAT_EQ(y[2], 1.0f + 0.5f * 4.0f);
+}
+
+TEST(Td3, TargetSmoothingNoiseIsClippedAndActionsBounded) {
+  const Space box = Space::box({-2.0, 0.0}, {2.0, 1.0}, Dtype::Float32);
+  const std::vector<float> scale = {2.0f, 0.5f}, bias = {0.0f, 0.5f};
+  constexpr size_t B = 4000;
+  std::vector<float> raw(B * 2, 0.0f), actions(B * 2);
+  raw[0] = 0.9f;  // near the bound: clipped to it
+  // Wide noise: every draw is clipped to +-0.5 half ranges (+-1 of torque, +-0.25 of the second).
+  algos::smoothed_target_actions(raw, scale, bias, box, 10.0, 0.5, 7, 3, actions);
+  size_t at_clip = 0;
+  for (size_t b = 1; b < B; ++b) {
+    EXPECT_LE(std::abs(actions[b * 2]), 1.0f + 1e-6f);
+    EXPECT_GE(actions[b * 2 + 1], 0.25f - 1e-6f);
+    EXPECT_LE(actions[b * 2 + 1], 0.75f + 1e-6f);
+    at_clip += std::abs(actions[b * 2]) == 1.0f;
+  }
+  EXPECT_GT(at_clip, B * 9 / 10);
+  EXPECT_EQ(actions[0], 2.0f);  // 2 x (0.9 + 0.5) clipped to the bound
+  // Narrow noise: N(0, 0.1) in half ranges, unclipped: a torque std of 0.2; a
+  // pure function of (seed, update), another update draws other noise.
+  algos::smoothed_target_actions(raw, scale, bias, box, 0.1, 0.5, 7, 3, actions);
+  double sum = 0, square = 0;
+  for (size_t b = 1; b < B; ++b) {
+    sum += actions[b * 2];
+    square += actions[b * 2] * actions[b * 2];
+  }
+  const double mean = sum / (B - 1), sd = std::sqrt(square / (B - 1) - mean * mean);
+  EXPECT_NEAR(mean, 0.0, 0.02);
+  EXPECT_NEAR(sd, 0.2, 0.01);
+  std::vector<float> again(B * 2), other(B * 2);
+  algos::smoothed_target_actions(raw, scale, bias, box, 0.1, 0.5, 7, 3, again);
+  algos::smoothed_target_actions(raw, scale, bias, box, 0.1, 0.5, 7, 4, other);
+  EXPECT_EQ(again, actions);
+  EXPECT_NE(other, actions);
+}
+
+}  // namespace
+}  // namespace lockstep

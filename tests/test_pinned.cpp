@@ -153,16 +153,26 @@ TEST(Pinned, DdpgRuns) {
   ou.push_back("ddpg.noise=\"ou\"");
   ou.push_back("ddpg.noise_scale=0.2");
   ou.push_back("net.init=\"book\"");
+  // TD3: the same run with its keys (twin critics, smoothing, delayed actor).
+  std::vector<std::string> td3;
+  for (std::string key : short_run) {
+    if (key.rfind("ddpg.", 0) == 0) key = "td3." + key.substr(5);
+    td3.push_back(key);
+  }
   const Pin pins[] = {
       {"ddpg/pendulum.toml", short_run, "4092efe8ee54ee087da67cc80bd6beb2"},
       {"ddpg/pendulum.toml", ou, "586cca6811a9d9ca67f806049d8011c6"},
+      {"td3/pendulum.toml", td3, "b04872bd84c87fc89f513c0597505058"},
   };
   for (const Pin& pin : pins)
     for (int threads : {1, 2}) {
       ThreadPool pool(threads);
-      algos::DdpgTrainer trainer(runner::read_config_as<algos::DdpgConfig>(
-                                     preset(pin.preset, pin.overrides), pin.preset, "ddpg"),
-                                 pool);
+      const bool is_td3 = std::string(pin.preset).rfind("td3", 0) == 0;
+      algos::DdpgConfig defaults = is_td3 ? algos::td3_defaults() : algos::DdpgConfig{};
+      algos::DdpgTrainer trainer(
+          runner::read_config_as<algos::DdpgConfig>(preset(pin.preset, pin.overrides), pin.preset,
+                                                    is_td3 ? "td3" : "ddpg", std::move(defaults)),
+          pool);
       while (trainer.more(0)) trainer.iterate();
       expect_pinned(std::string(pin.preset) +
                         (pin.overrides == ou ? " (OU noise, book init)" : "") + ", " +

@@ -94,6 +94,12 @@ class RunFiles(unittest.TestCase):
                       "--set", "ddpg.iteration_steps=200", "--set", "ddpg.noise=\"ou\"",
                       "--set", "net.actor_hidden=[32, 32]", "--set", "net.critic_hidden=[32, 32]",
                       "--set", "shard_size=16"]),
+            "td3": (f"{CONFIGS}/td3/pendulum.toml",
+                    ["--total-steps", 30 * 200, "--set", "num_envs=2",
+                     "--set", "td3.learning_starts=1000", "--set", "td3.buffer_size=2000",
+                     "--set", "td3.iteration_steps=200",
+                     "--set", "net.actor_hidden=[32, 32]", "--set", "net.critic_hidden=[32, 32]",
+                     "--set", "shard_size=16"]),
             # Racing: the chassis's floats put back into rebuilt worlds on resume.
             "ppo_racing": (f"{CONFIGS}/ppo/racing.toml",
                            ["--total-steps", 30 * 16 * 64, "--set", "ppo.rollout_steps=64",

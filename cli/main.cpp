@@ -137,9 +137,10 @@ int run(int argc, char** argv) {
   auto* train = app.add_subcommand("train", "train from a TOML config; writes a run folder");
   train->add_option("CONFIG", train_options.config_path, "TOML config");
   std::string help_config;
-  train->add_option("--help-config", help_config,
-                    "print every key of an algorithm's config (ppo, a2c, tabular): its default, "
-                    "its check and what it does");
+  train->add_option(
+      "--help-config", help_config,
+      "print every key of an algorithm's config (ppo, a2c, dqn, ddpg, td3, tabular): its default, "
+      "its check and what it does");
   train->add_option("--set", train_options.overrides,
                     "override a key: dotted.key=value (repeatable)");
   train->add_option("--threads", train_options.threads, "threads (0: all cores)")
@@ -287,7 +288,9 @@ int run(int argc, char** argv) {
       ->check(whole(1, 1000));
   render->add_flag("--deterministic", render_options.deterministic,
                    "take the policy's mode instead of sampling");
-  render->add_option("--scale", render_options.scale, "pixels a cell (a scene: a metre; Racing: 10 m)")
+  render
+      ->add_option("--scale", render_options.scale,
+                   "pixels a cell (a scene: a metre; Racing: 10 m)")
       ->check(whole(2, 64));
   render->add_option("--policy", render_options.policy,
                      "latest (the run's newest checkpoint) or heuristic (the env's scripted "

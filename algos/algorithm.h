@@ -16,6 +16,7 @@
 
 #include "algos/train_log.h"
 #include "engine/config_fields.h"
+#include "engine/rng.h"
 #include "engine/spaces.h"
 #include "engine/state.h"
 #include "engine/thread_pool.h"
@@ -62,6 +63,14 @@ class Trainer {
 };
 
 enum class ActorUse { Evaluation, Export };
+// An actor's stream purposes: its environments' resets and its own draws
+// (evaluation's and export's, never training's).
+inline StreamPurpose actor_reset_purpose(ActorUse use) {
+  return use == ActorUse::Export ? StreamPurpose::ExportReset : StreamPurpose::EvalReset;
+}
+inline StreamPurpose actor_action_purpose(ActorUse use) {
+  return use == ActorUse::Export ? StreamPurpose::ExportActions : StreamPurpose::Evaluation;
+}
 
 // A trained policy acting on fresh environments (eval, export): the
 // environment pipeline as training had it (wrappers; normalisers frozen) and

@@ -423,10 +423,8 @@ class DdpgActor final : public Actor {
       : config_(c),
         pool_(pool),
         seed_(seed),
-        purpose_(use == ActorUse::Export ? StreamPurpose::ExportActions
-                                         : StreamPurpose::Evaluation),
-        env_(with_instances(c.env, instances), pool, seed, false,
-             use == ActorUse::Export ? StreamPurpose::ExportReset : StreamPurpose::EvalReset,
+        purpose_(actor_action_purpose(use)),
+        env_(with_instances(c.env, instances), pool, seed, false, actor_reset_purpose(use),
              purpose_),
         actor_(ddpg_actor_spec(c, env_.spec().observation_space.flat_size(),
                                env_.spec().action_space.flat_size()),
@@ -461,10 +459,6 @@ class DdpgActor final : public Actor {
   WrappedVectorEnv& env() override { return env_.env(); }
 
  private:
-  static EnvConfig with_instances(EnvConfig c, size_t instances) {
-    c.num_envs = instances;
-    return c;
-  }
   const DdpgConfig config_;
   ThreadPool& pool_;
   uint64_t seed_;

@@ -499,10 +499,8 @@ class DqnActor final : public Actor {
       : config_(c),
         pool_(pool),
         seed_(seed),
-        purpose_(use == ActorUse::Export ? StreamPurpose::ExportActions
-                                         : StreamPurpose::Evaluation),
-        env_(with_instances(c.env, instances), pool, seed, false,
-             use == ActorUse::Export ? StreamPurpose::ExportReset : StreamPurpose::EvalReset,
+        purpose_(actor_action_purpose(use)),
+        env_(with_instances(c.env, instances), pool, seed, false, actor_reset_purpose(use),
              purpose_),
         online_(net_spec(c, env_.spec()), instances, c.env.shard_size, c.seed, "q"),
         support_(support_of(c)) {}
@@ -541,10 +539,6 @@ class DqnActor final : public Actor {
   WrappedVectorEnv& env() override { return env_.env(); }
 
  private:
-  static EnvConfig with_instances(EnvConfig c, size_t instances) {
-    c.num_envs = instances;
-    return c;
-  }
   const DqnConfig config_;
   ThreadPool& pool_;
   uint64_t seed_;

@@ -103,6 +103,12 @@ void validate(const EnvConfig& config);
 PixelOptions pixel_options(const EnvConfig& config);
 EnvSpec observed_spec(const EnvConfig& config);
 
+// The config with `instances` environments (an actor's: eval, export).
+inline EnvConfig with_instances(EnvConfig c, size_t instances) {
+  c.num_envs = instances;
+  return c;
+}
+
 // Builds the wrapper options of a config (reward shaping only when training).
 WrapperOptions wrapper_options(const EnvConfig& config, uint64_t seed, bool training);
 

@@ -59,9 +59,8 @@ class OnPolicyActor final : public Actor {
                 ActorUse use)
       : pool_(pool),
         normalize_obs_(c.env.normalize_obs),
-        env_(with_instances(c.env, instances), pool, seed, false,
-             use == ActorUse::Export ? StreamPurpose::ExportReset : StreamPurpose::EvalReset,
-             use == ActorUse::Export ? StreamPurpose::ExportActions : StreamPurpose::Evaluation),
+        env_(with_instances(c.env, instances), pool, seed, false, actor_reset_purpose(use),
+             actor_action_purpose(use)),
         agent_(c.net, env_.spec(), instances, c.env.shard_size, c.seed) {}
   const EnvSpec& env_spec() const override { return env_.spec(); }
   std::vector<BufferView> checkpoint_buffers() override {
@@ -79,10 +78,6 @@ class OnPolicyActor final : public Actor {
   WrappedVectorEnv& env() override { return env_.env(); }
 
  private:
-  static EnvConfig with_instances(EnvConfig c, size_t instances) {
-    c.num_envs = instances;
-    return c;
-  }
   ThreadPool& pool_;
   bool normalize_obs_;
   OnPolicyEnv env_;

@@ -545,17 +545,12 @@ class TabularActor final : public Actor {
  public:
   TabularActor(const TabularConfig& config, ThreadPool& pool, size_t instances, uint64_t seed,
                ActorUse use)
-      : config_(config),
-        seed_(seed),
-        purpose_(use == ActorUse::Export ? StreamPurpose::ExportActions
-                                         : StreamPurpose::Evaluation),
-        streams_(instances) {
+      : config_(config), seed_(seed), purpose_(actor_action_purpose(use)), streams_(instances) {
     VectorEnvOptions options;
     options.num_envs = instances;
     options.shard_size = config.shard_size;
     options.obstacles = config.obstacles;
-    options.reset_purpose =
-        use == ActorUse::Export ? StreamPurpose::ExportReset : StreamPurpose::EvalReset;
+    options.reset_purpose = actor_reset_purpose(use);
     env_ = std::make_unique<WrappedVectorEnv>(envs::make_vector_env(config.env_id, options, pool),
                                               WrapperOptions{});
     num_states_ = static_cast<size_t>(env_->spec().observation_space.n);

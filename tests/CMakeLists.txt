@@ -296,5 +296,6 @@ cli_test(bad.empty_out 2 "--out: 1 required TEXT missing" train ${PPO_CONFIG} --
 cli_test(train.help_config 0 "^ppo.lr = 0.00025$" train --help-config ppo)
 cli_test(train.help_config_checks 0 "^    discount .must be in \\[0, 1\\].$" train --help-config a2c)
 cli_test(train.help_config_tabular 0 "^tabular.alpha = 0.1$" train --help-config tabular)
-cli_test(bad.help_config 2 "unknown algorithm 'c51' .known: ppo, a2c, dqn, tabular." train --help-config c51)
+cli_test(bad.help_config 2 "unknown algorithm 'c51' .known: ppo, a2c, dqn, ddpg, td3, tabular." train --help-config c51)
 cli_test(train.help_config_dqn 0 "^dqn.double_q = false$" train --help-config dqn)
+cli_test(train.help_config_td3 0 "^td3.twin_critics = true$" train --help-config td3)

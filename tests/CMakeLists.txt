@@ -118,6 +118,15 @@ learning_test(ppo_mountaincar_continuous ppo/mountaincar_continuous.toml
 learning_test(a2c_cartpole a2c/cartpole.toml --min-return 475)
 # DQN on CartPole: the greedy policy balances the pole for the whole 500 steps.
 learning_test(dqn_cartpole dqn/cartpole.toml --eval-min-return 475)
+# DDPG and TD3 on Pendulum with RLtools-sized 64-64 nets, 12k steps (~4 s on
+# one thread): greedy -140.4 / -205.8 / -148.3 (DDPG) and -141.1 / -174.1 /
+# -146.9 (TD3) for seeds 1-3, where a random policy scores about -1200.
+foreach(algo ddpg td3)
+  learning_test(${algo}_pendulum ${algo}/pendulum.toml --set total_steps=12000
+                --set ${algo}.learning_starts=2000 --set ${algo}.batch_size=128
+                "--set=net.actor_hidden=[64, 64]" "--set=net.critic_hidden=[64, 64]"
+                --eval-min-return -300)
+endforeach()
 # MinAtar Breakout, short: PPO (the preset, 500k steps) well above the random
 # policy's 0.4.
 # 300k of the preset's 1M steps (~14 s on one thread): measured 22.6 / 39.7 / 47.4

@@ -313,11 +313,13 @@ TEST(Racing, AnInvalidStateIsRefusedByInstance) {
     copy_state(*a, *b);
     for (const BufferView& v : b->state_buffers())
       if (v.name == name) alter(v.data);
-    try {
-      b->step(std::span<const float>(actions));
-      ADD_FAILURE() << name << ": an invalid state was accepted";
-    } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
+    for (int attempt = 0; attempt < 2; ++attempt) {  // and again: a refusal is not forgotten
+      try {
+        b->step(std::span<const float>(actions));
+        ADD_FAILURE() << name << ": an invalid state was accepted";
+      } catch (const InputError& e) {
+        EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
+      }
     }
   };
   refused(

@@ -202,9 +202,11 @@ void Racing::sync_world(size_t i) {
   if (std::memcmp(track.params.data(), params, sizeof(double) * kTrackParams) != 0) {
     std::array<double, kTrackParams> loaded;
     std::copy_n(params, kTrackParams, loaded.begin());
-    if (!std::isfinite(loaded[0]) || loaded[0] <= 0 || !make_track(loaded, track))
+    if (!std::isfinite(loaded[0]) || loaded[0] <= 0 || !make_track(loaded, track)) {
+      track.params.fill(std::numeric_limits<double>::quiet_NaN());  // stays refused
       throw InputError("Racing-v0: instance " + std::to_string(i) +
                        "'s track_params make no valid track");
+    }
     worlds[i]->build_track(track.left_edge, track.right_edge);
   }
   if (gear[i] < 1 || gear[i] > static_cast<int32_t>(kGearRatios.size()))

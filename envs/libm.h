@@ -1,20 +1,32 @@
 #pragma once
-// glibc's pow, called for real. Python's `x**2` is libm pow(x, 2.0), which
-// differs from x*x in the last bit for ~0.08% of inputs, and compilers fold
-// std::pow(x, 2.0) into x*x even with -fno-builtin. A volatile function pointer
-// keeps the call.
+// glibc's math functions, called for real through volatile function pointers.
+//   pow: Python's `x**2` is libm pow(x, 2.0), which differs from x*x in the
+//     last bit for ~0.08% of inputs, and compilers fold std::pow(x, 2.0) into
+//     x*x even with -fno-builtin.
+//   sin, cos: compilers fuse sin(x) and cos(x) of one x into sincos(x), which
+//     AddressSanitizer intercepts, and the intercepted one's last bits differ
+//     from the direct call's (a Racing digest changed under the asan preset);
+//     separate calls give the same bits in every build.
 #include <math.h>
 
 namespace lockstep::libm {
 
 inline double (*volatile const pow_ptr)(double, double) = ::pow;
 inline float (*volatile const powf_ptr)(float, float) = ::powf;
+inline double (*volatile const sin_ptr)(double) = ::sin;
+inline double (*volatile const cos_ptr)(double) = ::cos;
 
 inline double pow(double x, double y) {
   return pow_ptr(x, y);
 }
 inline float powf(float x, float y) {
   return powf_ptr(x, y);
+}
+inline double sin(double x) {
+  return sin_ptr(x);
+}
+inline double cos(double x) {
+  return cos_ptr(x);
 }
 
 }  // namespace lockstep::libm

@@ -198,6 +198,14 @@ learning_test(book_ppo_mountaincar_continuous book/ppo_mountaincar_continuous.to
               --eval-min-terminated 0.9)
 
 # Run folders: resume, verify, corrupt and foreign files, full and unwritable disks.
+# The libraries hold no fused add-subtract (envs/CMakeLists.txt: GCC's SLP
+# vectoriser fuses complex-multiply shapes despite -ffp-contract=off).
+add_test(NAME build.no_fused_add_subtract
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fused_ops.sh $<TARGET_FILE:lockstep_engine>
+                 $<TARGET_FILE:lockstep_kernels> $<TARGET_FILE:lockstep_envs>
+                 $<TARGET_FILE:lockstep_algos> $<TARGET_FILE:lockstep_io>
+                 $<TARGET_FILE:lockstep_runner>)
+set_tests_properties(build.no_fused_add_subtract PROPERTIES LABELS unit)
 add_test(NAME files.run_folders COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_run_files.py
          ${LOCKSTEP} ${CONFIGS})
 set_tests_properties(files.run_folders PROPERTIES LABELS files TIMEOUT 600)

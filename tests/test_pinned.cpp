@@ -250,7 +250,7 @@ TEST(Pinned, EveryEnvironmentsBenchDigest) {
       // Box2D 2.4.1 as Debian builds it (generic x86-64, so the bits are the package's).
       {"LunarLander-v3", Physics::Exact, "472ffdc591fdb57de6dff67ad05b1076"},
       {"LunarLanderContinuous-v3", Physics::Exact, "7b9d425bf72b8eee663166fa71b1ad52"},
-      {"Racing-v0", Physics::Exact, "afb54b3d3201673f16092d63930cdcc3"},
+      {"Racing-v0", Physics::Exact, "e71b45d29a4b68858e872a5a63312587"},
   };
   size_t pinned = 0;
   for (const envs::EnvInfo& info : envs::registered_envs())

@@ -10,6 +10,7 @@
 #include "engine/error.h"
 #include "engine/memory.h"
 #include "envs/box2d/racing_world.h"
+#include "envs/libm.h"
 
 namespace lockstep::envs::box2d {
 
@@ -19,6 +20,8 @@ namespace {
 
 constexpr double kPi = std::numbers::pi;
 constexpr double kKmh = 3.6;  // km/h per m/s
+
+// sin and cos go through envs/libm.h: the same bits in every build (see there).
 
 // The engine's torque curve, N m: rising from idle to its peak, falling to the redline.
 constexpr double kIdleTorque = 250, kPeakTorque = 380, kPeakTorqueRpm = 5000, kRedlineTorque = 300;
@@ -78,8 +81,8 @@ bool racing::make_track(const std::array<double, kTrackParams>& params, TrackGeo
     const double theta = 2 * kPi * static_cast<double>(j) / static_cast<double>(m);
     double r = 1;
     for (size_t k = 0; k < kHarmonics; ++k)
-      r += params[1 + 2 * k] * std::cos(static_cast<double>(k + 2) * theta + params[2 + 2 * k]);
-    track.centre[j] = {radius * r * std::cos(theta), radius * r * std::sin(theta)};
+      r += params[1 + 2 * k] * libm::cos(static_cast<double>(k + 2) * theta + params[2 + 2 * k]);
+    track.centre[j] = {radius * r * libm::cos(theta), radius * r * libm::sin(theta)};
   }
   const auto at = [&](size_t j) { return track.centre[j % m]; };
   track.arc[0] = 0;
@@ -234,8 +237,8 @@ void Racing::step(size_t begin, size_t end, const float* actions, float* obs, do
     car_yaw_rate[i] = c.yaw_rate;
     episode_steps[i] += 1;
     const Reading r = observe(i, obs);
-    const double progress = r.speed_x_kmh * std::cos(r.angle) -
-                            std::abs(r.speed_x_kmh * std::sin(r.angle)) -
+    const double progress = r.speed_x_kmh * libm::cos(r.angle) -
+                            std::abs(r.speed_x_kmh * libm::sin(r.angle)) -
                             r.speed_x_kmh * std::abs(r.track_pos);
     bool done = false;
     double step_reward = progress;
@@ -280,7 +283,7 @@ void Racing::drive(size_t i, double steer, double accel, double brake) {
       const b2Vec2 point = body.GetWorldPoint(vec(wheel.x, wheel.y));
       const b2Vec2 v = body.GetLinearVelocityFromWorldPoint(point);
       const double heading = yaw + (wheel.steered ? steering : 0.0);
-      const double fx = std::cos(heading), fy = std::sin(heading);  // forward; left is (-fy, fx)
+      const double fx = libm::cos(heading), fy = libm::sin(heading);  // forward; left is (-fy, fx)
       const double v_long = v.x * fx + v.y * fy, v_lat = -v.x * fy + v.y * fx;
 
       const double grip = kFriction * load;
@@ -374,7 +377,7 @@ Racing::Reading Racing::observe(size_t i, float* obs) {
   distance_raced[i] += moved;
   laps[i] = static_cast<int32_t>(std::max(0.0, std::floor(distance_raced[i] / track.length)));
 
-  const double cos_yaw = std::cos(yaw), sin_yaw = std::sin(yaw);
+  const double cos_yaw = libm::cos(yaw), sin_yaw = libm::sin(yaw);
   const double vx = car_vx[i], vy = car_vy[i];
   r.speed_x_kmh = (vx * cos_yaw + vy * sin_yaw) * kKmh;
   const double speed_y_kmh = (-vx * sin_yaw + vy * cos_yaw) * kKmh;
@@ -390,7 +393,7 @@ Racing::Reading Racing::observe(size_t i, float* obs) {
     }
     const double ray = yaw + (-90.0 + 10.0 * k) * kPi / 180;
     const b2Vec2 to =
-        vec(px + kRangeFinderReach * std::cos(ray), py + kRangeFinderReach * std::sin(ray));
+        vec(px + kRangeFinderReach * libm::cos(ray), py + kRangeFinderReach * libm::sin(ray));
     o[1 + k] = worlds[i]->ray_cast(from, to);  // distance / reach
   }
   o[20] = static_cast<float>(r.track_pos);

@@ -3,10 +3,10 @@
 //   pow: Python's `x**2` is libm pow(x, 2.0), which differs from x*x in the
 //     last bit for ~0.08% of inputs, and compilers fold std::pow(x, 2.0) into
 //     x*x even with -fno-builtin.
-//   sin, cos: compilers fuse sin(x) and cos(x) of one x into sincos(x), which
-//     AddressSanitizer intercepts, and the intercepted one's last bits differ
-//     from the direct call's (a Racing digest changed under the asan preset);
-//     separate calls give the same bits in every build.
+//   sin, cos: compilers fuse sin(x) and cos(x) of one x into sincos(x), and
+//     sanitizer builds route sincos through an interceptor; separate calls
+//     reach the same glibc entry points in every build (Racing's). glibc's
+//     sincos gave sin's and cos's bits in 20M draws here, so this changes none.
 #include <math.h>
 
 namespace lockstep::libm {

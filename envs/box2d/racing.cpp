@@ -21,7 +21,7 @@ namespace {
 constexpr double kPi = std::numbers::pi;
 constexpr double kKmh = 3.6;  // km/h per m/s
 
-// sin and cos go through envs/libm.h: the same bits in every build (see there).
+// sin and cos go through envs/libm.h: the same calls in every build (see there).
 
 // The engine's torque curve, N m: rising from idle to its peak, falling to the redline.
 constexpr double kIdleTorque = 250, kPeakTorque = 380, kPeakTorqueRpm = 5000, kRedlineTorque = 300;

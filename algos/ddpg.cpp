@@ -161,6 +161,8 @@ DdpgTrainer::DdpgTrainer(const DdpgConfig& c, ThreadPool& pool)
     : config_(c),
       pool_(pool),
       env_((validate(c), c.env), pool, c.seed, true),
+      gaussian_noise_(c.noise == "gaussian"),
+      ou_noise_(c.noise == "ou"),
       obs_dim_(env_.spec().observation_space.flat_size()),
       action_dim_(env_.spec().action_space.flat_size()),
       actor_(ddpg_actor_spec(c, obs_dim_, action_dim_), std::max(c.batch_size, c.env.num_envs),
@@ -293,12 +295,11 @@ void DdpgTrainer::act(uint64_t vector_step) {
       RngStream rng(config_.seed, StreamPurpose::Explore, static_cast<uint32_t>(i),
                     vector_step * explore_words(ad));
       double* ou = &ou_[i * ad];
-      if (config_.noise == "ou")
-        ou_step({ou, ad}, config_.ou_theta, config_.noise_scale, config_.ou_dt, rng);
+      if (ou_noise_) ou_step({ou, ad}, config_.ou_theta, config_.noise_scale, config_.ou_dt, rng);
       for (size_t k = 0; k < ad; ++k) {
         double noise = 0;
-        if (config_.noise == "gaussian") noise = config_.noise_scale * rng.normal();
-        if (config_.noise == "ou") noise = ou[k];
+        if (gaussian_noise_) noise = config_.noise_scale * rng.normal();
+        if (ou_noise_) noise = ou[k];
         const double a = scale_[k] * (raw[i * ad + k] + noise) + bias_[k];
         actions_[i * ad + k] = static_cast<float>(std::clamp(a, box.low[k], box.high[k]));
       }

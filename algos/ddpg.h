@@ -169,6 +169,7 @@ class DdpgTrainer final : public Trainer {
   const DdpgConfig config_;
   ThreadPool& pool_;
   OnPolicyEnv env_;
+  bool gaussian_noise_, ou_noise_;  // config_.noise, read once (not per step)
   size_t obs_dim_, action_dim_;
   kernels::Network actor_, critic_, actor_target_, critic_target_;
   kernels::Network critic2_, critic2_target_;  // TD3's second critic (one unit wide otherwise)

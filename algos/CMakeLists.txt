@@ -1,5 +1,5 @@
-add_library(lockstep_algos a2c.cpp actor_critic.cpp ddpg.cpp dqn.cpp env_pipeline.cpp on_policy.cpp optimizer.cpp ppo.cpp q_network.cpp td3.cpp
-  registry.cpp rollout.cpp
+add_library(lockstep_algos a2c.cpp actor_critic.cpp continuous_control.cpp ddpg.cpp dqn.cpp env_pipeline.cpp on_policy.cpp optimizer.cpp ppo.cpp q_network.cpp td3.cpp
+  registry.cpp rollout.cpp sac.cpp
   tabular.cpp)
 target_link_libraries(lockstep_algos PUBLIC lockstep_envs lockstep_kernels)
 target_compile_options(lockstep_algos PRIVATE ${LOCKSTEP_NUMERIC_FLAGS})

@@ -20,108 +20,24 @@
 #include "kernels/params.h"
 
 namespace lockstep::algos {
-namespace {
-
-// Words of an instance's exploration stream per vector step: a uniform or
-// a normal draw (two doubles: four words) for each action dimension.
-uint64_t explore_words(size_t action_dim) {
-  return 4 * static_cast<uint64_t>(action_dim);
-}
-
-ReplaySpec replay_spec(const DdpgConfig& c, const EnvSpec& spec) {
-  ReplaySpec r;
-  r.instances = c.env.num_envs;
-  r.capacity = c.buffer_size;
-  r.obs_dim = spec.observation_space.flat_size();
-  r.max_episode_steps =
-      c.env.max_episode_steps >= 0 ? c.env.max_episode_steps : spec.max_episode_steps;
-  r.action_dim = spec.action_space.flat_size();
-  r.discrete = false;
-  r.gamma = c.gamma;
-  return r;
-}
-
-// Layers of `units` on `inputs` features, then `outputs` (tanh for the actor).
-kernels::NetSpec mlp(const DdpgConfig& c, std::string name, size_t inputs,
-                     const std::vector<size_t>& hidden, size_t outputs,
-                     kernels::Activation output_activation) {
-  kernels::NetSpec net;
-  net.name = std::move(name);
-  net.input_shape = {inputs};
-  const kernels::Activation act = kernels::parse_activation(c.activation);
-  size_t fan_in = inputs;
-  const auto add = [&](size_t units, kernels::Activation activation, bool last) {
-    kernels::LayerSpec layer = kernels::dense(units, activation);
-    const auto bound = static_cast<float>(1.0 / std::sqrt(static_cast<double>(fan_in)));
-    if (c.init == "book") {
-      layer.weight_init = last ? kernels::InitSpec{kernels::Init::Uniform, 1.0f, -3e-3f, 3e-3f}
-                               : kernels::InitSpec{kernels::Init::XavierUniform, 1.0f, 0, 0};
-      layer.bias_init = last ? kernels::InitSpec{kernels::Init::Uniform, 1.0f, -3e-3f, 3e-3f}
-                             : kernels::InitSpec{kernels::Init::Constant, 1.0f, 0.01f, 0};
-    } else {  // nn.Linear: U(-1/sqrt(fan_in), 1/sqrt(fan_in)) for weights and biases
-      layer.weight_init = {kernels::Init::Uniform, 1.0f, -bound, bound};
-      layer.bias_init = {kernels::Init::Uniform, 1.0f, -bound, bound};
-    }
-    net.layers.push_back(layer);
-    fan_in = units;
-  };
-  for (size_t units : hidden) add(units, act, false);
-  add(outputs, output_activation, true);
-  return net;
-}
-
-}  // namespace
+namespace {}  // namespace
 
 kernels::NetSpec ddpg_actor_spec(const DdpgConfig& c, size_t obs_dim, size_t action_dim) {
-  return mlp(c, "actor", obs_dim, c.actor_hidden, action_dim, kernels::Activation::Tanh);
+  return continuous_mlp(c.net, "actor", obs_dim, c.net.actor_hidden, action_dim,
+                        kernels::Activation::Tanh);
 }
 
 kernels::NetSpec ddpg_critic_spec(const DdpgConfig& c, size_t obs_dim, size_t action_dim,
                                   std::string name) {
-  return mlp(c, std::move(name), obs_dim + action_dim, c.critic_hidden, 1,
-             kernels::Activation::Identity);
+  return continuous_mlp(c.net, std::move(name), obs_dim + action_dim, c.net.critic_hidden, 1,
+                        kernels::Activation::Identity);
 }
 
 void validate(const DdpgConfig& c) {
   DdpgConfig declared = c;
   config::RangeCheck range_check;
   visit_fields(range_check, declared);
-  validate(c.env);
-  const EnvSpec spec = observed_spec(c.env);
-  const std::string name = c.table == "td3" ? "TD3" : "DDPG";
-  if (spec.action_space.is_discrete())
-    throw InputError("env_id: " + name + " needs continuous (Box) actions; " + c.env.env_id +
-                     " has " + spec.action_space.describe());
-  if (spec.observation_space.is_discrete() || spec.observation_space.dtype != Dtype::Float32)
-    throw InputError("env_id: " + name + "'s networks need float Box observations; " +
-                     c.env.env_id + " has " + spec.observation_space.describe());
-  for (size_t k = 0; k < spec.action_space.flat_size(); ++k)
-    if (!std::isfinite(spec.action_space.low[k]) || !std::isfinite(spec.action_space.high[k]))
-      throw InputError("env_id: " + name + " scales its tanh output to the action bounds; " +
-                       c.env.env_id + "'s action " + std::to_string(k) + " is unbounded");
-  if (c.env.normalize_obs || c.env.normalize_reward)
-    throw InputError("env.normalize_obs / env.normalize_reward: not supported by " + c.table);
-  const std::string t = c.table;
-  if (c.buffer_size / c.env.num_envs < 2)
-    throw InputError(t + ".buffer_size: " + std::to_string(c.buffer_size) +
-                     " rows hold fewer than two steps of " + std::to_string(c.env.num_envs) +
-                     " instances");
-  if (c.batch_size > c.buffer_size)
-    throw InputError(t + ".batch_size: " + std::to_string(c.batch_size) +
-                     " is more than the replay holds (" + t + ".buffer_size " +
-                     std::to_string(c.buffer_size) + ")");
-  if (c.learning_starts >= c.total_steps)
-    throw InputError(t + ".learning_starts: " + std::to_string(c.learning_starts) +
-                     " is not below total_steps " + std::to_string(c.total_steps) +
-                     " (no update would run)");
-  if (c.learning_starts < std::max<uint64_t>(c.batch_size, 2 * c.env.num_envs))
-    throw InputError(t + ".learning_starts: " + std::to_string(c.learning_starts) +
-                     " steps do not fill one batch (" + t + ".batch_size " +
-                     std::to_string(c.batch_size) + ") of complete rows");
-  const auto rows = static_cast<long double>(c.buffer_size / c.env.num_envs * c.env.num_envs);
-  MemoryBudget()
-      .add("the replay", {rows, static_cast<long double>(replay_spec(c, spec).bytes_per_row())})
-      .check("this config (" + t + ".buffer_size)");
+  validate_continuous(c.table == "td3" ? "TD3" : "DDPG", c.table, c.env, c.loop, c.total_steps);
 }
 
 double policy_gradient(ThreadPool& pool, kernels::Network& actor, kernels::Network& critic,
@@ -165,17 +81,18 @@ DdpgTrainer::DdpgTrainer(const DdpgConfig& c, ThreadPool& pool)
       ou_noise_(c.noise == "ou"),
       obs_dim_(env_.spec().observation_space.flat_size()),
       action_dim_(env_.spec().action_space.flat_size()),
-      actor_(ddpg_actor_spec(c, obs_dim_, action_dim_), std::max(c.batch_size, c.env.num_envs),
+      actor_(ddpg_actor_spec(c, obs_dim_, action_dim_), std::max(c.loop.batch_size, c.env.num_envs),
              c.env.shard_size, c.seed),
-      critic_(ddpg_critic_spec(c, obs_dim_, action_dim_), c.batch_size, c.env.shard_size, c.seed),
-      actor_target_(ddpg_actor_spec(c, obs_dim_, action_dim_), c.batch_size, c.env.shard_size,
+      critic_(ddpg_critic_spec(c, obs_dim_, action_dim_), c.loop.batch_size, c.env.shard_size,
+              c.seed),
+      actor_target_(ddpg_actor_spec(c, obs_dim_, action_dim_), c.loop.batch_size, c.env.shard_size,
                     c.seed),
-      critic_target_(ddpg_critic_spec(c, obs_dim_, action_dim_), c.batch_size, c.env.shard_size,
-                     c.seed),
+      critic_target_(ddpg_critic_spec(c, obs_dim_, action_dim_), c.loop.batch_size,
+                     c.env.shard_size, c.seed),
       critic2_(ddpg_critic_spec(c, obs_dim_, action_dim_, "critic2"),
-               c.twin_critics ? c.batch_size : 1, c.env.shard_size, c.seed),
+               c.twin_critics ? c.loop.batch_size : 1, c.env.shard_size, c.seed),
       critic2_target_(ddpg_critic_spec(c, obs_dim_, action_dim_, "critic2"),
-                      c.twin_critics ? c.batch_size : 1, c.env.shard_size, c.seed),
+                      c.twin_critics ? c.loop.batch_size : 1, c.env.shard_size, c.seed),
       actor_blocks_{actor_.params()},
       critic_blocks_{critic_.params()},
       actor_grads_{actor_.grads()},
@@ -185,14 +102,10 @@ DdpgTrainer::DdpgTrainer(const DdpgConfig& c, ThreadPool& pool)
       actor_optimizer_(c.actor_optim, actor_blocks_, 1),
       critic_optimizer_(c.critic_optim, critic_blocks_, 1),
       critic2_optimizer_(c.critic_optim, critic2_blocks_, 1),
-      replay_(replay_spec(c, env_.spec())),
-      batch_(replay_.spec(), c.batch_size) {
-  const size_t n = c.env.num_envs, B = c.batch_size;
-  const Space& box = env_.spec().action_space;
-  for (size_t k = 0; k < action_dim_; ++k) {
-    scale_.push_back(static_cast<float>((box.high[k] - box.low[k]) / 2));
-    bias_.push_back(static_cast<float>((box.high[k] + box.low[k]) / 2));
-  }
+      replay_(continuous_replay_spec(c.env, env_.spec(), c.loop)),
+      batch_(replay_.spec(), c.loop.batch_size),
+      bounds_(env_.spec().action_space) {
+  const size_t n = c.env.num_envs, B = c.loop.batch_size;
   std::copy(actor_.params().begin(), actor_.params().end(), actor_target_.params().begin());
   std::copy(critic_.params().begin(), critic_.params().end(), critic_target_.params().begin());
   std::copy(critic2_.params().begin(), critic2_.params().end(), critic2_target_.params().begin());
@@ -209,26 +122,16 @@ DdpgTrainer::DdpgTrainer(const DdpgConfig& c, ThreadPool& pool)
   episodes_.reserve(c.steps_per_iteration());
   metrics_.assign(metric_names().size(), 0.0);
   env_.reset();
-  const auto params = [](const char* name, kernels::Network& net) {
-    return BufferView{name, Dtype::Float32, net.params().data(), net.params().size(),
-                      StatePart::Parameters};
-  };
-  state_ = {params("actor_params", actor_), params("critic_params", critic_),
-            params("actor_target_params", actor_target_),
-            params("critic_target_params", critic_target_)};
+  state_ = {parameters_state("actor_params", actor_), parameters_state("critic_params", critic_),
+            parameters_state("actor_target_params", actor_target_),
+            parameters_state("critic_target_params", critic_target_)};
   if (c.twin_critics) {
-    state_.push_back(params("critic2_params", critic2_));
-    state_.push_back(params("critic2_target_params", critic2_target_));
+    state_.push_back(parameters_state("critic2_params", critic2_));
+    state_.push_back(parameters_state("critic2_target_params", critic2_target_));
   }
-  const auto add_optimizer = [&](const std::string& prefix, BlockOptimizer& optimizer) {
-    for (BufferView b : optimizer.state_buffers()) {
-      b.name = prefix + b.name;
-      state_.push_back(b);
-    }
-  };
-  add_optimizer("actor_", actor_optimizer_);
-  add_optimizer("critic_", critic_optimizer_);
-  if (c.twin_critics) add_optimizer("critic2_", critic2_optimizer_);
+  add_optimizer_state(state_, "actor_", actor_optimizer_);
+  add_optimizer_state(state_, "critic_", critic_optimizer_);
+  if (c.twin_critics) add_optimizer_state(state_, "critic2_", critic2_optimizer_);
   for (const BufferView& b : env_.state_buffers()) state_.push_back(b);
   for (const BufferView& b : replay_.state_buffers()) state_.push_back(b);
   state_.push_back(view_of("ou_noise", ou_, StatePart::Rng));
@@ -276,14 +179,9 @@ void DdpgTrainer::act(uint64_t vector_step) {
   const uint64_t first_step = steps();
   const Space& box = env_.spec().action_space;
   const auto obs = env_.observations();
-  if (first_step < config_.learning_starts) {
+  if (first_step < config_.loop.learning_starts) {
     PhaseTimer timer(times_.sampling);
-    for (size_t i = 0; i < n; ++i) {
-      RngStream rng(config_.seed, StreamPurpose::Explore, static_cast<uint32_t>(i),
-                    vector_step * explore_words(ad));
-      for (size_t k = 0; k < ad; ++k)
-        actions_[i * ad + k] = static_cast<float>(rng.uniform(box.low[k], box.high[k]));
-    }
+    uniform_random_actions(config_.seed, vector_step, box, actions_);
   } else {
     {
       PhaseTimer timer(times_.forward);
@@ -300,7 +198,7 @@ void DdpgTrainer::act(uint64_t vector_step) {
         double noise = 0;
         if (gaussian_noise_) noise = config_.noise_scale * rng.normal();
         if (ou_noise_) noise = ou[k];
-        const double a = scale_[k] * (raw[i * ad + k] + noise) + bias_[k];
+        const double a = bounds_.scale[k] * (raw[i * ad + k] + noise) + bounds_.bias[k];
         actions_[i * ad + k] = static_cast<float>(std::clamp(a, box.low[k], box.high[k]));
       }
     }
@@ -310,34 +208,24 @@ void DdpgTrainer::act(uint64_t vector_step) {
     PhaseTimer timer(times_.env);
     env_.step(std::span<const float>(actions_));
   }
-  WrappedVectorEnv& env = env_.env();
-  const auto terminated = env.terminated(), truncated = env.truncated();
   {
     PhaseTimer timer(times_.shuffle);  // the replay's share
-    // A time limit is bootstrapped from its final observation unless the
-    // config treats it as a termination.
-    for (size_t i = 0; i < n; ++i)
-      terminal_[i] = terminated[i] || (truncated[i] && !config_.env.bootstrap_truncated);
-    replay_.add(obs_before_, env.executed_float_actions(), env.rewards(), terminal_, truncated,
-                env.final_observations());
+    store_vector_step(config_.env, env_.env(), obs_before_, terminal_, replay_);
   }
   counters_[1] += n;
-  for (const EpisodeEnd& e : env.finished_episodes()) {
+  for (const EpisodeEnd& e : env_.env().finished_episodes()) {
     episodes_.push_back({steps(), e.instance, e.length, e.episode_return, e.terminated});
     std::fill_n(&ou_[e.instance * ad], ad, 0.0);  // a new episode's noise starts at 0
     ++counters_[3];
   }
-  for (uint64_t g = first_step; g < first_step + n; ++g) {
-    if (g < config_.learning_starts || g % config_.train_every != 0) continue;
-    for (size_t k = 0; k < config_.gradient_steps; ++k) update();
-  }
+  for (uint64_t k = updates_due(config_.loop, first_step, n); k > 0; --k) update();
 }
 
 // A critic step on a sampled batch; every policy_every of them, an actor
 // step on the same batch and the targets' Polyak step.
 void DdpgTrainer::update() {
   const uint64_t u = counters_[2];
-  const size_t B = config_.batch_size, d = obs_dim_, ad = action_dim_, width = d + ad;
+  const size_t B = config_.loop.batch_size, d = obs_dim_, ad = action_dim_, width = d + ad;
   {
     PhaseTimer timer(times_.sampling);
     replay_.sample(config_.seed, u, B, 1.0, batch_);
@@ -349,12 +237,12 @@ void DdpgTrainer::update() {
     actor_target_.forward(pool_, batch_.next_obs.data(), B);
     const auto next_raw = actor_target_.output();
     if (config_.target_noise > 0) {
-      smoothed_target_actions(next_raw, scale_, bias_, env_.spec().action_space,
+      smoothed_target_actions(next_raw, bounds_.scale, bounds_.bias, env_.spec().action_space,
                               config_.target_noise, config_.target_noise_clip, config_.seed, u,
                               next_actions_);
     } else {
       for (size_t j = 0; j < B * ad; ++j)
-        next_actions_[j] = scale_[j % ad] * next_raw[j] + bias_[j % ad];
+        next_actions_[j] = bounds_.scale[j % ad] * next_raw[j] + bounds_.bias[j % ad];
     }
     for (size_t b = 0; b < B; ++b) {
       std::copy_n(&batch_.next_obs[b * d], d, &critic_input_[b * width]);
@@ -393,16 +281,16 @@ void DdpgTrainer::update() {
   }
   ++iteration_updates_;
   ++counters_[2];
-  if (u % config_.policy_every != 0) return;
+  if (u % config_.loop.policy_every != 0) return;
   {
     PhaseTimer timer(times_.backward);
-    q_sum_ += policy_gradient(pool_, actor_, critic_, batch_.obs, B, scale_, bias_, critic_input_,
-                              d_actor_);
+    q_sum_ += policy_gradient(pool_, actor_, critic_, batch_.obs, B, bounds_.scale, bounds_.bias,
+                              critic_input_, d_actor_);
   }
   {
     PhaseTimer timer(times_.optimizer);
     actor_optimizer_.step(actor_blocks_, actor_grads_, counters_[4]);
-    const auto tau = static_cast<float>(config_.tau);
+    const auto tau = static_cast<float>(config_.loop.tau);
     kernels::polyak_update(actor_.params(), actor_target_.params(), tau);
     kernels::polyak_update(critic_.params(), critic_target_.params(), tau);
     if (config_.twin_critics)

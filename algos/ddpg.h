@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "algos/algorithm.h"
+#include "algos/continuous_control.h"
 #include "algos/env_pipeline.h"
 #include "algos/optimizer.h"
 #include "engine/config_fields.h"
@@ -30,23 +31,10 @@ struct DdpgConfig {
   EnvConfig env;               // num_envs instances; the same [env] and [wrappers] keys as PPO's
   uint64_t total_steps = 1'000'000;  // environment steps over all instances
   uint64_t seed = 1;
-  // [net]: CleanRL's 256-256 ReLU nets with nn.Linear's initialisation
-  // ("torch"), or the paper's and the book's ("book": Xavier weights, biases
-  // 0.01, the last layers U(-3e-3, 3e-3)).
-  std::vector<size_t> actor_hidden{256, 256}, critic_hidden{256, 256};
-  std::string activation = "relu";
-  std::string init = "torch";
-  OptimizerConfig actor_optim = default_optim(3e-4);   // [actor]
-  OptimizerConfig critic_optim = default_optim(3e-4);  // [critic]
-  size_t buffer_size = 1'000'000;                      // replay rows over all instances
-  size_t batch_size = 256;
-  uint64_t learning_starts = 25'000;  // environment steps of uniform random actions first
-  uint64_t train_every = 1;           // environment steps between training points
-  size_t gradient_steps = 1;          // critic updates per training point
-  uint64_t policy_every =
-      2;               // critic updates per actor and target update (CleanRL's policy_frequency)
-  double tau = 0.005;  // Polyak step of the targets
-  double gamma = 0.99;
+  ContinuousNets net;                                     // [net]
+  OptimizerConfig actor_optim = off_policy_optim(3e-4);   // [actor]
+  OptimizerConfig critic_optim = off_policy_optim(3e-4);  // [critic]
+  ReplayLoopConfig loop;           // buffer, batch, warm-up, replay ratio, tau, gamma (CleanRL's)
   bool twin_critics = false;       // TD3: two critics, the target takes their minimum
   double target_noise = 0.0;       // TD3: N(0, this) on the target action, in half ranges
   double target_noise_clip = 0.5;  // ... clipped to +- this
@@ -56,18 +44,9 @@ struct DdpgConfig {
   std::string noise = "gaussian";
   double noise_scale = 0.1;
   double ou_theta = 0.15, ou_dt = 1e-2;
-  uint64_t iteration_steps = 1000;  // environment steps per iteration (a log row)
 
-  static OptimizerConfig default_optim(double lr) {
-    OptimizerConfig o;
-    o.lr = lr;
-    o.anneal_lr = false;
-    o.adam_eps = 1e-8;  // torch.optim.Adam's default (CleanRL)
-    o.max_grad_norm = 0;
-    return o;
-  }
   uint64_t vector_steps_per_iteration() const {
-    return std::max<uint64_t>(1, (iteration_steps + env.num_envs - 1) / env.num_envs);
+    return algos::vector_steps_per_iteration(loop, env.num_envs);
   }
   uint64_t steps_per_iteration() const { return vector_steps_per_iteration() * env.num_envs; }
   uint64_t iterations() const {
@@ -83,28 +62,10 @@ void visit_fields(V& v, DdpgConfig& c) {
   v("total_steps", c.total_steps, "environment steps over all instances",
     between(1, static_cast<double>(uint64_t{1} << 50)));
   v("seed", c.seed, "every random stream's seed");
-  v("net.actor_hidden", c.actor_hidden, "the actor's hidden layers");
-  v("net.critic_hidden", c.critic_hidden, "the critic's hidden layers (on observation + action)");
-  v("net.activation", c.activation, "hidden activation",
-    OneOf{"relu", "tanh", "elu", "sigmoid", "softplus"});
-  v("net.init", c.init,
-    "torch (nn.Linear's default) or book (Xavier, biases 0.01, last layers U(-3e-3, 3e-3))",
-    OneOf{"torch", "book"});
+  visit_fields(v, c.net);
   visit_fields(v, c.actor_optim, "actor");
   visit_fields(v, c.critic_optim, "critic");
-  v(t + ".buffer_size", c.buffer_size, "replay rows over all instances",
-    between(1, static_cast<double>(uint64_t{1} << 32)));
-  v(t + ".batch_size", c.batch_size, "rows per gradient step", between(1, 1 << 20));
-  v(t + ".learning_starts", c.learning_starts,
-    "environment steps of uniform random actions before the first update");
-  v(t + ".train_every", c.train_every, "environment steps between training points",
-    between(1, static_cast<double>(uint64_t{1} << 40)));
-  v(t + ".gradient_steps", c.gradient_steps, "critic updates per training point",
-    between(1, 1 << 16));
-  v(t + ".policy_every", c.policy_every, "critic updates per actor and target update",
-    between(1, 1 << 16));
-  v(t + ".tau", c.tau, "the targets' Polyak step, in (0, 1]", step_size);
-  v(t + ".gamma", c.gamma, "discount", unit_interval);
+  visit_fields(v, c.loop, t);
   v(t + ".twin_critics", c.twin_critics, "two critics; targets take the smaller (TD3)");
   v(t + ".target_noise", c.target_noise,
     "N(0, this) on the target action, in half ranges (TD3's smoothing; 0: none)", non_negative);
@@ -115,8 +76,6 @@ void visit_fields(V& v, DdpgConfig& c) {
     "the noise's standard deviation (OU: sigma), in half ranges of the action", non_negative);
   v(t + ".ou_theta", c.ou_theta, "OU: the pull towards 0", positive);
   v(t + ".ou_dt", c.ou_dt, "OU: the time step", positive);
-  v(t + ".iteration_steps", c.iteration_steps, "environment steps per iteration (a log row)",
-    between(1, static_cast<double>(uint64_t{1} << 32)));
 }
 
 // What the declared checks cannot say, naming the key.
@@ -179,11 +138,11 @@ class DdpgTrainer final : public Trainer {
   BlockOptimizer actor_optimizer_, critic_optimizer_, critic2_optimizer_;
   ReplayBuffer replay_;
   ReplayBatch batch_;
+  ActionBounds bounds_;  // the tanh output to the action box
   // {iteration, environment steps, critic updates, episodes, actor updates}
   std::vector<uint64_t> counters_{0, 0, 0, 0, 0};
   std::vector<double> ou_;  // N x action_dim: each instance's OU state
   std::vector<BufferView> state_;
-  std::vector<float> scale_, bias_;  // the action's half range and centre
   // Scratch, preallocated.
   std::vector<float> obs_before_, actions_, critic_input_, targets_, d_q_, d_actor_;
   std::vector<float> next_actions_, next_q1_;  // the target action; the first target critic's Q

@@ -5,6 +5,7 @@
 #include "algos/dqn.h"
 #include "algos/on_policy_trainer.h"
 #include "algos/ppo.h"
+#include "algos/sac.h"
 #include "algos/tabular.h"
 #include "engine/error.h"
 
@@ -50,6 +51,10 @@ const Algorithm kAlgorithms[] = {
      "TD3 (CleanRL's td3_continuous_action.py semantics): DDPG with twin critics, target policy "
      "smoothing and delayed actor updates",
      &new_td3_config},
+    {"sac",
+     "SAC (SB3's sac.py semantics): a tanh-squashed Gaussian actor, twin critics and automatic "
+     "entropy tuning",
+     &new_sac_config},
     {"tabular", "the book's tabular TD methods, batched over independent agents",
      &new_tabular_config},
 };

@@ -17,7 +17,7 @@ DdpgConfig td3_defaults() {
   c.twin_critics = true;
   c.target_noise = 0.2;  // CleanRL's policy_noise
   c.target_noise_clip = 0.5;
-  c.policy_every = 2;
+  c.loop.policy_every = 2;
   return c;
 }
 

@@ -139,7 +139,7 @@ int run(int argc, char** argv) {
   std::string help_config;
   train->add_option(
       "--help-config", help_config,
-      "print every key of an algorithm's config (ppo, a2c, dqn, ddpg, td3, tabular): its default, "
+      "print every key of an algorithm's config (ppo, a2c, dqn, ddpg, td3, sac, tabular): its default, "
       "its check and what it does");
   train->add_option("--set", train_options.overrides,
                     "override a key: dotted.key=value (repeatable)");

@@ -36,6 +36,7 @@ enum class StreamPurpose : uint32_t {
   EvalStep = 15,       // ... of `lockstep eval`'s environments
   ExportStep = 16,     // ... of `lockstep export`'s
   TargetNoise = 17,    // TD3's target policy smoothing, index = the update
+  PolicyNoise = 18,    // SAC's reparameterised action noise in an update, index = the update
   Test = 0xFFFF,       // unit tests
 };
 

@@ -128,4 +128,39 @@ void gaussian_kl_grad_1(const T* mean0, const T* log_std0, const T* mean1, const
   }
 }
 
+// --- Tanh-squashed Gaussian (SAC) -------------------------------------------------
+// Reparameterised: u = mean + exp(log_std) eps with eps ~ N(0, 1) drawn
+// outside, y = tanh(u) in (-1, 1); the action is scale y + bias. The
+// log-density of y (SB3's, in the squashed space: the constant log scale is
+// left out, as is its effect on the temperature's target):
+//   log pi(y) = sum_k [-eps_k^2 / 2 - log_std_k - log(2 pi) / 2 - log(1 - y_k^2 + 1e-6)].
+template <class T>
+constexpr T kSquashEps = T(1e-6);
+
+template <class T>
+T squashed_gaussian_sample(const T* mean, const T* log_std, const T* eps, size_t d, T* y) {
+  T lp = 0;
+  for (size_t k = 0; k < d; ++k) {
+    y[k] = std::tanh(mean[k] + std::exp(log_std[k]) * eps[k]);
+    lp += T(-0.5) * eps[k] * eps[k] - log_std[k] - kHalfLog2Pi<T> -
+          std::log(T(1) - y[k] * y[k] + kSquashEps<T>);
+  }
+  return lp;
+}
+
+// The pathwise gradient (eps held fixed) of L = sum_k d_y[k] y_k + d_log_prob log pi(y)
+// with respect to mean and log_std: dy/du = 1 - y^2, du/dmean = 1,
+// du/dlog_std = exp(log_std) eps; d log pi/du = 2 y (1 - y^2) / (1 - y^2 + 1e-6),
+// and log pi's own -log_std adds -1 to d/dlog_std.
+template <class T>
+void squashed_gaussian_backward(const T* log_std, const T* eps, const T* y, size_t d, const T* d_y,
+                                T d_log_prob, T* grad_mean, T* grad_log_std) {
+  for (size_t k = 0; k < d; ++k) {
+    const T slope = T(1) - y[k] * y[k];
+    const T d_u = d_y[k] * slope + d_log_prob * T(2) * y[k] * slope / (slope + kSquashEps<T>);
+    grad_mean[k] = d_u;
+    grad_log_std[k] = d_u * std::exp(log_std[k]) * eps[k] - d_log_prob;
+  }
+}
+
 }  // namespace lockstep::kernels

@@ -1,6 +1,6 @@
 include(GoogleTest)
 
-add_executable(lockstep_tests test_config.cpp test_golden.cpp test_lunar_lander.cpp test_racing.cpp test_ddpg.cpp test_minatar.cpp test_kernels.cpp test_math.cpp test_on_policy.cpp test_paths.cpp
+add_executable(lockstep_tests test_config.cpp test_golden.cpp test_lunar_lander.cpp test_racing.cpp test_ddpg.cpp test_sac.cpp test_minatar.cpp test_kernels.cpp test_math.cpp test_on_policy.cpp test_paths.cpp
   test_dqn.cpp test_pinned.cpp test_replay.cpp test_rng.cpp test_state.cpp test_tabular.cpp test_vector_env.cpp)
 target_link_libraries(lockstep_tests PRIVATE lockstep_cli lockstep_kernels lockstep_algos GIF::GIF GTest::gtest_main)
 target_compile_definitions(lockstep_tests PRIVATE LOCKSTEP_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
@@ -121,7 +121,7 @@ learning_test(dqn_cartpole dqn/cartpole.toml --eval-min-return 475)
 # DDPG and TD3 on Pendulum with RLtools-sized 64-64 nets, 12k steps (~4 s on
 # one thread): greedy -140.4 / -205.8 / -148.3 (DDPG) and -141.1 / -174.1 /
 # -146.9 (TD3) for seeds 1-3, where a random policy scores about -1200.
-foreach(algo ddpg td3)
+foreach(algo ddpg td3 sac)
   learning_test(${algo}_pendulum ${algo}/pendulum.toml --set total_steps=12000
                 --set ${algo}.learning_starts=2000 --set ${algo}.batch_size=128
                 "--set=net.actor_hidden=[64, 64]" "--set=net.critic_hidden=[64, 64]"
@@ -298,6 +298,14 @@ set(TD3_PENDULUM ${CONFIGS}/td3/pendulum.toml)
 bad_train_test(td3_discrete "env_id: TD3 needs continuous \\(Box\\) actions" ${TD3_PENDULUM} --set env_id=CartPole-v1)
 bad_train_test(td3_noise_clip_negative "td3.target_noise_clip must be >= 0, got -1"
                ${TD3_PENDULUM} --set td3.target_noise_clip=-1)
+set(SAC_PENDULUM ${CONFIGS}/sac/pendulum.toml)
+bad_train_test(sac_discrete "env_id: SAC needs continuous \\(Box\\) actions" ${SAC_PENDULUM} --set env_id=CartPole-v1)
+bad_train_test(sac_tau_zero "sac.tau must be in \\(0, 1\\], got 0" ${SAC_PENDULUM} --set sac.tau=0)
+bad_train_test(sac_batch_above_capacity "sac.batch_size: 256 is more than the replay holds"
+               ${SAC_PENDULUM} --set sac.buffer_size=100)
+bad_train_test(sac_alpha_zero "sac.alpha must be > 0, got 0" ${SAC_PENDULUM} --set sac.alpha=0)
+bad_train_test(sac_log_std_bounds "sac.log_std_min: 3 is not below sac.log_std_max 2"
+               ${SAC_PENDULUM} --set sac.log_std_min=3)
 # Racing (Box2D).
 cli_test(bad.envcheck_racing 2 "Racing-v0 has no golden transitions to replay: it is lockstep's own"
          envcheck Racing-v0 ${DATA}/cartpole_transitions.csv)
@@ -313,6 +321,7 @@ cli_test(bad.empty_out 2 "--out: 1 required TEXT missing" train ${PPO_CONFIG} --
 cli_test(train.help_config 0 "^ppo.lr = 0.00025$" train --help-config ppo)
 cli_test(train.help_config_checks 0 "^    discount .must be in \\[0, 1\\].$" train --help-config a2c)
 cli_test(train.help_config_tabular 0 "^tabular.alpha = 0.1$" train --help-config tabular)
-cli_test(bad.help_config 2 "unknown algorithm 'c51' .known: ppo, a2c, dqn, ddpg, td3, tabular." train --help-config c51)
+cli_test(bad.help_config 2 "unknown algorithm 'c51' .known: ppo, a2c, dqn, ddpg, td3, sac, tabular." train --help-config c51)
 cli_test(train.help_config_dqn 0 "^dqn.double_q = false$" train --help-config dqn)
 cli_test(train.help_config_td3 0 "^td3.twin_critics = true$" train --help-config td3)
+cli_test(train.help_config_sac 0 "^sac.autotune = true$" train --help-config sac)

@@ -12,6 +12,7 @@
 #include "algos/ddpg.h"
 #include "algos/dqn.h"
 #include "algos/ppo.h"
+#include "algos/sac.h"
 #include "algos/tabular.h"
 #include "engine/thread_pool.h"
 #include "envs/registry.h"
@@ -269,11 +270,11 @@ TEST(Allocation, DdpgIterationsAllocateNothing) {
       c.env.num_envs = 4;
       c.env.shard_size = 16;
       c.total_steps = 4000;
-      c.actor_hidden = c.critic_hidden = {32, 32};
-      c.buffer_size = 800;  // wraps
-      c.batch_size = 32;
-      c.learning_starts = 200;
-      c.iteration_steps = 400;
+      c.net.actor_hidden = c.net.critic_hidden = {32, 32};
+      c.loop.buffer_size = 800;  // wraps
+      c.loop.batch_size = 32;
+      c.loop.learning_starts = 200;
+      c.loop.iteration_steps = 400;
       if (!td3) c.noise = noise;
       ThreadPool pool(threads);
       algos::DdpgTrainer trainer(c, pool);
@@ -283,5 +284,31 @@ TEST(Allocation, DdpgIterationsAllocateNothing) {
       for (int k = 0; k < 3; ++k) trainer.iterate();
       trainer.digest();
       EXPECT_EQ(g_allocations.load() - before, 0) << noise << ", " << threads << " threads";
+    }
+}
+
+TEST(Allocation, SacIterationsAllocateNothing) {
+  for (bool autotune : {true, false})
+    for (int threads : {1, 2}) {
+      algos::SacConfig c;
+      c.env.env_id = "Pendulum-v1";
+      c.env.num_envs = 4;
+      c.env.shard_size = 16;
+      c.total_steps = 4000;
+      c.net.actor_hidden = c.net.critic_hidden = {32, 32};
+      c.loop.buffer_size = 800;  // wraps
+      c.loop.batch_size = 32;
+      c.loop.learning_starts = 200;
+      c.loop.iteration_steps = 400;
+      c.autotune = autotune;
+      ThreadPool pool(threads);
+      algos::SacTrainer trainer(c, pool);
+      trainer.iterate();
+      trainer.iterate();
+      const long before = g_allocations.load();
+      for (int k = 0; k < 3; ++k) trainer.iterate();
+      trainer.digest();
+      EXPECT_EQ(g_allocations.load() - before, 0)
+          << (autotune ? "autotune, " : "fixed alpha, ") << threads << " threads";
     }
 }

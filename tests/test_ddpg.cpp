@@ -35,9 +35,9 @@ double policy_loss(ThreadPool& pool, kernels::Network& actor, kernels::Network& 
 TEST(Ddpg, PolicyGradientMatchesFiniteDifferencesThroughTheCritic) {
   ThreadPool pool(2);
   algos::DdpgConfig c;
-  c.actor_hidden = {8, 6};
-  c.critic_hidden = {7};
-  c.activation = "tanh";  // smooth, so central differences are accurate
+  c.net.actor_hidden = {8, 6};
+  c.net.critic_hidden = {7};
+  c.net.activation = "tanh";  // smooth, so central differences are accurate
   constexpr size_t d = 3, ad = 2, B = 5;
   kernels::Network actor(algos::ddpg_actor_spec(c, d, ad), B, 2, 11);
   kernels::Network critic(algos::ddpg_critic_spec(c, d, ad), B, 2, 12);
@@ -104,7 +104,7 @@ TEST(Ddpg, ConfigsItCannotTrainAreRefused) {
   algos::DdpgConfig c;
   c.env.env_id = "Pendulum-v1";
   c.total_steps = 5000;
-  c.learning_starts = 1000;
+  c.loop.learning_starts = 1000;
   algos::validate(c);  // the base is fine
   algos::DdpgConfig discrete = c;
   discrete.env.env_id = "CartPole-v1";
@@ -113,13 +113,13 @@ TEST(Ddpg, ConfigsItCannotTrainAreRefused) {
   noise.noise_scale = -0.1;
   refused(noise, "ddpg.noise_scale");
   algos::DdpgConfig tau = c;
-  tau.tau = 0;
+  tau.loop.tau = 0;
   refused(tau, "ddpg.tau");
-  tau.tau = 1.5;
+  tau.loop.tau = 1.5;
   refused(tau, "ddpg.tau");
   algos::DdpgConfig batch = c;
-  batch.buffer_size = 100;
-  batch.batch_size = 256;
+  batch.loop.buffer_size = 100;
+  batch.loop.batch_size = 256;
   refused(batch, "ddpg.batch_size: 256 is more than the replay holds");
 }
 

@@ -18,6 +18,7 @@
 #include "algos/ddpg.h"
 #include "algos/dqn.h"
 #include "algos/ppo.h"
+#include "algos/sac.h"
 #include "algos/tabular.h"
 #include "cli/bench_env.h"
 #include "engine/build_info.h"
@@ -177,6 +178,41 @@ TEST(Pinned, DdpgRuns) {
       expect_pinned(std::string(pin.preset) +
                         (pin.overrides == ou ? " (OU noise, book init)" : "") + ", " +
                         std::to_string(threads) + " threads",
+                    trainer.digest().total, pin.digest);
+    }
+}
+
+// SAC: RL Zoo's Pendulum preset, shortened and with small nets; the replay
+// wraps; the temperature tuned, and fixed.
+TEST(Pinned, SacRuns) {
+  if (!default_isa()) GTEST_SKIP();
+  const std::vector<std::string> short_run = {
+      "total_steps=3000",
+      "num_envs=2",
+      "sac.learning_starts=1000",
+      "sac.buffer_size=2000",
+      "sac.batch_size=64",
+      "sac.iteration_steps=500",
+      "net.actor_hidden=[32, 32]",
+      "net.critic_hidden=[32, 32]",
+      "shard_size=16"};  // batches of 64 in 4 shards: threads split the networks' work
+  std::vector<std::string> fixed = short_run;
+  fixed.push_back("sac.autotune=false");
+  fixed.push_back("sac.alpha=0.2");
+  fixed.push_back("sac.policy_every=2");
+  const Pin pins[] = {
+      {"sac/pendulum.toml", short_run, "f86d7affb917c7c1d209e406164c2147"},
+      {"sac/pendulum.toml", fixed, "37326ed642332128c478d89403d8f30e"},
+  };
+  for (const Pin& pin : pins)
+    for (int threads : {1, 2}) {
+      ThreadPool pool(threads);
+      algos::SacTrainer trainer(runner::read_config_as<algos::SacConfig>(
+                                    preset(pin.preset, pin.overrides), pin.preset, "sac"),
+                                pool);
+      while (trainer.more(0)) trainer.iterate();
+      expect_pinned(std::string(pin.preset) + (pin.overrides == fixed ? " (fixed alpha)" : "") +
+                        ", " + std::to_string(threads) + " threads",
                     trainer.digest().total, pin.digest);
     }
 }

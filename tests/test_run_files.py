@@ -100,6 +100,14 @@ class RunFiles(unittest.TestCase):
                      "--set", "td3.iteration_steps=200",
                      "--set", "net.actor_hidden=[32, 32]", "--set", "net.critic_hidden=[32, 32]",
                      "--set", "shard_size=16"]),
+            # SAC: actor, twin critics and their targets, the log temperature and
+            # the three optimisers, a replay that wraps.
+            "sac": (f"{CONFIGS}/sac/pendulum.toml",
+                    ["--total-steps", 30 * 200, "--set", "num_envs=2",
+                     "--set", "sac.learning_starts=1000", "--set", "sac.buffer_size=2000",
+                     "--set", "sac.iteration_steps=200",
+                     "--set", "net.actor_hidden=[32, 32]", "--set", "net.critic_hidden=[32, 32]",
+                     "--set", "shard_size=16"]),
             # Racing: the chassis's floats put back into rebuilt worlds on resume.
             "ppo_racing": (f"{CONFIGS}/ppo/racing.toml",
                            ["--total-steps", 30 * 16 * 64, "--set", "ppo.rollout_steps=64",

@@ -277,21 +277,9 @@ void ActorCritic::backward(ThreadPool& pool) {
     for (size_t i = begin * width; i < end * width; ++i) d_trunk_[i] = a[i] + v[i];
     trunk_->backward_rows(shard, begin, end);
   });
-  // Every network's partial gradients summed in shard order, over one index
-  // space of all their parameters cut into fixed chunks.
+  // Every network's partial gradients summed in shard order.
   kernels::Network* nets[3] = {trunk_.get(), actor_.get(), critic_.get()};
-  size_t total = 0;
-  for (auto* net : nets) total += net ? net->num_params() : 0;
-  pool.for_each_shard(total, 4096, [&](size_t, size_t begin, size_t end) {
-    size_t offset = 0;
-    for (auto* net : nets) {
-      if (!net) continue;
-      const size_t n = net->num_params();
-      const size_t lo = std::max(begin, offset), hi = std::min(end, offset + n);
-      if (lo < hi) net->reduce_grads(lo - offset, hi - offset);
-      offset += n;
-    }
-  });
+  kernels::reduce_grads_together(pool, nets);
 }
 
 std::vector<std::span<float>> ActorCritic::param_blocks() {

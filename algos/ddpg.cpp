@@ -58,7 +58,7 @@ double policy_gradient(ThreadPool& pool, kernels::Network& actor, kernels::Netwo
   // d(-mean Q)/dQ_b = -1/B; through the critic to its action inputs, then
   // the scale, then the actor (whose tanh the backward pass differentiates).
   std::fill_n(d_actor.begin(), batch, -1.0f / static_cast<float>(batch));
-  critic.backward(pool, d_actor.data(), true);
+  critic.input_gradient(pool, d_actor.data());
   const auto dq_dinput = critic.input_grad();
   for (size_t b = 0; b < batch; ++b)
     for (size_t k = 0; k < ad; ++k) d_actor[b * ad + k] = dq_dinput[b * width + d + k] * scale[k];
@@ -116,8 +116,8 @@ DdpgTrainer::DdpgTrainer(const DdpgConfig& c, ThreadPool& pool)
   critic_input_.resize(B * (obs_dim_ + action_dim_));
   targets_.resize(B);
   next_actions_.resize(B * action_dim_);
-  next_q1_.resize(c.twin_critics ? B : 0);
   d_q_.resize(B);
+  d_q2_.resize(c.twin_critics ? B : 0);
   d_actor_.resize(B * std::max<size_t>(action_dim_, 1));
   episodes_.reserve(c.steps_per_iteration());
   metrics_.assign(metric_names().size(), 0.0);
@@ -248,11 +248,13 @@ void DdpgTrainer::update() {
       std::copy_n(&batch_.next_obs[b * d], d, &critic_input_[b * width]);
       std::copy_n(&next_actions_[b * ad], ad, &critic_input_[b * width + d]);
     }
-    critic_target_.forward(pool_, critic_input_.data(), B);
+    // TD3's two critics run side by side (one parallel region a pass).
+    kernels::Network* const all_targets[] = {&critic_target_, &critic2_target_};
+    const std::span<kernels::Network* const> targets(all_targets, config_.twin_critics ? 2 : 1);
+    kernels::forward_together(pool_, targets, critic_input_.data(), B);
     if (config_.twin_critics) {
-      std::copy_n(critic_target_.output().begin(), B, next_q1_.begin());
-      critic2_target_.forward(pool_, critic_input_.data(), B);
-      twin_targets(next_q1_, critic2_target_.output(), batch_.returns, batch_.discounts, targets_);
+      twin_targets(critic_target_.output(), critic2_target_.output(), batch_.returns,
+                   batch_.discounts, targets_);
     } else {
       for (size_t b = 0; b < B; ++b)
         targets_[b] = batch_.returns[b] + batch_.discounts[b] * critic_target_.output()[b];
@@ -261,23 +263,22 @@ void DdpgTrainer::update() {
       std::copy_n(&batch_.obs[b * d], d, &critic_input_[b * width]);
       std::copy_n(&batch_.float_actions[b * ad], ad, &critic_input_[b * width + d]);
     }
-    critic_.forward(pool_, critic_input_.data(), B);
   }
+  kernels::Network* const all_critics[] = {&critic_, &critic2_};
+  const std::span<kernels::Network* const> critics(all_critics, config_.twin_critics ? 2 : 1);
   {
     PhaseTimer timer(times_.backward);
+    kernels::forward_together(pool_, critics, critic_input_.data(), B);
     critic_loss_sum_ += kernels::mse_loss(critic_.output(), targets_, d_q_);
-    critic_.backward(pool_, d_q_.data());
+    if (config_.twin_critics)  // the second critic on the same inputs and targets
+      critic_loss_sum_ += kernels::mse_loss(critic2_.output(), targets_, d_q2_);
+    const float* const d_outputs[] = {d_q_.data(), d_q2_.data()};
+    kernels::backward_together(pool_, critics, d_outputs, false, true);
   }
   {
     PhaseTimer timer(times_.optimizer);
     critic_optimizer_.step(critic_blocks_, critic_grads_, u);
-  }
-  if (config_.twin_critics) {  // the second critic on the same inputs and targets
-    PhaseTimer timer(times_.backward);
-    critic2_.forward(pool_, critic_input_.data(), B);
-    critic_loss_sum_ += kernels::mse_loss(critic2_.output(), targets_, d_q_);
-    critic2_.backward(pool_, d_q_.data());
-    critic2_optimizer_.step(critic2_blocks_, critic2_grads_, u);
+    if (config_.twin_critics) critic2_optimizer_.step(critic2_blocks_, critic2_grads_, u);
   }
   ++iteration_updates_;
   ++counters_[2];

@@ -90,7 +90,7 @@ kernels::NetSpec ddpg_critic_spec(const DdpgConfig& c, size_t obs_dim, size_t ac
 // The deterministic policy gradient (Silver et al. 2014) of a batch of B
 // observations: the actor's parameter gradient of -mean_b Q(s_b, mu(s_b)),
 // mu = scale x tanh-output + bias, into actor.grads(). `critic_input` is
-// B x (obs_dim + action_dim) scratch; the critic's own grads are clobbered.
+// B x (obs_dim + action_dim) scratch; the critic's grads are untouched.
 // Returns mean_b Q(s_b, mu(s_b)).
 double policy_gradient(ThreadPool& pool, kernels::Network& actor, kernels::Network& critic,
                        std::span<const float> obs, size_t batch, std::span<const float> scale,
@@ -145,7 +145,7 @@ class DdpgTrainer final : public Trainer {
   std::vector<BufferView> state_;
   // Scratch, preallocated.
   std::vector<float> obs_before_, actions_, critic_input_, targets_, d_q_, d_actor_;
-  std::vector<float> next_actions_, next_q1_;  // the target action; the first target critic's Q
+  std::vector<float> next_actions_, d_q2_;  // the target action; the second critic's loss gradient
   std::vector<uint8_t> terminal_;  // terminated (or truncated, without bootstrap_truncated)
   std::vector<EpisodeRecord> episodes_;
   std::vector<double> metrics_;

@@ -94,7 +94,6 @@ double temperature_gradient(std::span<const float> log_probs, double target_entr
 
 SacPolicyScratch::SacPolicyScratch(size_t batch, size_t obs_dim, size_t action_dim)
     : critic_input(batch * (obs_dim + action_dim)),
-      q1(batch),
       d_q1(batch),
       d_q2(batch),
       squashed(batch * action_dim),
@@ -117,22 +116,21 @@ double sac_policy_gradient(ThreadPool& pool, const SacConfig& c, kernels::Networ
     for (size_t k = 0; k < ad; ++k)
       s.critic_input[b * width + d + k] = bounds.scale[k] * squashed[b * ad + k] + bounds.bias[k];
   }
-  critic1.forward(pool, s.critic_input.data(), batch);
-  std::copy_n(critic1.output().begin(), batch, s.q1.begin());
-  critic2.forward(pool, s.critic_input.data(), batch);
-  const auto q2 = critic2.output();
+  kernels::Network* const critics[] = {&critic1, &critic2};
+  kernels::forward_together(pool, critics, s.critic_input.data(), batch);
+  const auto q1 = critic1.output(), q2 = critic2.output();
   // The loss's gradient reaches the smaller critic of each row (torch.min's).
   const float inv_batch = 1.0f / static_cast<float>(batch);
   double loss = 0, log_prob_sum = 0;
   for (size_t b = 0; b < batch; ++b) {
-    const bool first = s.q1[b] <= q2[b];
-    loss += static_cast<double>(alpha) * log_probs[b] - std::min(s.q1[b], q2[b]);
+    const bool first = q1[b] <= q2[b];
+    loss += static_cast<double>(alpha) * log_probs[b] - std::min(q1[b], q2[b]);
     log_prob_sum += log_probs[b];
     s.d_q1[b] = first ? -inv_batch : 0.0f;
     s.d_q2[b] = first ? 0.0f : -inv_batch;
   }
-  critic1.backward(pool, s.d_q1.data(), true);
-  critic2.backward(pool, s.d_q2.data(), true);
+  const float* const d_outputs[] = {s.d_q1.data(), s.d_q2.data()};
+  kernels::backward_together(pool, critics, d_outputs, true, false);
   const auto dq1 = critic1.input_grad(), dq2 = critic2.input_grad();
   const auto lo = static_cast<float>(c.log_std_min), hi = static_cast<float>(c.log_std_max);
   const float d_log_prob = alpha * inv_batch;
@@ -200,9 +198,9 @@ SacTrainer::SacTrainer(const SacConfig& c, ThreadPool& pool)
   next_squashed_.resize(B * ad);
   next_log_probs_.resize(B);
   critic_input_.resize(B * (obs_dim_ + ad));
-  next_q1_.resize(B);
   targets_.resize(B);
   d_q_.resize(B);
+  d_q2_.resize(B);
   episodes_.reserve(c.steps_per_iteration());
   metrics_.assign(metric_names().size(), 0.0);
   env_.reset();
@@ -333,11 +331,10 @@ void SacTrainer::update() {
         critic_input_[b * width + d + k] =
             bounds_.scale[k] * next_squashed_[b * ad + k] + bounds_.bias[k];
     }
-    critic_target_.forward(pool_, critic_input_.data(), B);
-    std::copy_n(critic_target_.output().begin(), B, next_q1_.begin());
-    critic2_target_.forward(pool_, critic_input_.data(), B);
-    soft_twin_targets(next_q1_, critic2_target_.output(), next_log_probs_, alpha, batch_.returns,
-                      batch_.discounts, targets_);
+    kernels::Network* const target_critics[] = {&critic_target_, &critic2_target_};
+    kernels::forward_together(pool_, target_critics, critic_input_.data(), B);
+    soft_twin_targets(critic_target_.output(), critic2_target_.output(), next_log_probs_, alpha,
+                      batch_.returns, batch_.discounts, targets_);
     for (size_t b = 0; b < B; ++b) {
       std::copy_n(&batch_.obs[b * d], d, &critic_input_[b * width]);
       std::copy_n(&batch_.float_actions[b * ad], ad, &critic_input_[b * width + d]);
@@ -346,12 +343,16 @@ void SacTrainer::update() {
   {
     // SB3's critic loss: 0.5 (MSE(Q1, y) + MSE(Q2, y)).
     PhaseTimer timer(times_.backward);
-    for (kernels::Network* critic : {&critic_, &critic2_}) {
-      critic->forward(pool_, critic_input_.data(), B);
-      critic_loss_sum_ += 0.5 * kernels::mse_loss(critic->output(), targets_, d_q_);
-      for (float& g : d_q_) g *= 0.5f;
-      critic->backward(pool_, d_q_.data());
+    kernels::Network* const critics[] = {&critic_, &critic2_};
+    kernels::forward_together(pool_, critics, critic_input_.data(), B);
+    critic_loss_sum_ += 0.5 * kernels::mse_loss(critic_.output(), targets_, d_q_);
+    critic_loss_sum_ += 0.5 * kernels::mse_loss(critic2_.output(), targets_, d_q2_);
+    for (size_t b = 0; b < B; ++b) {
+      d_q_[b] *= 0.5f;
+      d_q2_[b] *= 0.5f;
     }
+    const float* const d_outputs[] = {d_q_.data(), d_q2_.data()};
+    kernels::backward_together(pool_, critics, d_outputs, false, true);
   }
   {
     PhaseTimer timer(times_.optimizer);

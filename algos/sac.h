@@ -97,18 +97,18 @@ void soft_twin_targets(std::span<const float> q1, std::span<const float> q2,
 // -mean_b log_alpha (log_probs_b + target_entropy): -mean_b (log_probs_b + target).
 double temperature_gradient(std::span<const float> log_probs, double target_entropy);
 
-// Scratch of the actor's gradient: the critics' input rows, their Q values,
-// the squashed actions and log-probs, the per-output gradients.
+// Scratch of the actor's gradient: the critics' input rows, the gradients
+// of their outputs, the squashed actions and log-probs, the actor's output gradient.
 struct SacPolicyScratch {
   SacPolicyScratch(size_t batch, size_t obs_dim, size_t action_dim);
-  std::vector<float> critic_input, q1, d_q1, d_q2, squashed, log_probs, d_actor;
+  std::vector<float> critic_input, d_q1, d_q2, squashed, log_probs, d_actor;
 };
 
 // The actor's gradient (into actor.grads()) of SB3's policy loss
 //   mean_b [alpha log pi(a_b|s_b) - min(Q1(s_b, a_b), Q2(s_b, a_b))],
 // a_b = scale tanh(mean + std eps_b) + bias, eps held fixed (B x action_dim),
-// through whichever critic is the smaller on each row. The critics' own
-// grads are clobbered. Returns the loss; the mean log-prob into mean_log_prob
+// through whichever critic is the smaller on each row. The critics' grads
+// are untouched. Returns the loss; the mean log-prob into mean_log_prob
 // and the log-probs into scratch.log_probs.
 double sac_policy_gradient(ThreadPool& pool, const SacConfig& c, kernels::Network& actor,
                            kernels::Network& critic1, kernels::Network& critic2,
@@ -163,7 +163,7 @@ class SacTrainer final : public Trainer {
   SacPolicyScratch policy_;
   std::vector<float> alpha_grad_;  // one value
   std::vector<float> obs_before_, actions_, eps_, next_eps_, next_squashed_, next_log_probs_;
-  std::vector<float> critic_input_, next_q1_, targets_, d_q_, squashed_, log_probs_;
+  std::vector<float> critic_input_, targets_, d_q_, d_q2_, squashed_, log_probs_;
   std::vector<uint8_t> terminal_;
   std::vector<EpisodeRecord> episodes_;
   std::vector<double> metrics_;

@@ -3,6 +3,7 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <cstring>
+#include <stdexcept>
 
 #include "engine/error.h"
 #include "kernels/linear.h"
@@ -304,12 +305,13 @@ void Network::forward_shard(const In* input, size_t begin, size_t end) {
   }
 }
 
-void Network::begin_backward(const float* d_output, bool want_input_grad) {
+void Network::begin_backward(const float* d_output, bool want_input_grad, bool want_param_grads) {
   if (batch_ == 0) throw InputError(spec_.name + ": backward before forward");
   if (want_input_grad && input_is_uint8_)
     throw InputError(spec_.name + ": no input gradient for uint8 input");
   d_output_ = d_output;
   want_input_grad_ = want_input_grad;
+  want_param_grads_ = want_param_grads;
 }
 
 void Network::reduce_grads(size_t begin, size_t end) {
@@ -329,10 +331,72 @@ void Network::backward(ThreadPool& pool, const float* d_output, bool want_input_
                       [&](size_t, size_t begin, size_t end) { reduce_grads(begin, end); });
 }
 
-void Network::backward_shard(size_t shard, size_t begin, size_t end, bool want_input_grad) {
+void Network::input_gradient(ThreadPool& pool, const float* d_output) {
+  begin_backward(d_output, true, false);
+  pool.for_each_shard(batch_, shard_size_, [&](size_t shard, size_t begin, size_t end) {
+    backward_shard(shard, begin, end, true, false);
+  });
+}
+
+namespace {
+
+// The one shard loop over several nets' shards: fn(net, shard, begin, end).
+template <class Fn>
+void for_each_net_shard(ThreadPool& pool, std::span<Network* const> nets, size_t batch, Fn&& fn) {
+  const size_t shard_size = nets.front()->shard_size();
+  for (const Network* net : nets)
+    if (net->shard_size() != shard_size)
+      throw std::logic_error("networks run together need one shard size");
+  const size_t shards = ThreadPool::shard_count(batch, shard_size);
+  pool.for_each_shard(nets.size() * shards, 1, [&](size_t task, size_t, size_t) {
+    const size_t shard = task % shards;
+    fn(*nets[task / shards], shard, shard * shard_size, std::min(batch, (shard + 1) * shard_size));
+  });
+}
+
+}  // namespace
+
+void forward_together(ThreadPool& pool, std::span<Network* const> nets, const float* input,
+                      size_t batch) {
+  for (Network* net : nets) net->begin_forward(input, batch);
+  for_each_net_shard(pool, nets, batch, [](Network& net, size_t, size_t begin, size_t end) {
+    net.forward_rows(begin, end);
+  });
+}
+
+void backward_together(ThreadPool& pool, std::span<Network* const> nets,
+                       std::span<const float* const> d_outputs, bool want_input_grad,
+                       bool want_param_grads) {
+  for (size_t k = 0; k < nets.size(); ++k)
+    nets[k]->begin_backward(d_outputs[k], want_input_grad, want_param_grads);
+  // Every net of one forward_together holds the same batch.
+  const size_t batch = nets.front()->output().size() / nets.front()->output_size();
+  for_each_net_shard(pool, nets, batch, [](Network& net, size_t shard, size_t begin, size_t end) {
+    net.backward_rows(shard, begin, end);
+  });
+  if (want_param_grads) reduce_grads_together(pool, nets);
+}
+
+void reduce_grads_together(ThreadPool& pool, std::span<Network* const> nets) {
+  size_t total = 0;
+  for (const Network* net : nets) total += net ? net->num_params() : 0;
+  pool.for_each_shard(total, 4096, [&](size_t, size_t begin, size_t end) {
+    size_t offset = 0;
+    for (Network* net : nets) {
+      if (!net) continue;
+      const size_t n = net->num_params();
+      const size_t lo = std::max(begin, offset), hi = std::min(end, offset + n);
+      if (lo < hi) net->reduce_grads(lo - offset, hi - offset);
+      offset += n;
+    }
+  });
+}
+
+void Network::backward_shard(size_t shard, size_t begin, size_t end, bool want_input_grad,
+                             bool want_param_grads) {
   const size_t n = end - begin;
   Buffer& partial = partial_[shard];
-  std::fill(partial.begin(), partial.end(), 0.0f);
+  if (want_param_grads) std::fill(partial.begin(), partial.end(), 0.0f);
   for (size_t l = layers_.size(); l-- > 0;) {
     const Layer& L = layers_[l];
     const size_t units = L.spec.units, rows = n * L.positions;
@@ -341,14 +405,15 @@ void Network::backward_shard(size_t shard, size_t begin, size_t end, bool want_i
     // The last layer reads the caller's d_output directly (no copy).
     const float* d_in = l + 1 == layers_.size() ? d_output_ + begin * L.out_width : d;
     activation_backward(d_in, d, y, rows, units, L.spec.activation, L.spec.offset,
-                        &partial[L.b_offset]);
+                        want_param_grads ? &partial[L.b_offset] : nullptr);
     const bool conv = L.spec.kind == LayerSpec::Kind::Conv2d;
     const float* x = conv ? cols_[l].data() + begin * L.positions * L.patch
                           : (l == 0 ? first_input() + begin * input_size_
                                     : outputs_[l - 1].data() + begin * L.in_width);
     const ConstMap dz(d, rows, units);
-    Map(&partial[L.w_offset], L.patch, units).noalias() +=
-        ConstMap(x, rows, L.patch).transpose() * dz;
+    if (want_param_grads)
+      Map(&partial[L.w_offset], L.patch, units).noalias() +=
+          ConstMap(x, rows, L.patch).transpose() * dz;
     if (l == 0 && !want_input_grad) break;
     float* dx =
         l == 0 ? d_input_.data() + begin * input_size_ : d_[l - 1].data() + begin * L.in_width;

@@ -86,6 +86,7 @@ class Network {
   size_t input_size() const { return input_size_; }
   size_t output_size() const { return layers_.back().out_width; }
   size_t max_batch() const { return max_batch_; }
+  size_t shard_size() const { return shard_size_; }
   std::span<float> params() { return params_; }
   std::span<const float> params() const { return params_; }
   std::span<float> grads() { return grads_; }
@@ -110,6 +111,10 @@ class Network {
   // d(loss)/d(input) (DDPG's dQ/da); not for uint8 input.
   void backward(ThreadPool& pool, const float* d_output, bool want_input_grad = false);
   std::span<const float> input_grad() const;
+  // input_grad() alone, for d_output of the last forward: no parameter
+  // gradient is formed and grads() is left as it was (the policy gradients'
+  // path through a critic, whose own gradient they do not use).
+  void input_gradient(ThreadPool& pool, const float* d_output);
 
   // The shard-level pieces of forward() and backward() (float input), for a
   // caller that runs several networks in one shard loop, i.e. one parallel
@@ -118,9 +123,9 @@ class Network {
   // every shard, then reduce_grads over every range of [0, num_params()).
   void begin_forward(const float* input, size_t batch);
   void forward_rows(size_t begin, size_t end) { forward_shard(input_, begin, end); }
-  void begin_backward(const float* d_output, bool want_input_grad);
+  void begin_backward(const float* d_output, bool want_input_grad, bool want_param_grads = true);
   void backward_rows(size_t shard, size_t begin, size_t end) {
-    backward_shard(shard, begin, end, want_input_grad_);
+    backward_shard(shard, begin, end, want_input_grad_, want_param_grads_);
   }
   // grads()[begin, end) = the sum of the shards' partials, in shard order.
   void reduce_grads(size_t begin, size_t end);
@@ -143,7 +148,8 @@ class Network {
   void forward_impl(ThreadPool& pool, const In* input, size_t batch);
   template <class In>
   void forward_shard(const In* input, size_t begin, size_t end);
-  void backward_shard(size_t shard, size_t begin, size_t end, bool want_input_grad);
+  void backward_shard(size_t shard, size_t begin, size_t end, bool want_input_grad,
+                      bool want_param_grads = true);
   void jvp_shard(const float* direction, float* tangent, size_t begin, size_t end);
   size_t shard_slot(size_t begin) const { return begin / shard_size_; }
   // The first layer's float input: the caller's, or the scaled uint8 copy.
@@ -167,9 +173,24 @@ class Network {
   std::vector<Buffer> scratch_;   // per shard: dcols / tangent cols
   size_t batch_ = 0;
   bool input_is_uint8_ = false;
-  bool want_input_grad_ = false;
+  bool want_input_grad_ = false, want_param_grads_ = true;
   const float* input_ = nullptr;     // the last forward's float input
   const float* d_output_ = nullptr;  // the current backward's output gradient
 };
+
+// Networks of one shard size run side by side, one parallel region a pass
+// (twin critics): every net's shards are tasks of one loop, so a second
+// thread has work even when a batch is a single shard. The bits are each
+// net's own, as if run alone.
+void forward_together(ThreadPool& pool, std::span<Network* const> nets, const float* input,
+                      size_t batch);
+// nets[k]'s backward from d_outputs[k] (of its last forward); with
+// want_param_grads, every net's grads() then summed in one more region.
+void backward_together(ThreadPool& pool, std::span<Network* const> nets,
+                       std::span<const float* const> d_outputs, bool want_input_grad,
+                       bool want_param_grads);
+// grads() of each net (null entries skipped) from its shards' partials, over
+// one index space of all their parameters cut into fixed chunks.
+void reduce_grads_together(ThreadPool& pool, std::span<Network* const> nets);
 
 }  // namespace lockstep::kernels

@@ -7,6 +7,7 @@
 
 #include <bit>
 #include <cmath>
+#include <cstring>
 #include <vector>
 
 #include "engine/digest.h"
@@ -509,6 +510,53 @@ TEST(Kernels, TrainingIsBitIdenticalForAnyThreadCount) {
     EXPECT_EQ(h.finish(), reference) << "threads " << threads;
   }
   EXPECT_LT(last_loss, first_loss);  // and it trains
+}
+
+TEST(Kernels, NetworksRunTogetherGiveEachNetsOwnBits) {
+  // Twin critics side by side (forward_together / backward_together) against
+  // each run alone: outputs, parameter and input gradients bit for bit, for
+  // 1 and 2 threads; input_gradient is backward's input gradient and leaves
+  // grads() as they were.
+  NetSpec spec;
+  spec.input_shape = {5};
+  spec.layers = {linear(16, Activation::ReLU), linear(12, Activation::Tanh),
+                 linear(1, Activation::Identity)};
+  const size_t batch = 100, shard = 30;  // four shards, the last short
+  const std::vector<float> x = random_floats(batch * 5, 70);
+  const std::vector<float> d1 = random_floats(batch, 71), d2 = random_floats(batch, 72);
+  for (int threads : {1, 2}) {
+    ThreadPool pool(threads);
+    spec.name = "q1";
+    Network a(spec, batch, shard, 5), alone_a(spec, batch, shard, 5);
+    spec.name = "q2";
+    Network b(spec, batch, shard, 5), alone_b(spec, batch, shard, 5);
+    Network* const nets[] = {&a, &b};
+    forward_together(pool, nets, x.data(), batch);
+    const float* const d_outputs[] = {d1.data(), d2.data()};
+    backward_together(pool, nets, d_outputs, true, true);
+    alone_a.forward(pool, x.data(), batch);
+    alone_a.backward(pool, d1.data(), true);
+    alone_b.forward(pool, x.data(), batch);
+    alone_b.backward(pool, d2.data(), true);
+    const auto same = [](std::span<const float> p, std::span<const float> q) {
+      return p.size() == q.size() && std::memcmp(p.data(), q.data(), p.size() * 4) == 0;
+    };
+    EXPECT_NE(a.output()[0], b.output()[0]);  // two different nets
+    EXPECT_TRUE(same(a.output(), alone_a.output()));
+    EXPECT_TRUE(same(b.output(), alone_b.output()));
+    EXPECT_TRUE(same(a.grads(), alone_a.grads()));
+    EXPECT_TRUE(same(b.grads(), alone_b.grads()));
+    EXPECT_TRUE(same(a.input_grad(), alone_a.input_grad()));
+    EXPECT_TRUE(same(b.input_grad(), alone_b.input_grad()));
+    // The input gradient alone: the same values, grads() untouched.
+    const std::vector<float> grads_before(a.grads().begin(), a.grads().end());
+    a.forward(pool, x.data(), batch);
+    a.input_gradient(pool, d2.data());
+    alone_a.forward(pool, x.data(), batch);
+    alone_a.backward(pool, d2.data(), true);
+    EXPECT_TRUE(same(a.input_grad(), alone_a.input_grad()));
+    EXPECT_TRUE(same(a.grads(), grads_before));
+  }
 }
 
 TEST(Kernels, InitialisersDependOnlyOnSeedNameAndLayer) {

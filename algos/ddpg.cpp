@@ -38,6 +38,16 @@ void validate(const DdpgConfig& c) {
   config::RangeCheck range_check;
   visit_fields(range_check, declared);
   validate_continuous(c.table == "td3" ? "TD3" : "DDPG", c.table, c.env, c.loop, c.total_steps);
+  if (c.scripted_episodes == 0) return;
+  const Space& box = observed_spec(c.env).action_space;
+  if (c.scripted_action.size() != box.flat_size())
+    throw InputError(c.table + ".scripted_action: " + std::to_string(c.scripted_action.size()) +
+                     " values for " + std::to_string(box.flat_size()) + " action dimensions of " +
+                     c.env.env_id);
+  for (size_t k = 0; k < box.flat_size(); ++k)
+    if (!(c.scripted_action[k] >= box.low[k] && c.scripted_action[k] <= box.high[k]))
+      throw InputError(c.table + ".scripted_action: value " + std::to_string(k) +
+                       " is outside the action space " + box.describe());
 }
 
 double policy_gradient(ThreadPool& pool, kernels::Network& actor, kernels::Network& critic,
@@ -110,6 +120,7 @@ DdpgTrainer::DdpgTrainer(const DdpgConfig& c, ThreadPool& pool)
   std::copy(critic_.params().begin(), critic_.params().end(), critic_target_.params().begin());
   std::copy(critic2_.params().begin(), critic2_.params().end(), critic2_target_.params().begin());
   ou_.assign(n * action_dim_, 0.0);
+  episodes_of_.assign(c.scripted_episodes > 0 ? n : 0, 0);
   obs_before_.resize(n * obs_dim_);
   actions_.resize(n * action_dim_);
   terminal_.resize(n);
@@ -135,6 +146,8 @@ DdpgTrainer::DdpgTrainer(const DdpgConfig& c, ThreadPool& pool)
   for (const BufferView& b : env_.state_buffers()) state_.push_back(b);
   for (const BufferView& b : replay_.state_buffers()) state_.push_back(b);
   state_.push_back(view_of("ou_noise", ou_, StatePart::Rng));
+  if (!episodes_of_.empty())
+    state_.push_back(view_of("scripted_episode_counts", episodes_of_, StatePart::Environment));
   state_.push_back(view_of("counters", counters_, StatePart::Rng));
 }
 
@@ -203,6 +216,10 @@ void DdpgTrainer::act(uint64_t vector_step) {
       }
     }
   }
+  for (size_t i = 0; i < episodes_of_.size(); ++i)  // the book's scripted first episodes
+    if (episodes_of_[i] < config_.scripted_episodes)
+      for (size_t k = 0; k < ad; ++k)
+        actions_[i * ad + k] = static_cast<float>(config_.scripted_action[k]);
   std::copy(obs.begin(), obs.end(), obs_before_.begin());
   {
     PhaseTimer timer(times_.env);
@@ -216,6 +233,7 @@ void DdpgTrainer::act(uint64_t vector_step) {
   for (const EpisodeEnd& e : env_.env().finished_episodes()) {
     episodes_.push_back({steps(), e.instance, e.length, e.episode_return, e.terminated});
     std::fill_n(&ou_[e.instance * ad], ad, 0.0);  // a new episode's noise starts at 0
+    if (!episodes_of_.empty()) ++episodes_of_[e.instance];
     ++counters_[3];
   }
   for (uint64_t k = updates_due(config_.loop, first_step, n); k > 0; --k) update();

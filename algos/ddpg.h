@@ -44,6 +44,11 @@ struct DdpgConfig {
   std::string noise = "gaussian";
   double noise_scale = 0.1;
   double ou_theta = 0.15, ou_dt = 1e-2;
+  // The book's racing start: each instance's first scripted_episodes
+  // episodes act with scripted_action (full throttle: steer 0, accel 1,
+  // brake 0), neither the warm-up's random actions nor the actor's.
+  uint64_t scripted_episodes = 0;
+  std::vector<double> scripted_action;
 
   uint64_t vector_steps_per_iteration() const {
     return algos::vector_steps_per_iteration(loop, env.num_envs);
@@ -76,6 +81,10 @@ void visit_fields(V& v, DdpgConfig& c) {
     "the noise's standard deviation (OU: sigma), in half ranges of the action", non_negative);
   v(t + ".ou_theta", c.ou_theta, "OU: the pull towards 0", positive);
   v(t + ".ou_dt", c.ou_dt, "OU: the time step", positive);
+  v(t + ".scripted_episodes", c.scripted_episodes,
+    "each instance's first episodes act with scripted_action (the book's full throttle)");
+  v(t + ".scripted_action", c.scripted_action,
+    "the scripted episodes' action, one value per action dimension");
 }
 
 // What the declared checks cannot say, naming the key.
@@ -141,7 +150,8 @@ class DdpgTrainer final : public Trainer {
   ActionBounds bounds_;  // the tanh output to the action box
   // {iteration, environment steps, critic updates, episodes, actor updates}
   std::vector<uint64_t> counters_{0, 0, 0, 0, 0};
-  std::vector<double> ou_;  // N x action_dim: each instance's OU state
+  std::vector<double> ou_;             // N x action_dim: each instance's OU state
+  std::vector<uint64_t> episodes_of_;  // with scripted episodes: each instance's episode count
   std::vector<BufferView> state_;
   // Scratch, preallocated.
   std::vector<float> obs_before_, actions_, critic_input_, targets_, d_q_, d_actor_;

@@ -51,6 +51,7 @@ WrapperOptions wrapper_options(const EnvConfig& c, uint64_t seed, bool training)
   w.clip_actions = c.clip_actions;
   w.reward_scale = training ? c.reward_scale : 1.0;
   w.shaping = training ? envs::find_reward_shaping(c.reward_shaping, c.env_id) : nullptr;
+  w.episode_limit = training ? envs::find_episode_schedule(c.episode_schedule) : nullptr;
   w.noise_seed = seed;
   return w;
 }

@@ -43,6 +43,7 @@ struct EnvConfig {
   bool clip_actions = false;  // wrappers.clip_actions (CleanRL's ClipAction)
   double reward_scale = 1.0;  // wrappers.reward_scale
   std::string reward_shaping = "none";
+  std::string episode_schedule = "none";  // wrappers.episode_schedule (training only)
   // CleanRL's continuous-control normalisers (Gymnasium's NormalizeObservation
   // and NormalizeReward, then clipping); their statistics are training state.
   bool normalize_obs = false;
@@ -93,6 +94,9 @@ void visit_fields(V& v, EnvConfig& c) {
   v("wrappers.reward_scale", c.reward_scale, "training rewards are multiplied by this");
   v("wrappers.reward_shaping", c.reward_shaping,
     "none, book_mountain_car or book_lunar_lander (training only)");
+  v("wrappers.episode_schedule", c.episode_schedule,
+    "episode-length curriculum: none or book_racing (chapter 8; training only)",
+    OneOf{"none", "book_racing"});
 }
 // What the declared checks cannot say: fast physics, noise and clipping need
 // the environment's kind; the shaping must exist. `env_id` must be registered.

@@ -120,6 +120,7 @@ class FieldVisitor {
   virtual void field(const std::string& key, std::string& value, const char* doc,
                      const OneOf& choices) = 0;
   virtual void field(const std::string& key, std::vector<uint64_t>& value, const char* doc) = 0;
+  virtual void field(const std::string& key, std::vector<double>& value, const char* doc) = 0;
   virtual void field(const std::string& key, std::vector<std::pair<int, int>>& value,
                      const char* doc) = 0;
 

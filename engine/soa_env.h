@@ -151,7 +151,7 @@ class SoaVectorEnv final : public VectorEnv {
     }
   }
 
-  void end_episodes(std::span<const uint8_t> end) override {
+  void end_episodes(std::span<const uint8_t> end, bool truncate = false) override {
     if (end.size() != num_envs_)
       throw InputError(spec_.id + ": end_episodes takes " + std::to_string(num_envs_) +
                        " flags, got " + std::to_string(end.size()));
@@ -166,7 +166,7 @@ class SoaVectorEnv final : public VectorEnv {
     for (size_t i = num_envs_; i-- > 0;) {
       if (!end[i] || (terminated_[i] | truncated_[i])) continue;
       while (from > 0 && finished_[from - 1].instance > i) finished_[--to] = finished_[--from];
-      terminated_[i] = 1;
+      (truncate ? truncated_ : terminated_)[i] = 1;
       finished_[--to] = finish_episode(i);
     }
   }

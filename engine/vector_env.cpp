@@ -23,7 +23,7 @@ VectorEnv::VectorEnv(EnvSpec spec, size_t num_envs, int max_episode_steps, bool 
   finished_.reserve(num_envs);
 }
 
-void VectorEnv::end_episodes(std::span<const uint8_t>) {
+void VectorEnv::end_episodes(std::span<const uint8_t>, bool) {
   throw InputError(spec_.id + ": this environment pipeline cannot end episodes early");
 }
 

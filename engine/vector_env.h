@@ -131,12 +131,13 @@ class VectorEnv {
   // value per instance, named as Gymnasium's state (for datasets and replays).
   virtual std::vector<BufferView> physics_state() = 0;
   // Ends the flagged instances' episodes (end[i] != 0) after a step, as if
-  // they had terminated in it: each is reported in finished_episodes (in
-  // instance order), its last observation becomes its final one and it is
-  // reset. Instances whose episode already ended in the step are left alone.
-  // For a wrapper's rules (the book's LunarLander shaping); an env that
-  // cannot end episodes early throws InputError.
-  virtual void end_episodes(std::span<const uint8_t> end);
+  // they had terminated in it (with `truncate`: as if a time limit had cut
+  // them): each is reported in finished_episodes (in instance order), its
+  // last observation becomes its final one and it is reset. Instances whose
+  // episode already ended in the step are left alone. For a wrapper's rules
+  // (the book's LunarLander shaping, the book's racing curriculum); an env
+  // that cannot end episodes early throws InputError.
+  virtual void end_episodes(std::span<const uint8_t> end, bool truncate = false);
   // Fills `scene` with instance i as it is now, if the env can draw itself
   // as polygons (Box2D envs); false otherwise.
   virtual bool draw_scene(size_t /*instance*/, Scene& /*scene*/) const { return false; }

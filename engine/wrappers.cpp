@@ -19,7 +19,9 @@ WrappedVectorEnv::WrappedVectorEnv(std::unique_ptr<VectorEnv> inner, const Wrapp
       next_obs_(num_envs_ * obs_dim_),
       obs_before_(options.shaping ? num_envs_ * obs_dim_ : 0),
       ended_(options.shaping ? num_envs_ : 0),
-      end_(options.shaping ? num_envs_ : 0) {
+      end_(options.shaping ? num_envs_ : 0),
+      episode_index_(options.episode_limit ? num_envs_ : 0),
+      limit_end_(options.episode_limit ? num_envs_ : 0) {
   if (options_.action_every < 1) throw InputError("wrappers.action_every must be at least 1");
   if (options_.action_noise < 0) throw InputError("wrappers.action_noise must not be negative");
   if (options_.action_noise > 0 && spec_.action_space.is_discrete())
@@ -50,6 +52,7 @@ void WrappedVectorEnv::reset(uint64_t seed) {
   inner_->reset(seed);
   std::fill(episode_step_.begin(), episode_step_.end(), 0);
   std::fill(noise_counter_.begin(), noise_counter_.end(), 0);
+  std::fill(episode_index_.begin(), episode_index_.end(), 0);
   std::fill(int_actions_.begin(), int_actions_.end(), 0);
   std::fill(float_actions_.begin(), float_actions_.end(), 0.0f);
   copy_outputs();
@@ -109,6 +112,7 @@ void WrappedVectorEnv::step_impl(std::span<const Action> actions, std::vector<Ac
                       rewards_.data(), end_.data()});
     end_episodes_by_shaping();
   }
+  if (options_.episode_limit) end_episodes_by_limit();
   if (options_.reward_scale != 1.0)
     for (double& r : rewards_) r *= options_.reward_scale;
 }
@@ -122,18 +126,40 @@ void WrappedVectorEnv::end_episodes_by_shaping() {
     end_[i] = end_[i] && !ended_[i];
     any = any || end_[i];
   }
+  if (any) take_inner_ends(end_, false);
+}
+
+// Every ended episode (the env's, shaping's) moves its instance on to the
+// next episode's limit; an episode still running at its limit is truncated.
+void WrappedVectorEnv::end_episodes_by_limit() {
+  bool any = false;
+  for (size_t i = 0; i < num_envs_; ++i) {
+    limit_end_[i] = 0;
+    if (terminated_[i] || truncated_[i]) {
+      ++episode_index_[i];
+      continue;
+    }
+    const int64_t limit = options_.episode_limit(episode_index_[i]);
+    limit_end_[i] = limit > 0 && episode_step_[i] >= limit;
+    any = any || limit_end_[i];
+  }
   if (!any) return;
-  inner_->end_episodes(end_);
+  take_inner_ends(limit_end_, true);
+  for (size_t i = 0; i < num_envs_; ++i) episode_index_[i] += limit_end_[i];
+}
+
+void WrappedVectorEnv::take_inner_ends(std::span<const uint8_t> end, bool truncate) {
+  inner_->end_episodes(end, truncate);
   std::copy(inner_->observations().begin(), inner_->observations().end(), observations_.begin());
   std::copy(inner_->observations_u8().begin(), inner_->observations_u8().end(), obs_u8_.begin());
   const auto final_obs = inner_->final_observations();
   const auto final_u8 = inner_->final_observations_u8();
   for (size_t i = 0; i < num_envs_; ++i) {
-    if (!end_[i]) continue;
+    if (!end[i]) continue;
     const size_t row = i * obs_dim_;
     if (!final_obs.empty()) std::copy_n(&final_obs[row], obs_dim_, &final_obs_[row]);
     if (!final_u8.empty()) std::copy_n(&final_u8[row], obs_dim_, &final_obs_u8_[row]);
-    terminated_[i] = 1;
+    (truncate ? truncated_ : terminated_)[i] = 1;
     episode_step_[i] = 0;
   }
   finished_.assign(inner_->finished_episodes().begin(), inner_->finished_episodes().end());
@@ -159,6 +185,8 @@ std::vector<BufferView> WrappedVectorEnv::state_buffers() {
     views.push_back(
         view_of("held_action", float_actions_, StatePart::Environment, {num_envs_, action_dim_}));
   views.push_back(view_of("wrapper_episode_step", episode_step_, StatePart::Environment));
+  if (!episode_index_.empty())
+    views.push_back(view_of("wrapper_episode_index", episode_index_, StatePart::Environment));
   // The uint8 observations learners read from the wrapper (DQN's replay rows):
   // a copy of the inner env's, restored with it.
   if (!obs_u8_.empty())

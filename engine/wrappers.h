@@ -16,6 +16,8 @@
 //     the step (the final one where an episode ended) that rewrites the
 //     rewards and may end episodes the environment would continue (the
 //     inner env's end_episodes);
+//   - an episode-length curriculum: each instance's k-th episode truncated
+//     after a step limit that depends on k (the inner env's end_episodes);
 //   - reward_scale: rewards multiplied by a constant (the book's rewards / 100).
 // The rewards the wrapper outputs are the training rewards; the episode
 // statistics (finished_episodes) stay those of the unwrapped environment, so
@@ -40,12 +42,18 @@ struct ShapingBatch {
 };
 using RewardShaping = void (*)(const ShapingBatch& batch);
 
+// The step limit of an instance's episode-th episode (0-based), tighter than
+// the env's own (which still applies); 0: none. A training curriculum (the
+// book's racing schedule): the episode is truncated there.
+using EpisodeLimit = int64_t (*)(uint64_t episode);
+
 struct WrapperOptions {
   int action_every = 1;
   double action_noise = 0.0;
   bool clip_actions = false;
   double reward_scale = 1.0;
   RewardShaping shaping = nullptr;
+  EpisodeLimit episode_limit = nullptr;
   uint64_t noise_seed = 0;
 };
 
@@ -70,6 +78,10 @@ class WrappedVectorEnv final : public VectorEnv {
   void step_impl(std::span<const Action> actions, std::vector<Action>& executed);
   void copy_outputs();
   void end_episodes_by_shaping();
+  void end_episodes_by_limit();
+  // After the inner env ended the flagged episodes: its observations, final
+  // observations and episode records back, the flags set, the step counts 0.
+  void take_inner_ends(std::span<const uint8_t> end, bool truncate);
 
   std::unique_ptr<VectorEnv> inner_;
   WrapperOptions options_;
@@ -81,6 +93,8 @@ class WrappedVectorEnv final : public VectorEnv {
   std::vector<float> next_obs_;          // scratch: the observation after the step
   std::vector<float> obs_before_;        // scratch: the observation before it (with shaping)
   std::vector<uint8_t> ended_, end_;     // scratch: who ended in the step, who shaping ends
+  std::vector<uint64_t> episode_index_;  // with episode_limit: each instance's episode count
+  std::vector<uint8_t> limit_end_;       // scratch: whose episode the limit ends
 };
 
 }  // namespace lockstep

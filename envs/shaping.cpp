@@ -1,5 +1,6 @@
 #include "envs/shaping.h"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -52,6 +53,20 @@ RewardShaping find_reward_shaping(std::string_view name, std::string_view env_id
   }
   throw InputError("unknown wrappers.reward_shaping '" + std::string(name) +
                    "' (known: none, book_mountain_car, book_lunar_lander)");
+}
+
+int64_t book_racing_episode_limit(uint64_t episode) {
+  const auto i = static_cast<int64_t>(std::min<uint64_t>(episode, uint64_t{1} << 40));
+  if (i < 100) return 100;
+  if (i < 200) return 100 + 9 * (i - 100);
+  return 1000 + 5 * (i - 200);
+}
+
+EpisodeLimit find_episode_schedule(std::string_view name) {
+  if (name == "none" || name.empty()) return nullptr;
+  if (name == "book_racing") return book_racing_episode_limit;
+  throw InputError("unknown wrappers.episode_schedule '" + std::string(name) +
+                   "' (known: none, book_racing)");
 }
 
 }  // namespace lockstep::envs

@@ -1,6 +1,9 @@
 #pragma once
-// Reward shaping functions for the WrappedVectorEnv, by name (config key
-// wrappers.reward_shaping). Training only: evaluation never shapes.
+// Reward shaping functions and episode-length curricula for the
+// WrappedVectorEnv, by name (config keys wrappers.reward_shaping and
+// wrappers.episode_schedule). Training only: evaluation never shapes and
+// runs the environment's own time limit.
+#include <cstdint>
 #include <string_view>
 
 #include "engine/wrappers.h"
@@ -24,5 +27,14 @@ void book_lunar_lander_shaping(const ShapingBatch& batch);
 // nullptr for "none"; InputError naming the known names otherwise. Checks that
 // the shaping fits the environment id.
 RewardShaping find_reward_shaping(std::string_view name, std::string_view env_id);
+
+// The book's racing curriculum (chapter 8): episode i (0-based) lasts at most
+// 100 steps for i < 100, then 100 + 9 (i - 100) up to episode 200, then
+// 1000 + 5 (i - 200); the environment's own time limit caps it.
+int64_t book_racing_episode_limit(uint64_t episode);
+
+// The episode-length curriculum of config key wrappers.episode_schedule:
+// nullptr for "none"; InputError naming the known names otherwise.
+EpisodeLimit find_episode_schedule(std::string_view name);
 
 }  // namespace lockstep::envs

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <optional>
 #include <sstream>
 
 #include "engine/error.h"
@@ -241,6 +242,19 @@ void Config::get(const std::string& key, std::vector<uint64_t>& value) {
   for (const toml::node& item : *node->as_array()) {
     if (!item.is_integer() || item.as_integer()->get() < 0) throw InputError(error);
     value.push_back(static_cast<uint64_t>(item.as_integer()->get()));
+  }
+}
+
+void Config::get(const std::string& key, std::vector<double>& value) {
+  const auto* node = static_cast<const toml::node*>(lookup(key));
+  if (!node) return;
+  const std::string error = where(key) + " must be an array of finite numbers";
+  if (!node->is_array()) throw InputError(error);
+  value.clear();
+  for (const toml::node& item : *node->as_array()) {
+    const std::optional<double> v = item.value<double>();  // integers too
+    if (!v || !std::isfinite(*v)) throw InputError(error);
+    value.push_back(*v);
   }
 }
 

@@ -30,6 +30,7 @@ class Config {
   void get(const std::string& key, std::string& value);
   // An array of non-negative integers (layer sizes).
   void get(const std::string& key, std::vector<uint64_t>& value);
+  void get(const std::string& key, std::vector<double>& value);
   // An array of [x, y] integer pairs.
   void get(const std::string& key, std::vector<std::pair<int, int>>& value);
   // InputError unless the key is present (no default would be right).

@@ -43,6 +43,11 @@ std::string toml_value(const std::vector<uint64_t>& v) {
   for (size_t k = 0; k < v.size(); ++k) out += (k ? ", " : "") + std::to_string(v[k]);
   return out + "]";
 }
+std::string toml_value(const std::vector<double>& v) {
+  std::string out = "[";
+  for (size_t k = 0; k < v.size(); ++k) out += (k ? ", " : "") + toml_value(v[k]);
+  return out + "]";
+}
 std::string toml_value(const std::vector<std::pair<int, int>>& v) {
   std::string out = "[";
   for (size_t k = 0; k < v.size(); ++k)

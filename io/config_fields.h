@@ -33,6 +33,9 @@ class ConfigReader final : public config::FieldVisitor {
   void field(const std::string& key, std::vector<uint64_t>& v, const char*) override {
     config_.get(key, v);
   }
+  void field(const std::string& key, std::vector<double>& v, const char*) override {
+    config_.get(key, v);
+  }
   void field(const std::string& key, std::vector<std::pair<int, int>>& v, const char*) override {
     config_.get(key, v);
   }
@@ -55,6 +58,7 @@ std::string toml_value(int v);
 std::string toml_value(bool v);
 std::string toml_value(const std::string& v);
 std::string toml_value(const std::vector<uint64_t>& v);
+std::string toml_value(const std::vector<double>& v);
 std::string toml_value(const std::vector<std::pair<int, int>>& v);
 
 // The resolved config: every declared key with its value, top-level keys
@@ -76,6 +80,9 @@ class ConfigWriter final : public config::FieldVisitor {
     add(k, toml_value(v));
   }
   void field(const std::string& k, std::vector<uint64_t>& v, const char*) override {
+    add(k, toml_value(v));
+  }
+  void field(const std::string& k, std::vector<double>& v, const char*) override {
     add(k, toml_value(v));
   }
   void field(const std::string& k, std::vector<std::pair<int, int>>& v, const char*) override {
@@ -111,6 +118,9 @@ class ConfigHelp final : public config::FieldVisitor {
     add(k, toml_value(v), doc, c.values.empty() ? "" : c.describe());
   }
   void field(const std::string& k, std::vector<uint64_t>& v, const char* doc) override {
+    add(k, toml_value(v), doc, "");
+  }
+  void field(const std::string& k, std::vector<double>& v, const char* doc) override {
     add(k, toml_value(v), doc, "");
   }
   void field(const std::string& k, std::vector<std::pair<int, int>>& v, const char* doc) override {

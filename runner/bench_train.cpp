@@ -28,6 +28,7 @@ class WholeNumberKey final : public config::FieldVisitor {
   void field(const std::string&, bool&, const char*) override {}
   void field(const std::string&, std::string&, const char*, const config::OneOf&) override {}
   void field(const std::string&, std::vector<uint64_t>&, const char*) override {}
+  void field(const std::string&, std::vector<double>&, const char*) override {}
   void field(const std::string&, std::vector<std::pair<int, int>>&, const char*) override {}
   std::optional<uint64_t> value;
 

@@ -294,6 +294,10 @@ bad_train_test(ddpg_tau_zero "ddpg.tau must be in \\(0, 1\\], got 0" ${DDPG_PEND
 bad_train_test(ddpg_tau_above_one "ddpg.tau must be in \\(0, 1\\], got 1.5" ${DDPG_PENDULUM} --set ddpg.tau=1.5)
 bad_train_test(ddpg_batch_above_capacity "ddpg.batch_size: 256 is more than the replay holds"
                ${DDPG_PENDULUM} --set ddpg.buffer_size=100)
+bad_train_test(ddpg_scripted_action_size "ddpg.scripted_action: 2 values for 3 action dimensions of Racing-v0"
+               ${CONFIGS}/book/ddpg_racing.toml "--set=ddpg.scripted_action=[0.0, 1.0]")
+bad_train_test(episode_schedule_unknown "wrappers.episode_schedule must be .none. or .book_racing., got .book."
+               ${DDPG_PENDULUM} --set wrappers.episode_schedule=\"book\")
 set(TD3_PENDULUM ${CONFIGS}/td3/pendulum.toml)
 bad_train_test(td3_discrete "env_id: TD3 needs continuous \\(Box\\) actions" ${TD3_PENDULUM} --set env_id=CartPole-v1)
 bad_train_test(td3_noise_clip_negative "td3.target_noise_clip must be >= 0, got -1"

@@ -92,6 +92,38 @@ TEST(Ddpg, OrnsteinUhlenbeckHasItsStationaryStatistics) {
   EXPECT_NEAR(lagged / square, 1 - theta * dt, 0.01);
 }
 
+TEST(Ddpg, ScriptedEpisodesActWithTheScriptedAction) {
+  // The first episode of each instance with torque 1.5 throughout: its return
+  // is that of the same env driven by hand; the second episode (the warm-up's
+  // random actions) is another.
+  algos::DdpgConfig c;
+  c.env.env_id = "Pendulum-v1";
+  c.env.num_envs = 2;
+  c.total_steps = 1200;
+  c.loop.learning_starts = 1000;
+  c.loop.iteration_steps = 1200;
+  c.scripted_episodes = 1;
+  c.scripted_action = {1.5};
+  ThreadPool pool(1);
+  algos::DdpgTrainer trainer(c, pool);
+  trainer.iterate();
+  algos::OnPolicyEnv by_hand(c.env, pool, c.seed, true);
+  by_hand.reset();
+  const std::vector<float> torque(2, 1.5f);
+  std::vector<double> returns(2, 0.0);
+  for (int t = 0; t < 200; ++t) {
+    by_hand.step(std::span<const float>(torque));
+    for (size_t i = 0; i < 2; ++i) returns[i] += by_hand.env().rewards()[i];
+  }
+  const auto episodes = trainer.episodes();
+  ASSERT_EQ(episodes.size(), 6u);  // 3 episodes of 200 steps per instance
+  for (size_t i = 0; i < 2; ++i) {
+    EXPECT_EQ(episodes[i].instance, i);
+    EXPECT_DOUBLE_EQ(episodes[i].episode_return, returns[i]);
+    EXPECT_NE(episodes[2 + i].episode_return, episodes[i].episode_return);
+  }
+}
+
 TEST(Ddpg, ConfigsItCannotTrainAreRefused) {
   const auto refused = [](algos::DdpgConfig c, const std::string& expected) {
     try {
@@ -121,6 +153,12 @@ TEST(Ddpg, ConfigsItCannotTrainAreRefused) {
   batch.loop.buffer_size = 100;
   batch.loop.batch_size = 256;
   refused(batch, "ddpg.batch_size: 256 is more than the replay holds");
+  algos::DdpgConfig scripted = c;
+  scripted.scripted_episodes = 10;
+  scripted.scripted_action = {0.0, 1.0};
+  refused(scripted, "ddpg.scripted_action: 2 values for 1 action dimensions of Pendulum-v1");
+  scripted.scripted_action = {3.0};
+  refused(scripted, "ddpg.scripted_action: value 0 is outside the action space");
 }
 
 }  // namespace

@@ -543,6 +543,59 @@ TEST(OnPolicy, EndEpisodesMergesWithTheStepsOwnEndsInInstanceOrder) {
   EXPECT_THROW(env->end_episodes(std::vector<uint8_t>(3, 1)), InputError);
 }
 
+TEST(OnPolicy, BookRacingScheduleHasTheBooksEpisodeLengths) {
+  EXPECT_EQ(envs::book_racing_episode_limit(0), 100);
+  EXPECT_EQ(envs::book_racing_episode_limit(99), 100);
+  EXPECT_EQ(envs::book_racing_episode_limit(100), 100);
+  EXPECT_EQ(envs::book_racing_episode_limit(150), 550);
+  EXPECT_EQ(envs::book_racing_episode_limit(199), 991);
+  EXPECT_EQ(envs::book_racing_episode_limit(200), 1000);  // no jump at 200
+  EXPECT_EQ(envs::book_racing_episode_limit(600), 3000);  // Racing-v0's own limit from here
+  EXPECT_EQ(envs::find_episode_schedule("book_racing"), &envs::book_racing_episode_limit);
+  EXPECT_EQ(envs::find_episode_schedule("none"), nullptr);
+  EXPECT_THROW(envs::find_episode_schedule("book"), InputError);
+}
+
+// k-th episode: 3 + k steps, unlimited from the 5th on.
+int64_t growing_limit(uint64_t episode) {
+  return episode < 5 ? 3 + static_cast<int64_t>(episode) : 0;
+}
+
+TEST(OnPolicy, EpisodeScheduleTruncatesEachInstancesEpisodesAtItsLimit) {
+  // Pendulum never terminates; its own limit is 200 steps. Every episode is
+  // truncated, not terminated, at 3, 4, 5, 6, 7 steps, then at the env's
+  // 200; the wrapper's episode counts are state.
+  ThreadPool pool(2);
+  VectorEnvOptions options;
+  options.num_envs = 2;
+  WrapperOptions w;
+  w.episode_limit = growing_limit;
+  WrappedVectorEnv env(envs::make_vector_env("Pendulum-v1", options, pool), w);
+  env.reset(4);
+  const std::vector<float> torque(2, 0.5f);
+  std::vector<int32_t> lengths;
+  for (int t = 0; t < 230; ++t) {
+    env.step(std::span<const float>(torque));
+    for (const EpisodeEnd& e : env.finished_episodes()) {
+      EXPECT_FALSE(e.terminated);
+      EXPECT_EQ(env.truncated()[e.instance], 1);
+      EXPECT_EQ(env.terminated()[e.instance], 0);
+      if (e.instance == 0) lengths.push_back(e.length);
+    }
+  }
+  EXPECT_EQ(lengths, (std::vector<int32_t>{3, 4, 5, 6, 7, 200}));
+  bool counted = false;
+  for (const BufferView& b : env.state_buffers())
+    if (b.name == "wrapper_episode_index") {
+      counted = true;
+      EXPECT_EQ(static_cast<const uint64_t*>(b.data)[0], 6u);
+    }
+  EXPECT_TRUE(counted);
+  // Without a schedule the wrapper's state has no such buffer (digests stay as they were).
+  WrappedVectorEnv plain(envs::make_vector_env("Pendulum-v1", options, pool), WrapperOptions{});
+  for (const BufferView& b : plain.state_buffers()) EXPECT_NE(b.name, "wrapper_episode_index");
+}
+
 TEST(OnPolicy, BookLunarLanderShapingEndsBelowThePadAndWhenStuck) {
   // Rows: falling below the pad; barely moving; below the pad but ended by
   // the env itself (its reward stands); flying.

@@ -160,7 +160,16 @@ TEST(Pinned, DdpgRuns) {
     if (key.rfind("ddpg.", 0) == 0) key = "td3." + key.substr(5);
     td3.push_back(key);
   }
+  // The book's racing preset, shortened: its episode-length schedule (100
+  // steps an episode here) and its 10 full-throttle episodes, then 600 steps
+  // of learning on Racing-v0.
+  const std::vector<std::string> racing = {
+      "total_steps=1600",           "ddpg.learning_starts=400",
+      "ddpg.buffer_size=2000",      "ddpg.batch_size=32",
+      "ddpg.iteration_steps=400",   "net.actor_hidden=[32, 32]",
+      "net.critic_hidden=[32, 32]", "shard_size=16"};
   const Pin pins[] = {
+      {"book/ddpg_racing.toml", racing, "d4049591ea3aa08ae685d1641d901457"},
       {"ddpg/pendulum.toml", short_run, "4092efe8ee54ee087da67cc80bd6beb2"},
       {"ddpg/pendulum.toml", ou, "586cca6811a9d9ca67f806049d8011c6"},
       {"td3/pendulum.toml", td3, "b04872bd84c87fc89f513c0597505058"},
@@ -176,7 +185,8 @@ TEST(Pinned, DdpgRuns) {
           pool);
       while (trainer.more(0)) trainer.iterate();
       expect_pinned(std::string(pin.preset) +
-                        (pin.overrides == ou ? " (OU noise, book init)" : "") + ", " +
+                        (pin.overrides == ou ? " (OU noise, book init)" : "") +
+                        (pin.overrides == racing ? " (short)" : "") + ", " +
                         std::to_string(threads) + " threads",
                     trainer.digest().total, pin.digest);
     }

@@ -100,6 +100,14 @@ class RunFiles(unittest.TestCase):
                      "--set", "td3.iteration_steps=200",
                      "--set", "net.actor_hidden=[32, 32]", "--set", "net.critic_hidden=[32, 32]",
                      "--set", "shard_size=16"]),
+            # The book's DDPG on Racing-v0: its episode-length schedule (the
+            # wrapper's episode counts) and its scripted full-throttle episodes.
+            "ddpg_book_racing": (f"{CONFIGS}/book/ddpg_racing.toml",
+                                 ["--total-steps", 30 * 100, "--set", "ddpg.learning_starts=300",
+                                  "--set", "ddpg.buffer_size=2000", "--set", "ddpg.batch_size=32",
+                                  "--set", "ddpg.iteration_steps=100",
+                                  "--set", "net.actor_hidden=[32, 32]",
+                                  "--set", "net.critic_hidden=[32, 32]", "--set", "shard_size=16"]),
             # SAC: actor, twin critics and their targets, the log temperature and
             # the three optimisers, a replay that wraps.
             "sac": (f"{CONFIGS}/sac/pendulum.toml",

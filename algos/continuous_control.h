@@ -65,7 +65,10 @@ void visit_fields(V& v, ReplayLoopConfig& c, const std::string& t) {
     between(1, static_cast<double>(uint64_t{1} << 40)));
   v(t + ".gradient_steps", c.gradient_steps, "critic updates per training point",
     between(1, 1 << 16));
-  v(t + ".policy_every", c.policy_every, "critic updates per actor update", between(1, 1 << 16));
+  v(t + ".policy_every", c.policy_every,
+    "critic updates per actor update (DDPG, TD3: and per target update; SAC's targets follow "
+    "every critic update)",
+    between(1, 1 << 16));
   v(t + ".tau", c.tau, "the targets' Polyak step, in (0, 1]", step_size);
   v(t + ".gamma", c.gamma, "discount", unit_interval);
   v(t + ".iteration_steps", c.iteration_steps, "environment steps per iteration (a log row)",

@@ -3,6 +3,7 @@
 // algos/td3.cpp; SAC: algos/sac.cpp) share: their [net] keys and net
 // builder, the replay loop's keys, the config checks, the action bounds
 // and the replay's side of a vector step.
+#include <algorithm>
 #include <cstdint>
 #include <span>
 #include <string>

@@ -20,8 +20,6 @@
 #include "kernels/params.h"
 
 namespace lockstep::algos {
-namespace {}  // namespace
-
 kernels::NetSpec ddpg_actor_spec(const DdpgConfig& c, size_t obs_dim, size_t action_dim) {
   return continuous_mlp(c.net, "actor", obs_dim, c.net.actor_hidden, action_dim,
                         kernels::Activation::Tanh);

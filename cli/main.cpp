@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "algos/registry.h"
 #include "cli/bench_env.h"
 #include "cli/commands.h"
 #include "engine/build_info.h"
@@ -137,10 +138,12 @@ int run(int argc, char** argv) {
   auto* train = app.add_subcommand("train", "train from a TOML config; writes a run folder");
   train->add_option("CONFIG", train_options.config_path, "TOML config");
   std::string help_config;
-  train->add_option(
-      "--help-config", help_config,
-      "print every key of an algorithm's config (ppo, a2c, dqn, ddpg, td3, sac, tabular): its default, "
-      "its check and what it does");
+  std::string algorithm_names;  // from the registry, so the help never goes stale
+  for (const algos::Algorithm& a : algos::algorithms())
+    algorithm_names += (algorithm_names.empty() ? "" : ", ") + std::string(a.name);
+  train->add_option("--help-config", help_config,
+                    "print every key of an algorithm's config (" + algorithm_names +
+                        "): its default, its check and what it does");
   train->add_option("--set", train_options.overrides,
                     "override a key: dotted.key=value (repeatable)");
   train->add_option("--threads", train_options.threads, "threads (0: all cores)")

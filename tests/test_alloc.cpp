@@ -224,8 +224,22 @@ TEST(Allocation, TabularIterationsAllocateNothing) {
     }
 }
 
+namespace {
+
+// Allocations of a running trainer: counted over iterations 3-5 and a digest.
+long allocations_once_running(algos::Trainer& trainer) {
+  trainer.iterate();
+  trainer.iterate();
+  const long before = g_allocations.load();
+  for (int k = 0; k < 3; ++k) trainer.iterate();
+  trainer.digest();
+  return g_allocations.load() - before;
+}
+
+}  // namespace
+
 // DQN iterations (acting, replay, updates with every variant, target copies)
-// allocate nothing once running: counted over iterations 3-5.
+// allocate nothing once running.
 TEST(Allocation, DqnIterationsAllocateNothing) {
   for (bool rainbow : {false, true})
     for (int threads : {1, 2}) {
@@ -251,64 +265,51 @@ TEST(Allocation, DqnIterationsAllocateNothing) {
       }
       ThreadPool pool(threads);
       algos::DqnTrainer trainer(c, pool);
-      trainer.iterate();
-      trainer.iterate();
-      const long before = g_allocations.load();
-      for (int k = 0; k < 3; ++k) trainer.iterate();
-      trainer.digest();
-      EXPECT_EQ(g_allocations.load() - before, 0)
+      EXPECT_EQ(allocations_once_running(trainer), 0)
           << (rainbow ? "rainbow parts, " : "dqn, ") << threads << " threads";
     }
 }
+
+// DDPG, TD3 and SAC (one replay loop): 4 Pendulum instances, small nets, a
+// replay that wraps.
+namespace {
+
+template <class Config>
+Config small_pendulum_run(Config c) {
+  c.env.env_id = "Pendulum-v1";
+  c.env.num_envs = 4;
+  c.env.shard_size = 16;
+  c.total_steps = 4000;
+  c.net.actor_hidden = c.net.critic_hidden = {32, 32};
+  c.loop.buffer_size = 800;
+  c.loop.batch_size = 32;
+  c.loop.learning_starts = 200;
+  c.loop.iteration_steps = 400;
+  return c;
+}
+
+}  // namespace
 
 TEST(Allocation, DdpgIterationsAllocateNothing) {
   for (const char* noise : {"gaussian", "ou", "td3"})
     for (int threads : {1, 2}) {
       const bool td3 = std::string(noise) == "td3";
-      algos::DdpgConfig c = td3 ? algos::td3_defaults() : algos::DdpgConfig{};
-      c.env.env_id = "Pendulum-v1";
-      c.env.num_envs = 4;
-      c.env.shard_size = 16;
-      c.total_steps = 4000;
-      c.net.actor_hidden = c.net.critic_hidden = {32, 32};
-      c.loop.buffer_size = 800;  // wraps
-      c.loop.batch_size = 32;
-      c.loop.learning_starts = 200;
-      c.loop.iteration_steps = 400;
+      algos::DdpgConfig c = small_pendulum_run(td3 ? algos::td3_defaults() : algos::DdpgConfig{});
       if (!td3) c.noise = noise;
       ThreadPool pool(threads);
       algos::DdpgTrainer trainer(c, pool);
-      trainer.iterate();
-      trainer.iterate();
-      const long before = g_allocations.load();
-      for (int k = 0; k < 3; ++k) trainer.iterate();
-      trainer.digest();
-      EXPECT_EQ(g_allocations.load() - before, 0) << noise << ", " << threads << " threads";
+      EXPECT_EQ(allocations_once_running(trainer), 0) << noise << ", " << threads << " threads";
     }
 }
 
 TEST(Allocation, SacIterationsAllocateNothing) {
   for (bool autotune : {true, false})
     for (int threads : {1, 2}) {
-      algos::SacConfig c;
-      c.env.env_id = "Pendulum-v1";
-      c.env.num_envs = 4;
-      c.env.shard_size = 16;
-      c.total_steps = 4000;
-      c.net.actor_hidden = c.net.critic_hidden = {32, 32};
-      c.loop.buffer_size = 800;  // wraps
-      c.loop.batch_size = 32;
-      c.loop.learning_starts = 200;
-      c.loop.iteration_steps = 400;
+      algos::SacConfig c = small_pendulum_run(algos::SacConfig{});
       c.autotune = autotune;
       ThreadPool pool(threads);
       algos::SacTrainer trainer(c, pool);
-      trainer.iterate();
-      trainer.iterate();
-      const long before = g_allocations.load();
-      for (int k = 0; k < 3; ++k) trainer.iterate();
-      trainer.digest();
-      EXPECT_EQ(g_allocations.load() - before, 0)
+      EXPECT_EQ(allocations_once_running(trainer), 0)
           << (autotune ? "autotune, " : "fixed alpha, ") << threads << " threads";
     }
 }

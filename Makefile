@@ -18,6 +18,7 @@ DEB_PACKAGES := gcc g++ cmake ninja-build pkg-config git \
   librandom123-dev libxxhash-dev libhwy-dev libsleef-dev \
   libgtest-dev libgmock-dev libbenchmark-dev \
   libcairo2-dev libpng-dev zlib1g-dev libgif-dev python3 python3-h5py python3-numpy python3-xxhash \
+  python3-venv \
   clang-14 libclang-rt-14-dev
 
 SHELL := /bin/bash
@@ -26,7 +27,7 @@ MISSING = $(shell dpkg-query -W -f='$${Package} $${Status}\n' $(DEB_PACKAGES) 2>
   | awk '$$NF == "installed" {print $$1}' | sort > .deps-have; \
   echo $(DEB_PACKAGES) | tr ' ' '\n' | sort | comm -23 - .deps-have; rm -f .deps-have)
 
-.PHONY: deps build test demo bench fuzz fuzz-smoke clean format
+.PHONY: deps venv build test demo bench fuzz fuzz-smoke clean format
 
 deps:
 	@missing="$(MISSING)"; \
@@ -35,6 +36,22 @@ deps:
 	  $(SUDO) apt-get update -qq && \
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $$missing; \
 	else echo "deps: all Debian packages present"; fi
+	@$(MAKE) --no-print-directory venv
+
+# The Python test tools (Minari, Gymnasium: tests/requirements.txt, pinned) in
+# .venv, for tests/test_minari.py. Remade when the requirements change. If PyPI
+# cannot be reached the venv is left out and that test is skipped, not failed:
+# the C++ build and its other tests never need it.
+VENV := .venv
+venv:
+	@if cmp -s tests/requirements.txt $(VENV)/requirements.txt 2>/dev/null; then \
+	  echo "venv: $(VENV) is current"; \
+	else \
+	  rm -rf $(VENV) && /usr/bin/python3 -m venv $(VENV) && \
+	  $(VENV)/bin/pip install -q --disable-pip-version-check -r tests/requirements.txt && \
+	  cp tests/requirements.txt $(VENV)/requirements.txt && echo "venv: $(VENV) made" || \
+	  { rm -rf $(VENV); echo "venv: not made (no PyPI?): tests/test_minari.py will be skipped"; }; \
+	fi
 
 build: deps
 	cmake --preset $(PRESET) >/dev/null

@@ -213,6 +213,19 @@ int run(int argc, char** argv) {
   export_cmd->add_option("--threads", export_options.threads, "threads (0: all cores)")
       ->check(whole(0, kMaxThreads));
   export_cmd->add_flag("--json", export_options.json, "print one JSON object (with every return)");
+  export_cmd->add_flag("--force", export_options.force,
+                       "replace an existing dataset of the same id or file (only one lockstep "
+                       "exported)");
+  export_cmd->add_option("--compression", export_options.compression,
+                         "none or gzip (chunked datasets, deflate level 4)");
+  export_cmd->add_option("--author", export_options.author, "Minari metadata: the author");
+  export_cmd->add_option("--author-email", export_options.author_email,
+                         "Minari metadata: the author's email");
+  export_cmd->add_option("--code-permalink", export_options.code_permalink,
+                         "Minari metadata: a link to the code that made the dataset");
+  export_cmd->add_option(
+      "--description", export_options.description,
+      "Minari metadata: what the dataset is (default: said from the collection)");
 
   std::string inspect_path;
   auto* inspect = app.add_subcommand("inspect", "summarise a lockstep HDF5 file");

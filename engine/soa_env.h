@@ -141,6 +141,23 @@ class SoaVectorEnv final : public VectorEnv {
     return views;
   }
 
+  bool keep_final_state() override {
+    if (!final_state_.empty()) return true;
+    // Per-instance arrays only (one or more values an instance, in instance order).
+    std::vector<BufferView> live = physics_state();
+    for (const BufferView& view : live)
+      if (view.count % num_envs_ != 0) return false;
+    live_state_ = std::move(live);  // the kernel's arrays stay where they are from now on
+    for (const BufferView& view : live_state_) {
+      final_state_.push_back(view);
+      final_bytes_.emplace_back(view.count * dtype_size(view.dtype));
+      final_state_.back().data = final_bytes_.back().data();
+    }
+    return true;
+  }
+
+  std::vector<BufferView> final_physics_state() override { return final_state_; }
+
   bool draw_scene(size_t i, Scene& scene) const override {
     if constexpr (detail::DrawsScenes<Kernel>) {
       if (i >= num_envs_) return false;
@@ -308,8 +325,18 @@ class SoaVectorEnv final : public VectorEnv {
                   obs_dim_ * sizeof(float));
     if constexpr (kUInt8)
       std::memcpy(&final_obs_u8_[i * obs_dim_], &obs_u8_[i * obs_dim_], obs_dim_);
+    if (!final_state_.empty()) keep_state_of(i);
     reset_instance(i);
     return record;
+  }
+
+  // Instance i's rows of every physics array, into the final-state copies.
+  void keep_state_of(size_t i) {
+    for (size_t c = 0; c < final_state_.size(); ++c) {
+      const size_t row = final_state_[c].count / num_envs_ * dtype_size(final_state_[c].dtype);
+      std::memcpy(static_cast<uint8_t*>(final_state_[c].data) + i * row,
+                  static_cast<const uint8_t*>(live_state_[c].data) + i * row, row);
+    }
   }
 
   void reset_instance(size_t i) {
@@ -348,6 +375,10 @@ class SoaVectorEnv final : public VectorEnv {
   SoaArray<double> episode_return_;
   SoaArray<EpisodeEnd> ended_;         // per shard slice [begin, end): episodes ended this step
   std::vector<uint32_t> shard_ended_;  // how many of each slice are filled
+  // With keep_final_state(): the physics arrays, and a copy of each that
+  // holds an ended instance's rows as they were at its final observation.
+  std::vector<BufferView> live_state_, final_state_;
+  std::vector<std::vector<uint8_t>> final_bytes_;
 };
 
 }  // namespace lockstep

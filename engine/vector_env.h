@@ -130,6 +130,14 @@ class VectorEnv {
   // The environment's own physical state, one array per component with one
   // value per instance, named as Gymnasium's state (for datasets and replays).
   virtual std::vector<BufferView> physics_state() = 0;
+  // From now on, an instance whose episode ends keeps a copy of its physical
+  // state as it was at its final observation (before the reset), for datasets
+  // that record the state at every observation. Off by default: it costs a
+  // copy per ended episode. Returns false if the env cannot keep one.
+  virtual bool keep_final_state() { return false; }
+  // Those copies, named and typed as physics_state(): the rows of the
+  // instances that ended in the last step (other rows are stale).
+  virtual std::vector<BufferView> final_physics_state() { return {}; }
   // Ends the flagged instances' episodes (end[i] != 0) after a step, as if
   // they had terminated in it (with `truncate`: as if a time limit had cut
   // them): each is reported in finished_episodes (in instance order), its

@@ -66,6 +66,8 @@ class WrappedVectorEnv final : public VectorEnv {
   void step(std::span<const float> actions) override;
   std::vector<BufferView> state_buffers() override;
   std::vector<BufferView> physics_state() override { return inner_->physics_state(); }
+  bool keep_final_state() override { return inner_->keep_final_state(); }
+  std::vector<BufferView> final_physics_state() override { return inner_->final_physics_state(); }
   bool draw_scene(size_t i, Scene& scene) const override { return inner_->draw_scene(i, scene); }
 
   // True when the executed actions can differ from the agent's.

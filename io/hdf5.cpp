@@ -99,17 +99,25 @@ hid_t group_properties() {
 
 }  // namespace
 
-H5Writer::H5Writer(std::string path, bool durable, bool digests)
+H5Writer::H5Writer(std::string path, bool durable, bool digests, H5Layout layout)
     : path_(std::move(path)),
       tmp_(create_temporary_beside(path_).string()),  // new and empty: ours to truncate
       durable_(durable),
-      digests_(digests) {
+      digests_(digests),
+      layout_(layout) {
   quiet();
   // No data sieving: a write smaller than the sieve buffer would first read
   // that much of the file back (zeros, for a file being written) to merge into.
   const hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
   H5Pset_sieve_buf_size(fapl, 0);
-  file_ = H5Fcreate(tmp_.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl);
+  // The 1.10 format gives the root group a timestamped header unless told not to.
+  const hid_t fcpl = H5Pcreate(H5P_FILE_CREATE);
+  if (layout_.compact) {
+    H5Pset_libver_bounds(fapl, H5F_LIBVER_V110, H5F_LIBVER_V110);
+    H5Pset_obj_track_times(fcpl, 0);
+  }
+  file_ = H5Fcreate(tmp_.c_str(), H5F_ACC_TRUNC, fcpl, fapl);
+  H5Pclose(fcpl);
   H5Pclose(fapl);
   if (file_ < 0) {
     std::remove(tmp_.c_str());  // the empty file create_temporary_beside made
@@ -143,22 +151,37 @@ void H5Writer::create_group(const std::string& path) {
 
 void H5Writer::write_array(const std::string& path, Dtype dtype, const void* data,
                            const std::vector<uint64_t>& dims, bool extendible) {
+  put_array(path, dtype, data, dims, extendible ? Storage::Extendible : Storage::Contiguous);
+}
+
+void H5Writer::write_chunked(const std::string& path, Dtype dtype, const void* data,
+                             const std::vector<uint64_t>& dims) {
+  put_array(path, dtype, data, dims, Storage::Chunked);
+}
+
+void H5Writer::put_array(const std::string& path, Dtype dtype, const void* data,
+                         const std::vector<uint64_t>& dims, Storage storage) {
   const size_t slash = path.rfind('/');
   if (slash != std::string::npos && slash > 0) create_group(path.substr(0, slash));
   std::vector<hsize_t> shape(dims.begin(), dims.end()), max = shape, chunk = shape;
   const hid_t dcpl = dataset_properties();
-  if (extendible) {
-    max[0] = H5S_UNLIMITED;
-    // Chunks of at most about 64 KiB along the first axis (small arrays: one chunk).
+  // Datasets that will carry no attribute get HDF5's smallest object header.
+  if (layout_.compact && !digests_) H5Pset_dset_no_attrs_hint(dcpl, 1);
+  if (storage != Storage::Contiguous && !shape.empty()) {
+    if (storage == Storage::Extendible) max[0] = H5S_UNLIMITED;
+    // Chunks of at most about 64 KiB (extendible) or 1 MiB along the first
+    // axis; small arrays are one chunk.
     hsize_t row = dtype_size(dtype);
     for (size_t k = 1; k < shape.size(); ++k) row *= std::max<hsize_t>(shape[k], 1);
+    const hsize_t limit = storage == Storage::Extendible ? 65536 : 1 << 20;
     chunk[0] =
-        std::clamp<hsize_t>(shape[0], 1, std::max<hsize_t>(65536 / std::max<hsize_t>(row, 1), 1));
+        std::clamp<hsize_t>(shape[0], 1, std::max<hsize_t>(limit / std::max<hsize_t>(row, 1), 1));
     for (size_t k = 1; k < chunk.size(); ++k) chunk[k] = std::max<hsize_t>(chunk[k], 1);
     H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data());
+    if (layout_.deflate > 0) H5Pset_deflate(dcpl, static_cast<unsigned>(layout_.deflate));
   }
   const hid_t space = H5Screate_simple(static_cast<int>(shape.size()), shape.data(),
-                                       extendible ? max.data() : nullptr);
+                                       storage == Storage::Extendible ? max.data() : nullptr);
   const hid_t type = native_type(dtype);
   const hid_t set = H5Dcreate2(file_, path.c_str(), type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
   herr_t status = set < 0 ? -1 : 0;
@@ -209,6 +232,70 @@ void H5Writer::write_rows(int64_t array, Dtype memory, uint64_t first_row, uint6
   if (status < 0) raise(tmp_ + ": cannot write rows (disk full?)");
 }
 
+int64_t H5Writer::begin_rows(const std::string& path, Dtype dtype,
+                             const std::vector<uint64_t>& row_dims, uint64_t chunk_rows) {
+  const size_t slash = path.rfind('/');
+  if (slash != std::string::npos && slash > 0) create_group(path.substr(0, slash));
+  std::vector<hsize_t> shape = {0}, max = {H5S_UNLIMITED},
+                       chunk = {std::max<hsize_t>(chunk_rows, 1)};
+  for (uint64_t d : row_dims) {
+    shape.push_back(d);
+    max.push_back(d);
+    chunk.push_back(std::max<hsize_t>(d, 1));
+  }
+  const hid_t dcpl = dataset_properties();
+  H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data());
+  if (layout_.deflate > 0) H5Pset_deflate(dcpl, static_cast<unsigned>(layout_.deflate));
+  const hid_t space = H5Screate_simple(static_cast<int>(shape.size()), shape.data(), max.data());
+  const hid_t set =
+      H5Dcreate2(file_, path.c_str(), native_type(dtype), space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+  H5Sclose(space);
+  H5Pclose(dcpl);
+  if (set < 0) raise(tmp_ + ": cannot create dataset " + path + " (disk full?)");
+  return set;
+}
+
+void H5Writer::append_rows(int64_t array, Dtype memory, uint64_t rows, const void* data) {
+  if (rows == 0) return;
+  const hid_t file_space = H5Dget_space(array);
+  hsize_t dims[8] = {};
+  const int rank = H5Sget_simple_extent_ndims(file_space);
+  H5Sget_simple_extent_dims(file_space, dims, nullptr);
+  H5Sclose(file_space);
+  if (rank < 1 || rank > 8)
+    raise(tmp_ + ": append_rows on a dataset of rank " + std::to_string(rank));
+  const uint64_t first = dims[0];
+  dims[0] += rows;
+  if (H5Dset_extent(array, dims) < 0) raise(tmp_ + ": cannot extend a dataset (disk full?)");
+  write_rows(array, memory, first, rows, data);
+}
+
+// A scalar dataset at `path` (groups created as needed) of `type`, holding `value`.
+void H5Writer::scalar_dataset(const std::string& path, int64_t type, const void* value) {
+  const size_t slash = path.rfind('/');
+  if (slash != std::string::npos && slash > 0) create_group(path.substr(0, slash));
+  const hid_t space = H5Screate(H5S_SCALAR);
+  const hid_t dcpl = dataset_properties();
+  const hid_t set = H5Dcreate2(file_, path.c_str(), type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+  const herr_t status = set < 0 ? -1 : H5Dwrite(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, value);
+  if (set >= 0) H5Dclose(set);
+  H5Pclose(dcpl);
+  H5Sclose(space);
+  if (status < 0) raise(tmp_ + ": cannot write dataset " + path);
+}
+
+void H5Writer::scalar(const std::string& path, const std::string& value) {
+  const hid_t type = H5Tcopy(H5T_C_S1);
+  H5Tset_size(type, value.empty() ? 1 : value.size());
+  H5Tset_cset(type, H5T_CSET_UTF8);
+  scalar_dataset(path, type, value.empty() ? "" : value.data());
+  H5Tclose(type);
+}
+
+void H5Writer::scalar(const std::string& path, int64_t value) {
+  scalar_dataset(path, H5T_NATIVE_INT64, &value);
+}
+
 void H5Writer::end_array(int64_t array) {
   if (H5Dclose(array) < 0) raise(tmp_ + ": cannot close a dataset (disk full?)");
 }
@@ -227,30 +314,33 @@ void H5Writer::write(const std::string& group, const std::vector<BufferView>& bu
   for (const BufferView& b : buffers) write(group, b);
 }
 
+// A scalar attribute `name` of `type` on the root or an object.
+void H5Writer::scalar_attribute(const std::string& object, const std::string& name, int64_t type,
+                                const void* value) {
+  const hid_t space = H5Screate(H5S_SCALAR);
+  const hid_t attr = H5Acreate_by_name(file_, object.empty() ? "/" : object.c_str(), name.c_str(),
+                                       type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+  const herr_t status = attr < 0 ? -1 : H5Awrite(attr, type, value);
+  if (attr >= 0) H5Aclose(attr);
+  H5Sclose(space);
+  if (status < 0) raise(tmp_ + ": cannot write attribute " + name);
+}
+
 void H5Writer::attribute(const std::string& object, const std::string& name,
                          const std::string& value) {
   const hid_t type = H5Tcopy(H5T_C_S1);
   H5Tset_size(type, value.empty() ? 1 : value.size());
   H5Tset_cset(type, H5T_CSET_UTF8);
-  const hid_t space = H5Screate(H5S_SCALAR);
-  const hid_t attr = H5Acreate_by_name(file_, object.empty() ? "/" : object.c_str(), name.c_str(),
-                                       type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-  const herr_t status = attr < 0 ? -1 : H5Awrite(attr, type, value.empty() ? "" : value.data());
-  if (attr >= 0) H5Aclose(attr);
-  H5Sclose(space);
+  scalar_attribute(object, name, type, value.empty() ? "" : value.data());
   H5Tclose(type);
-  if (status < 0) raise(tmp_ + ": cannot write attribute " + name);
 }
 
 void H5Writer::attribute(const std::string& object, const std::string& name, int64_t value) {
-  const hid_t space = H5Screate(H5S_SCALAR);
-  const hid_t attr =
-      H5Acreate_by_name(file_, object.empty() ? "/" : object.c_str(), name.c_str(),
-                        H5T_NATIVE_INT64, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-  const herr_t status = attr < 0 ? -1 : H5Awrite(attr, H5T_NATIVE_INT64, &value);
-  if (attr >= 0) H5Aclose(attr);
-  H5Sclose(space);
-  if (status < 0) raise(tmp_ + ": cannot write attribute " + name);
+  scalar_attribute(object, name, H5T_NATIVE_INT64, &value);
+}
+
+void H5Writer::attribute(const std::string& object, const std::string& name, double value) {
+  scalar_attribute(object, name, H5T_NATIVE_DOUBLE, &value);
 }
 
 void H5Writer::commit() {

@@ -13,13 +13,24 @@
 
 namespace lockstep::io {
 
+// How a file lays out its objects. Default: HDF5's oldest format, which
+// every reader opens. Compact: the 1.10 format (compact object headers, chunk
+// indexes sized to the data), for datasets of many small arrays, where the
+// old format's per-dataset B-tree costs ~2.4 KB each; h5py and every HDF5
+// since 1.10 read it. `deflate` 1-9: chunked datasets are gzip-compressed.
+struct H5Layout {
+  bool compact = false;
+  int deflate = 0;
+};
+
 class H5Writer {
  public:
   // Creates a temporary beside path, unique to this process (io/paths.h). durable: fsync before the
   // rename (checkpoints); datasets that can be regenerated skip it. digests: every dataset written
   // whole (write, write_array) also gets an attribute "xxh3_128" of its bytes, which H5Reader
   // checks on every read, so a flipped bit is named instead of used (run files and checkpoints).
-  explicit H5Writer(std::string path, bool durable = true, bool digests = false);
+  explicit H5Writer(std::string path, bool durable = true, bool digests = false,
+                    H5Layout layout = {});
   ~H5Writer();  // without commit(): the temporary is removed
   H5Writer(const H5Writer&) = delete;
   H5Writer& operator=(const H5Writer&) = delete;
@@ -31,6 +42,11 @@ class H5Writer {
   // unlimited first dimension (logs and datasets that grow).
   void write_array(const std::string& path, Dtype dtype, const void* data,
                    const std::vector<uint64_t>& dims, bool extendible);
+  // ... or chunked at its own size (chunks of at most ~1 MiB along the first
+  // axis; one chunk for a small array, which needs no chunk index): not
+  // extendible, but compressible, and small arrays cost little beyond their bytes.
+  void write_chunked(const std::string& path, Dtype dtype, const void* data,
+                     const std::vector<uint64_t>& dims);
   void create_group(const std::string& path);
   // A fixed, contiguous N-d array filled in row ranges (first axis) from
   // memory of type `memory` (converted, e.g. float64 -> float32, if it
@@ -38,16 +54,33 @@ class H5Writer {
   int64_t begin_array(const std::string& path, Dtype dtype, const std::vector<uint64_t>& dims);
   void write_rows(int64_t array, Dtype memory, uint64_t first_row, uint64_t rows, const void* data);
   void end_array(int64_t array);
+  // An array that grows by rows: created empty, chunked along its first axis
+  // (`chunk_rows` rows a chunk), each append_rows adds rows at the end
+  // (converted from `memory` as write_rows does); closed with end_array.
+  int64_t begin_rows(const std::string& path, Dtype dtype, const std::vector<uint64_t>& row_dims,
+                     uint64_t chunk_rows);
+  void append_rows(int64_t array, Dtype memory, uint64_t rows, const void* data);
+  // A scalar dataset (D4RL keeps its metadata so, where get_dataset reads it).
+  void scalar(const std::string& path, const std::string& value);
+  void scalar(const std::string& path, int64_t value);
   // Attributes on the root ("") or on a group or dataset.
   void attribute(const std::string& object, const std::string& name, const std::string& value);
   void attribute(const std::string& object, const std::string& name, int64_t value);
+  void attribute(const std::string& object, const std::string& name, double value);
   void attribute(const std::string& name, const std::string& value) { attribute("", name, value); }
   // Flushes, closes, syncs and renames the temporary file to the final path.
   void commit();
 
  private:
+  enum class Storage { Contiguous, Extendible, Chunked };
+  void scalar_dataset(const std::string& path, int64_t type, const void* value);
+  void scalar_attribute(const std::string& object, const std::string& name, int64_t type,
+                        const void* value);
+  void put_array(const std::string& path, Dtype dtype, const void* data,
+                 const std::vector<uint64_t>& dims, Storage storage);
   std::string path_, tmp_;
   bool durable_, digests_;
+  H5Layout layout_;
   int64_t file_ = -1;
 };
 

@@ -21,7 +21,14 @@ struct ExportOptions {
   bool deterministic = false;
   long long seed = -1;  // -1: the run's seed (with export's own stream purposes)
   int threads = 0;
+  bool force = false;                // replace an existing dataset (only one lockstep exported)
+  std::string compression = "none";  // none or gzip (chunked datasets, level 4)
+  // Minari's metadata: who made the dataset, and what it is (default: said from the collection).
+  std::string author = "lockstep", author_email, code_permalink = "lockstep export", description;
 };
+
+// How `export` picks episodes, as README and the datasets' metadata state it.
+extern const char* const kEpisodeSelectionRule;
 
 struct ExportResult {
   std::string format, path;       // where: the Minari data folder or the D4RL file

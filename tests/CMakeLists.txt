@@ -229,6 +229,14 @@ set_tests_properties(files.fuzz_cli PROPERTIES LABELS files TIMEOUT 900)
 add_test(NAME files.export COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_export.py
          ${LOCKSTEP} ${CONFIGS})
 set_tests_properties(files.export PROPERTIES LABELS files TIMEOUT 600)
+# The same exports through Minari 0.5.3 and Gymnasium themselves, in the venv
+# `make deps` makes (skipped, exit 77, without it).
+set(LOCKSTEP_VENV_PYTHON ${CMAKE_SOURCE_DIR}/.venv/bin/python CACHE FILEPATH
+    "Python with Minari and Gymnasium (tests/requirements.txt) for tests/test_minari.py")
+add_test(NAME files.minari
+         COMMAND sh -c "if [ -x \"$1\" ]; then exec \"$1\" \"$2\" \"$3\" \"$4\"; fi; echo \"skipped: no $1 (make deps makes it)\"; exit 77"
+                 sh ${LOCKSTEP_VENV_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_minari.py ${LOCKSTEP} ${CONFIGS})
+set_tests_properties(files.minari PROPERTIES LABELS files TIMEOUT 600 SKIP_RETURN_CODE 77)
 
 # Numbers on the command line and in configs: parsed as what they are,
 # range-checked, refused with one line naming them (never wrapped, never a crash).

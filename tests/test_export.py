@@ -1,13 +1,20 @@
 #!/usr/bin/env python3
 """`lockstep export`, read back with h5py as an offline-RL user would: every
-name, shape, dtype and attribute of the Minari and D4RL layouts; rewards that
-sum to the logged episode returns; observations[t+1] equal to what the
-environment returns after actions[t] (replayed with `lockstep envcheck` from
-the recorded states); and byte-identical files from the same command twice.
+name, shape, dtype and attribute of the Minari and D4RL layouts (Minari's
+metadata keys and per-episode reward statistics, D4RL's metadata datasets and
+infos); rewards that sum to the logged episode returns; observations[t+1]
+equal to what the environment returns after actions[t] (replayed with
+`lockstep envcheck` from the recorded states); byte-identical files from the
+same command twice and on another thread count; episodes chosen without a
+bias toward short ones; executed (clipped) continuous actions; no silent
+overwrite; small episodes that cost about their data; memory bounded at any
+size. (tests/test_minari.py checks the same files with Minari itself.)
 Usage: test_export.py LOCKSTEP CONFIGS_DIR"""
 import csv
 import filecmp
 import json
+import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -49,12 +56,21 @@ class Export(unittest.TestCase):
         with open(f"{self.data}/metadata.json") as f:
             meta = json.load(f)
         for key in ("dataset_id", "minari_version", "total_episodes", "total_steps", "data_format",
-                    "observation_space", "action_space", "env_spec", "algorithm_name", "author"):
+                    "observation_space", "action_space", "env_spec", "algorithm_name", "author",
+                    "author_email", "code_permalink", "description", "requirements", "dataset_size"):
             self.assertIn(key, meta)
         self.assertEqual(meta["dataset_id"], "lockstep/cartpole/ppo-v0")
-        self.assertTrue(meta["minari_version"].startswith("0.5"))
+        self.assertEqual(meta["minari_version"], "0.5.3")
         self.assertEqual(meta["data_format"], "hdf5")
         self.assertEqual(meta["total_episodes"], 40)
+        # Lists, as Minari stores its sets (a string would print as "l, o, c, k, ...").
+        self.assertEqual(meta["author"], ["lockstep"])
+        self.assertEqual(meta["author_email"], [])
+        self.assertEqual(meta["requirements"], ["gymnasium>=1.0"])
+        self.assertIn("order they start", meta["description"])
+        # Minari's get_size: the data folder's bytes in MB, rounded to 0.1.
+        size = sum(os.path.getsize(f"{self.data}/{n}") for n in os.listdir(self.data)) / 1e6
+        self.assertAlmostEqual(meta["dataset_size"], round(size, 1), delta=0.1001)
         obs_space = json.loads(meta["observation_space"])  # serialised as Minari does: a JSON string
         self.assertEqual(obs_space["type"], "Box")
         self.assertEqual(obs_space["dtype"], "float32")
@@ -65,15 +81,22 @@ class Export(unittest.TestCase):
         spec = json.loads(meta["env_spec"])
         self.assertEqual(spec["id"], "CartPole-v1")
         self.assertEqual(spec["entry_point"], "gymnasium.envs.classic_control.cartpole:CartPoleEnv")
+        self.assertEqual(spec["vector_entry_point"],
+                         "gymnasium.envs.classic_control.cartpole:CartPoleVectorEnv")
         self.assertEqual(spec["max_episode_steps"], 500)
         total = 0
         with h5py.File(f"{self.data}/main_data.hdf5", "r") as f:
             self.assertEqual(sorted(f.keys()), sorted(f"episode_{i}" for i in range(40)))
+            instance_episodes = {}
             for i in range(40):
                 g = f[f"episode_{i}"]
                 t = int(g.attrs["total_steps"])
                 self.assertEqual(int(g.attrs["id"]), i)
-                self.assertIn("seed", g.attrs)
+                # No Gymnasium reset seed is claimed; lockstep's own reset identity is there.
+                self.assertNotIn("seed", g.attrs)
+                self.assertEqual(int(g.attrs["lockstep_seed"]), 1)
+                instance_episodes.setdefault(int(g.attrs["lockstep_instance"]), []).append(
+                    int(g.attrs["lockstep_instance_episode"]))
                 self.assertEqual(g["observations"].shape, (t + 1, 4))
                 self.assertEqual(g["observations"].dtype, np.float32)
                 self.assertEqual(g["actions"].shape, (t,))
@@ -84,16 +107,44 @@ class Export(unittest.TestCase):
                     self.assertEqual(g[key].shape, (t,))
                     self.assertEqual(g[key].dtype, np.bool_)
                 for key in ("observations", "actions", "rewards", "terminations", "truncations"):
-                    self.assertIsNotNone(g[key].chunks, key)
-                    self.assertIsNone(g[key].maxshape[0], key)  # extendible
+                    self.assertIsNotNone(g[key].chunks, key)  # chunked: --compression applies
+                # infos: the state at every observation (T + 1, as Minari's DataCollector).
+                for name in ("x", "x_dot", "theta", "theta_dot"):
+                    self.assertEqual(g["infos"][name].shape, (t + 1,), name)
                 # Exactly the last step ends the episode.
                 ends = g["terminations"][:] | g["truncations"][:]
                 self.assertTrue(ends[-1])
                 self.assertFalse(ends[:-1].any())
-                # Rewards sum to the environment's own logged return.
-                self.assertEqual(g["rewards"][:].sum(), self.minari["returns"][i])
+                # Rewards sum to the environment's own logged return, and the
+                # statistics are Minari's EpisodeMetadataCallback's, bit for bit.
+                rewards = g["rewards"][:]
+                self.assertEqual(rewards.sum(), self.minari["returns"][i])
+                for stat in ("sum", "mean", "std", "max", "min"):
+                    self.assertEqual(float(g.attrs[f"rewards_{stat}"]), float(getattr(rewards, stat)()),
+                                     stat)
                 total += t
+            # Start order: the 16 instances' first episodes, then second ones.
+            self.assertEqual(sorted(instance_episodes), list(range(16)))
+            for episodes in instance_episodes.values():
+                self.assertEqual(episodes, list(range(len(episodes))))
         self.assertEqual(meta["total_steps"], total)
+
+    def test_reward_statistics_match_numpy_on_uneven_rewards(self):
+        # Pendulum's rewards are all different: numpy's pairwise sum and the
+        # attributes must agree to the bit over 200-step episodes.
+        run_dir = f"{self.work}/pendulum"
+        lockstep("train", f"{CONFIGS}/ppo/pendulum.toml", "--out", run_dir, "--total-steps", 4096,
+                 "--set", "num_envs=4")
+        lockstep("export", run_dir, "--format", "minari", "--episodes", 6, "--instances", 3,
+                 "--out", f"{self.work}/pendulum_minari", "--dataset-id", "lockstep/pendulum/ppo-v0")
+        data = f"{self.work}/pendulum_minari/lockstep/pendulum/ppo-v0/data/main_data.hdf5"
+        with h5py.File(data, "r") as f:
+            for name in f:
+                g = f[name]
+                rewards = g["rewards"][:]
+                for stat in ("sum", "mean", "std", "max", "min"):
+                    self.assertEqual(float(g.attrs[f"rewards_{stat}"]), float(getattr(rewards, stat)()),
+                                     stat)
 
     def test_minari_observations_replay_through_the_environment(self):
         names = ["x", "x_dot", "theta", "theta_dot"]
@@ -107,8 +158,8 @@ class Export(unittest.TestCase):
                 g = f[f"episode_{i}"]
                 state = {n: g["infos"][n][:] for n in names}
                 obs, actions, rewards = g["observations"][:], g["actions"][:], g["rewards"][:]
-                # The state after the last step is not recorded (the instance reset).
-                for t in range(len(actions) - 1):
+                # Every step, the last one too: infos has the state after it.
+                for t in range(len(actions)):
                     w.writerow([i, t, "float64", *[repr(float(state[n][t])) for n in names],
                                 int(actions[t]), repr(float(rewards[t])),
                                 int(g["terminations"][t]), int(g["truncations"][t]),
@@ -122,7 +173,7 @@ class Export(unittest.TestCase):
             g = f["episode_3"]
             np.testing.assert_array_equal(
                 np.stack([g["infos"][n][:] for n in names], 1).astype(np.float32),
-                g["observations"][:-1])
+                g["observations"][:])
 
     def test_minatar_observations_keep_their_bytes_and_states_their_values(self):
         run_dir = f"{self.work}/breakout"
@@ -140,11 +191,11 @@ class Export(unittest.TestCase):
                 self.assertTrue(set(np.unique(obs)) <= {0, 1})
                 self.assertTrue((obs[:, 9, :, 0].sum(axis=1) == 1).all())  # one paddle cell
                 infos = e["infos"]
-                # The state before each step is the game's: the paddle column is
-                # where channel 0 is (observations have one more row, the final one).
+                # The state at each observation is the game's: the paddle
+                # column is where channel 0 is.
                 pos = infos["pos"][:]
-                self.assertEqual(len(pos), len(obs) - 1)
-                np.testing.assert_array_equal(pos, obs[:-1, 9, :, 0].argmax(axis=1))
+                self.assertEqual(len(pos), len(obs))
+                np.testing.assert_array_equal(pos, obs[:, 9, :, 0].argmax(axis=1))
                 self.assertTrue(((infos["ball_x"][:] >= 0) & (infos["ball_x"][:] <= 9)).all())
 
     def test_d4rl_layout(self):
@@ -154,34 +205,178 @@ class Export(unittest.TestCase):
             expected = {"observations": ((n, 4), np.float32), "next_observations": ((n, 4), np.float32),
                         "actions": ((n,), np.int64), "rewards": ((n,), np.float32),
                         "terminals": ((n,), np.bool_), "timeouts": ((n,), np.bool_)}
+            for name in ("x", "x_dot", "theta", "theta_dot"):
+                expected[f"infos/{name}"] = ((n,), np.float64)
             for key, (shape, dtype) in expected.items():
                 self.assertEqual(f[key].shape, shape, key)
                 self.assertEqual(f[key].dtype, dtype, key)
-            for key in ("algorithm", "policy_step", "seed"):
-                self.assertIn(key, f["metadata"].attrs)
-            self.assertEqual(int(f["metadata"].attrs["policy_step"]), 40960)
+            # Metadata as datasets, which D4RL's get_dataset collects (it skips attributes).
+            for key in ("algorithm", "policy_step", "env_id", "lockstep_seed", "episode_selection"):
+                self.assertIsInstance(f["metadata"][key], h5py.Dataset, key)
+            self.assertEqual(int(f["metadata/policy_step"][()]), 40960)
+            self.assertEqual(f["metadata/env_id"][()], b"CartPole-v1")
             ends = f["terminals"][:] | f["timeouts"][:]
             self.assertEqual(int(ends.sum()), 40)
             self.assertTrue(ends[-1])
-            # Per-episode reward sums equal the logged returns.
+            # Per-episode reward sums equal the logged returns, and the episodes
+            # are the Minari export's, in the same (start) order.
             bounds = np.flatnonzero(ends) + 1
             sums = [seg.sum() for seg in np.split(f["rewards"][:].astype(np.float64), bounds[:-1])]
             self.assertEqual(sums, self.d4rl["returns"])
+            self.assertEqual(self.d4rl["returns"], self.minari["returns"])
             # Within an episode, next_observations[k] is observations[k + 1].
             obs, nxt = f["observations"][:], f["next_observations"][:]
             inside = ~ends[:-1]
             np.testing.assert_array_equal(nxt[:-1][inside], obs[1:][inside])
+            # infos: the state before each step (CartPole's state is its observation).
+            state = np.stack([f["infos"][k][:] for k in ("x", "x_dot", "theta", "theta_dot")], 1)
+            np.testing.assert_array_equal(state.astype(np.float32), obs)
 
     def test_same_command_gives_byte_identical_files(self):
+        # Again, and on one thread instead of all cores.
         lockstep("export", self.run_dir, "--format", "minari", "--episodes", 40, "--instances", 16,
-                 "--out", f"{self.work}/again", "--dataset-id", "lockstep/cartpole/ppo-v0")
+                 "--out", f"{self.work}/again", "--dataset-id", "lockstep/cartpole/ppo-v0", "--threads", 1)
         lockstep("export", self.run_dir, "--format", "d4rl", "--episodes", 40, "--instances", 16,
-                 "--out", f"{self.work}/again_d4rl.hdf5")
+                 "--out", f"{self.work}/again_d4rl.hdf5", "--threads", 1)
         again = f"{self.work}/again/lockstep/cartpole/ppo-v0/data"
         for name in ("main_data.hdf5", "metadata.json"):
             self.assertTrue(filecmp.cmp(f"{self.data}/{name}", f"{again}/{name}", shallow=False), name)
         self.assertTrue(filecmp.cmp(f"{self.work}/cartpole_d4rl.hdf5", f"{self.work}/again_d4rl.hdf5",
                                     shallow=False))
+
+    def test_episodes_are_not_biased_toward_short_ones(self):
+        # A policy whose episodes last from ~100 to 500 steps (35% reach the
+        # limit). Taking the first episodes to *finish* on 64 instances would
+        # favour short ones; the start-order rule must give the mean of the
+        # same policy played on one instance, within the standard errors.
+        run_dir = f"{self.work}/uneven"
+        lockstep("train", f"{CONFIGS}/ppo/cartpole.toml", "--out", run_dir, "--total-steps", 46080)
+
+        def returns(instances, episodes):
+            out = json.loads(lockstep("export", run_dir, "--format", "d4rl", "--episodes", episodes,
+                                      "--instances", instances, "--json",
+                                      "--out", f"{self.work}/uneven_{instances}.hdf5"))
+            r = np.array(out["returns"])
+            return r.mean(), r.std(ddof=1) / np.sqrt(len(r)), r
+
+        one_mean, one_se, one = returns(1, 200)
+        self.assertGreater(one.std(), 80)  # the lengths do vary
+        # Fewer episodes than instances (the first-to-finish rule gave ~227
+        # here, against ~360), and several episodes an instance.
+        for instances, episodes in ((64, 40), (16, 96)):
+            batch_mean, batch_se, _ = returns(instances, episodes)
+            self.assertLess(abs(batch_mean - one_mean), 3 * np.hypot(batch_se, one_se),
+                            (instances, episodes, batch_mean, batch_se, one_mean, one_se))
+
+    def test_continuous_actions_are_the_executed_ones(self):
+        # A Gaussian PPO policy samples torques past Pendulum's [-2, 2]; the
+        # dataset holds what the environment executed (clipped), as
+        # Gymnasium's Pendulum clips, in both layouts.
+        run_dir = f"{self.work}/pendulum_clip"
+        lockstep("train", f"{CONFIGS}/ppo/pendulum.toml", "--out", run_dir, "--total-steps", 4096,
+                 "--set", "num_envs=4")
+        lockstep("export", run_dir, "--format", "d4rl", "--steps", 4000, "--instances", 8,
+                 "--out", f"{self.work}/pendulum_clip.hdf5")
+        lockstep("export", run_dir, "--format", "minari", "--steps", 4000, "--instances", 8,
+                 "--out", f"{self.work}/pendulum_clip_minari", "--dataset-id", "lockstep/clip-v0")
+        with h5py.File(f"{self.work}/pendulum_clip.hdf5", "r") as f:
+            a = f["actions"][:]
+        self.assertEqual(a.shape[1], 1)
+        self.assertLessEqual(a.max(), 2.0)
+        self.assertGreaterEqual(a.min(), -2.0)
+        self.assertGreater(int((np.abs(a) == 2.0).sum()), 0)  # some were clipped
+        with h5py.File(f"{self.work}/pendulum_clip_minari/lockstep/clip-v0/data/main_data.hdf5") as f:
+            a = np.concatenate([f[g]["actions"][:] for g in f])
+        self.assertLessEqual(np.abs(a).max(), 2.0)
+
+    def test_existing_datasets_are_replaced_only_with_force(self):
+        out = f"{self.work}/overwrite"
+
+        def args(episodes, dataset="lockstep/over-v0"):
+            return ("export", self.run_dir, "--format", "minari", "--episodes", episodes,
+                    "--instances", 4, "--out", out, "--dataset-id", dataset)
+
+        def read(path):
+            with open(path) as f:
+                return f.read()
+
+        lockstep(*args(3))
+        meta = f"{out}/lockstep/over-v0/data/metadata.json"
+        before = read(meta)
+        p = subprocess.run([LOCKSTEP, *map(str, args(5))], capture_output=True, text=True)
+        self.assertEqual(p.returncode, 2, p.stderr)
+        self.assertIn("already exists", p.stderr)
+        self.assertIn("--force", p.stderr)
+        self.assertEqual(read(meta), before)
+        lockstep(*args(5), "--force")
+        self.assertEqual(json.loads(read(meta))["total_episodes"], 5)
+        # --force never replaces what lockstep did not write.
+        os.makedirs(f"{out}/lockstep/theirs-v0/data")
+        with open(f"{out}/lockstep/theirs-v0/data/notes.txt", "w") as f:
+            f.write("mine")
+        p = subprocess.run([LOCKSTEP, *map(str, args(3, "lockstep/theirs-v0")), "--force"],
+                           capture_output=True, text=True)
+        self.assertEqual(p.returncode, 2, p.stderr)
+        self.assertTrue(os.path.exists(f"{out}/lockstep/theirs-v0/data/notes.txt"))
+        # D4RL files the same way.
+        d4rl = f"{self.work}/over_d4rl.hdf5"
+        lockstep("export", self.run_dir, "--format", "d4rl", "--episodes", 2, "--out", d4rl)
+        p = subprocess.run([LOCKSTEP, "export", self.run_dir, "--format", "d4rl", "--episodes", "3",
+                            "--out", d4rl], capture_output=True, text=True)
+        self.assertEqual(p.returncode, 2, p.stderr)
+        self.assertIn("--force", p.stderr)
+        lockstep("export", self.run_dir, "--format", "d4rl", "--episodes", 3, "--out", d4rl, "--force")
+        with open(f"{self.work}/not_ours.hdf5", "w") as f:
+            f.write("not lockstep's")
+        p = subprocess.run([LOCKSTEP, "export", self.run_dir, "--format", "d4rl", "--episodes", "3",
+                            "--out", f"{self.work}/not_ours.hdf5", "--force"], capture_output=True,
+                           text=True)
+        self.assertEqual(p.returncode, 2, p.stderr)
+        self.assertEqual(read(f"{self.work}/not_ours.hdf5"), "not lockstep's")
+
+    def test_small_episodes_cost_about_their_data(self):
+        # Random CartPole: ~22-step episodes. The old layout (HDF5's oldest
+        # format, a B-tree per chunked dataset) took ~24 KB an episode, 16x its data.
+        for compression in ("none", "gzip"):
+            out = f"{self.work}/small_{compression}"
+            lockstep("export", self.run_dir, "--format", "minari", "--steps", 20000, "--policy",
+                     "random", "--out", out, "--dataset-id", "lockstep/small-v0",
+                     "--compression", compression)
+            path = f"{out}/lockstep/small-v0/data/main_data.hdf5"
+            data = 0
+            with h5py.File(path, "r") as f:
+                episodes = len(f)
+                for g in f.values():
+                    for key in ("observations", "actions", "rewards", "terminations", "truncations"):
+                        data += g[key].size * g[key].dtype.itemsize
+                    for v in g["infos"].values():
+                        data += v.size * v.dtype.itemsize
+                    if compression == "gzip":
+                        self.assertEqual(g["observations"].compression, "gzip")
+            per_episode = os.path.getsize(path) / episodes
+            self.assertLess(per_episode, 3.5 * data / episodes, compression)
+            self.assertLess(per_episode, 6000, compression)
+
+    def test_memory_stays_bounded_at_any_size(self):
+        # Streamed to disk: the peak memory of a 4M-step export is not that of
+        # a 0.5M-step one plus the data (4M CartPole steps are ~300 MB of it).
+        def peak(steps, fmt):
+            out = f"{self.work}/big.{fmt}"
+            script = ("import resource, subprocess, sys; subprocess.run(sys.argv[1:], check=True, "
+                      "stdout=subprocess.DEVNULL); "
+                      "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
+            args = [LOCKSTEP, "export", self.run_dir, "--format", fmt, "--steps", str(steps),
+                    "--policy", "random", "--instances", "1024", "--out", out, "--force"]
+            if fmt == "minari":
+                args += ["--dataset-id", "lockstep/big-v0"]
+            kb = int(subprocess.run([sys.executable, "-c", script, *args], capture_output=True,
+                                    text=True, check=True).stdout)
+            return kb / 1024
+
+        small, large = peak(500_000, "d4rl"), peak(4_000_000, "d4rl")
+        self.assertLess(large, 256, (small, large))
+        self.assertLess(large - small, 48, (small, large))
+        self.assertLess(peak(300_000, "minari"), 256)
 
     def test_random_policy_and_bad_input(self):
         out = json.loads(lockstep("export", self.run_dir, "--format", "d4rl", "--steps", 5000,
@@ -192,7 +387,8 @@ class Export(unittest.TestCase):
                 (("--format", "parquet", "--episodes", 1), "--format must be minari or d4rl"),
                 (("--format", "d4rl"), "give one of --episodes E or --steps S"),
                 (("--format", "d4rl", "--episodes", 1, "--policy", "checkpoint:step_7"), "no such checkpoint"),
-                (("--format", "minari", "--episodes", 1, "--dataset-id", "nover"), "must be namespace/name-vN")):
+                (("--format", "minari", "--episodes", 1, "--dataset-id", "nover"), "must be namespace/name-vN"),
+                (("--format", "d4rl", "--episodes", 1, "--compression", "lzma"), "--compression must be none or gzip")):
             p = subprocess.run([LOCKSTEP, "export", self.run_dir, *map(str, args)], capture_output=True, text=True)
             self.assertEqual(p.returncode, 2, p.stderr)
             self.assertIn(message, p.stderr)

@@ -199,11 +199,16 @@ class Safety(unittest.TestCase):
         self.assertEqual(tree(r), before)
         self.assertFalse(os.path.exists(f"{WORK}/escape-v0"))
         self.assertFalse(os.path.exists(f"{WORK}/abs"))
-        # Its own datasets it replaces: a D4RL file and a Minari dataset, twice each.
+        # Its own datasets it replaces with --force (never without): a D4RL file
+        # and a Minari dataset, twice each.
         for _ in range(2):
-            run("export", r, "--format", "d4rl", "--episodes", 2, "--out", f"{WORK}/d4rl.hdf5")
+            run("export", r, "--format", "d4rl", "--episodes", 2, "--out", f"{WORK}/d4rl.hdf5",
+                "--force")
             run("export", r, "--format", "minari", "--episodes", 2, "--out", f"{WORK}/minari",
-                "--dataset-id", "ns/name-v1")
+                "--dataset-id", "ns/name-v1", "--force")
+        run("export", r, "--format", "d4rl", "--episodes", 2, "--out", f"{WORK}/d4rl.hdf5", expect=2)
+        run("export", r, "--format", "minari", "--episodes", 2, "--out", f"{WORK}/minari",
+            "--dataset-id", "ns/name-v1", expect=2)
         self.assertEqual(sorted(os.listdir(f"{WORK}/minari/ns")), ["name-v1"])
         self.assertEqual(sorted(os.listdir(f"{WORK}/minari/ns/name-v1/data")),
                          ["main_data.hdf5", "metadata.json"])
@@ -211,7 +216,7 @@ class Safety(unittest.TestCase):
         # ... but not a dataset folder holding someone else's file.
         open(f"{WORK}/minari/ns/name-v1/data/mine.csv", "w").write("1,2")
         run("export", r, "--format", "minari", "--episodes", 2, "--out", f"{WORK}/minari",
-            "--dataset-id", "ns/name-v1", expect=2)
+            "--dataset-id", "ns/name-v1", "--force", expect=2)
         self.assertTrue(os.path.exists(f"{WORK}/minari/ns/name-v1/data/mine.csv"))
 
     # --- 2. One writer per run folder -------------------------------------------------------

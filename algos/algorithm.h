@@ -16,6 +16,7 @@
 
 #include "algos/train_log.h"
 #include "engine/config_fields.h"
+#include "engine/replay.h"
 #include "engine/rng.h"
 #include "engine/spaces.h"
 #include "engine/state.h"
@@ -60,6 +61,9 @@ class Trainer {
   virtual Digest128 param_digest() const = 0;  // the parameters alone (the summary's digest)
   virtual const PhaseTimes& times() const = 0;
   virtual RunReport report() { return {}; }
+  // An off-policy learner's replay buffer (`export --source replay` reads it
+  // after a checkpoint is loaded into state()); null for the others.
+  virtual const ReplayBuffer* replay() const { return nullptr; }
 };
 
 enum class ActorUse { Evaluation, Export };

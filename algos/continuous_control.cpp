@@ -56,6 +56,7 @@ ReplaySpec continuous_replay_spec(const EnvConfig& env, const EnvSpec& spec,
   r.action_dim = spec.action_space.flat_size();
   r.discrete = false;
   r.gamma = loop.gamma;
+  r.keep_end_obs = loop.keep_end_obs;
   return r;
 }
 

@@ -44,6 +44,7 @@ void visit_fields(V& v, ContinuousNets& c) {
 // policy_every critic updates an actor update.
 struct ReplayLoopConfig {
   size_t buffer_size = 1'000'000;     // replay rows over all instances
+  bool keep_end_obs = false;          // replay: also keep terminations' final observations (export)
   size_t batch_size = 256;            // rows per gradient step
   uint64_t learning_starts = 25'000;  // environment steps of uniform random actions first
   uint64_t train_every = 1;           // environment steps between training points
@@ -59,6 +60,10 @@ void visit_fields(V& v, ReplayLoopConfig& c, const std::string& t) {
   using namespace config;
   v(t + ".buffer_size", c.buffer_size, "replay rows over all instances",
     between(1, static_cast<double>(uint64_t{1} << 32)));
+  v(t + ".keep_end_obs", c.keep_end_obs,
+    "replay: also keep the observation after every episode's last step (a termination's too), so "
+    "`lockstep export RUN --source replay` can write whole episodes; one more observation of "
+    "memory per row");
   v(t + ".batch_size", c.batch_size, "rows per gradient step", between(1, 1 << 20));
   v(t + ".learning_starts", c.learning_starts,
     "environment steps of uniform random actions before the first update");

@@ -129,6 +129,7 @@ class DdpgTrainer final : public Trainer {
   std::vector<BufferView> state() override { return state_; }
   Digest128 param_digest() const override;
   const PhaseTimes& times() const override { return times_; }
+  const ReplayBuffer* replay() const override { return &replay_; }
 
  private:
   void act(uint64_t vector_step);

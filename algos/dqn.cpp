@@ -61,6 +61,7 @@ ReplaySpec replay_spec(const DqnConfig& c, const EnvSpec& spec) {
   r.prioritized = c.prioritized;
   r.alpha = c.per_alpha;
   r.priority_eps = c.per_eps;
+  r.keep_end_obs = c.keep_end_obs;
   return r;
 }
 

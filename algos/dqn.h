@@ -34,6 +34,7 @@ struct DqnConfig {
     return o;
   }();
   size_t buffer_size = 10'000;  // replay rows over all instances
+  bool keep_end_obs = false;    // replay: also keep terminations' final observations (export)
   size_t batch_size = 128;
   uint64_t learning_starts = 10'000;  // environment steps before the first update
   uint64_t train_every = 10;          // environment steps between training points
@@ -93,6 +94,10 @@ void visit_fields(V& v, DqnConfig& c) {
   visit_fields(v, c.optim, "dqn");
   v("dqn.buffer_size", c.buffer_size, "replay rows over all instances",
     between(1, static_cast<double>(uint64_t{1} << 32)));
+  v("dqn.keep_end_obs", c.keep_end_obs,
+    "replay: also keep the observation after every episode's last step (a termination's too), so "
+    "`lockstep export RUN --source replay` can write whole episodes; one more observation of "
+    "memory per row");
   v("dqn.batch_size", c.batch_size, "rows per gradient step", between(1, 1 << 20));
   v("dqn.learning_starts", c.learning_starts, "environment steps before the first update");
   v("dqn.train_every", c.train_every, "environment steps between training points",
@@ -167,6 +172,7 @@ class DqnTrainer final : public Trainer {
   std::vector<BufferView> state() override { return state_; }
   Digest128 param_digest() const override { return online_.param_digest(); }
   const PhaseTimes& times() const override { return times_; }
+  const ReplayBuffer* replay() const override { return &replay_; }
 
  private:
   void act(uint64_t vector_step);

@@ -136,6 +136,7 @@ class SacTrainer final : public Trainer {
   std::vector<BufferView> state() override { return state_; }
   Digest128 param_digest() const override;
   const PhaseTimes& times() const override { return times_; }
+  const ReplayBuffer* replay() const override { return &replay_; }
 
  private:
   void act(uint64_t vector_step);

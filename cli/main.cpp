@@ -216,6 +216,9 @@ int run(int argc, char** argv) {
   export_cmd->add_flag("--force", export_options.force,
                        "replace an existing dataset of the same id or file (only one lockstep "
                        "exported)");
+  export_cmd->add_option("--source", export_options.source,
+                         "policy (rollouts of its policy) or replay (the episodes in a "
+                         "checkpoint's replay buffer: DQN, DDPG, TD3, SAC)");
   export_cmd->add_option("--compression", export_options.compression,
                          "none or gzip (chunked datasets, deflate level 4)");
   export_cmd->add_option("--author", export_options.author, "Minari metadata: the author");

@@ -43,7 +43,8 @@ double ReplaySpec::bytes_per_row() const {
                          (discrete ? 4.0 : 4.0 * static_cast<double>(action_dim)) + 4 + 1 + 1 + 4;
   const double finals = static_cast<double>(final_slots() * obs_bytes()) /
                         static_cast<double>(std::max<size_t>(slots(), 1));
-  return per_row + finals + (prioritized ? 2 * 2 * sizeof(double) : 0);
+  return per_row + finals + (keep_end_obs ? static_cast<double>(obs_bytes()) : 0.0) +
+         (prioritized ? 2 * 2 * sizeof(double) : 0);
 }
 
 ReplaySpec::Storage replay_storage_for(Dtype dtype, double high) {
@@ -74,6 +75,7 @@ ReplayBuffer::ReplayBuffer(const ReplaySpec& spec)
   const size_t rows = slots_ * spec_.instances;
   obs_.assign(rows * obs_bytes_, 0);
   final_obs_.assign(spec_.instances * final_slots_ * obs_bytes_, 0);
+  if (spec_.keep_end_obs) end_obs_.assign(rows * obs_bytes_, 0);
   final_index_.assign(rows, 0);
   final_count_.assign(spec_.instances, 0);
   if (spec_.discrete)
@@ -208,6 +210,11 @@ void ReplayBuffer::add_impl(ObsRows obs, std::span<const Action> actions,
       final_index_[row0 + i] = entry;
       h.update(to, obs_bytes_);
     }
+    if (!end_obs_.empty() && (terminated[i] || truncated[i])) {
+      uint8_t* to = &end_obs_[(row0 + i) * obs_bytes_];
+      encode(final_obs, i, to);
+      h.update(to, obs_bytes_);
+    }
   }
   counters_[0] = (slot + 1) % slots_;
   counters_[1] = std::min<uint64_t>(counters_[1] + 1, slots_);
@@ -285,6 +292,37 @@ void ReplayBuffer::gather(size_t slot, size_t instance, size_t b, ReplayBatch& o
     stack(next, next_slot, instance, false, &out.next_obs[b * d]);
 }
 
+bool ReplayBuffer::begins_episode(size_t slot, size_t instance) const {
+  // Until the ring wraps, slot 0 holds every lane's first row; after, the
+  // oldest slot's predecessor is gone, so whether it began one is unknown (no).
+  if (written_[0] <= slots_) return slot == 0 || episode_start(slot, instance);
+  return slot != head() && episode_start(slot, instance);
+}
+
+void ReplayBuffer::observation(size_t slot, size_t instance, float* to) const {
+  if (spec_.frame_stack == 1)
+    decode(frame(slot, instance), to, 1);
+  else
+    stack(frame(slot, instance), slot, instance, false, to);
+}
+
+bool ReplayBuffer::end_observation(size_t slot, size_t instance, float* to) const {
+  const size_t row = slot * spec_.instances + instance;
+  if (!terminated_[row] && !truncated_[row]) return false;
+  const uint8_t* end;
+  if (!end_obs_.empty())
+    end = &end_obs_[row * obs_bytes_];
+  else if (truncated_[row] && !terminated_[row])
+    end = &final_obs_[(instance * final_slots_ + final_index_[row]) * obs_bytes_];
+  else
+    return false;
+  if (spec_.frame_stack == 1)
+    decode(end, to, 1);
+  else  // the end frame on the episode's last frames
+    stack(end, slot, instance, true, to);
+  return true;
+}
+
 void ReplayBuffer::sample(uint64_t seed, uint64_t update, size_t batch, double beta,
                           ReplayBatch& out) const {
   const size_t rows = sampleable_rows();
@@ -347,6 +385,8 @@ std::vector<BufferView> ReplayBuffer::state_buffers() {
       view_of("replay_terminated", terminated_, StatePart::Replay, {s, n}),
       view_of("replay_truncated", truncated_, StatePart::Replay, {s, n}),
   };
+  if (spec_.keep_end_obs)
+    views.push_back(view_of("replay_end_obs", end_obs_, StatePart::Replay, {s, n, b}));
   if (spec_.prioritized) {
     views.push_back(tree_.state("replay_priority_tree"));
     views.push_back(view_of("replay_max_priority", max_priority_, StatePart::Replay));
@@ -355,9 +395,10 @@ std::vector<BufferView> ReplayBuffer::state_buffers() {
     v.running_digest = digest_.data();
     // Rows by slot: stored incrementally by checkpoints (the rest is small or,
     // as the priority tree, changes anywhere).
-    const bool rows = v.name == "replay_obs" || v.name == "replay_final_index" ||
-                      v.name == "replay_actions" || v.name == "replay_rewards" ||
-                      v.name == "replay_terminated" || v.name == "replay_truncated";
+    const bool rows = v.name == "replay_obs" || v.name == "replay_end_obs" ||
+                      v.name == "replay_final_index" || v.name == "replay_actions" ||
+                      v.name == "replay_rewards" || v.name == "replay_terminated" ||
+                      v.name == "replay_truncated";
     if (rows) v.ring_written = written_.data();
   }
   views.push_back(view_of("replay_slots_written", written_, StatePart::Rng));

@@ -63,6 +63,10 @@ struct ReplaySpec {
   bool prioritized = false;
   double alpha = 0.6;          // priority exponent
   double priority_eps = 1e-6;  // added to |TD error|
+  // Also keep the final observation of every row that ends an episode (a
+  // termination's too, which learning never reads), so that the stored
+  // episodes can be exported whole: one more observation per slot of memory.
+  bool keep_end_obs = false;
   size_t slots() const { return capacity / instances; }
   size_t frame_dim() const { return obs_dim / frame_stack; }
   size_t obs_bytes() const;      // one stored observation (its newest frame, with stacks)
@@ -136,6 +140,33 @@ class ReplayBuffer {
   // through the running digest.
   std::vector<BufferView> state_buffers();
 
+  // Reading the stored rows (export): the slot `age` slots after the oldest
+  // stored one; whether the row at (slot, instance) begins an episode (the
+  // lane's previous row ended, or it is the lane's first row ever); the
+  // row's observation as a batch would decode it (frame stacks made whole);
+  // and the observation after a row that ended its episode (false if it is
+  // not kept: a termination's without keep_end_obs).
+  size_t stored_slots() const { return filled(); }
+  size_t slot_at_age(size_t age) const { return slot_after_oldest(age); }
+  bool begins_episode(size_t slot, size_t instance) const;
+  void observation(size_t slot, size_t instance, float* to) const;
+  bool end_observation(size_t slot, size_t instance, float* to) const;
+  int32_t action(size_t slot, size_t instance) const {
+    return actions_[slot * spec_.instances + instance];
+  }
+  const float* float_action(size_t slot, size_t instance) const {
+    return &float_actions_[(slot * spec_.instances + instance) * spec_.action_dim];
+  }
+  float reward(size_t slot, size_t instance) const {
+    return rewards_[slot * spec_.instances + instance];
+  }
+  bool terminated(size_t slot, size_t instance) const {
+    return terminated_[slot * spec_.instances + instance] != 0;
+  }
+  bool truncated(size_t slot, size_t instance) const {
+    return truncated_[slot * spec_.instances + instance] != 0;
+  }
+
  private:
   template <class Action>
   void add_impl(ObsRows obs, std::span<const Action> actions, std::vector<Action>& stored,
@@ -166,6 +197,7 @@ class ReplayBuffer {
   size_t obs_bytes_, final_slots_;
   std::vector<uint8_t> obs_;        // slots x instances x obs_bytes
   std::vector<uint8_t> final_obs_;  // instances x final_slots x obs_bytes
+  std::vector<uint8_t> end_obs_;    // with keep_end_obs: slots x instances x obs_bytes
   std::vector<uint32_t>
       final_index_;  // slots x instances: a truncated row's entry in its lane's ring
   std::vector<uint64_t> final_count_;  // per instance: entries written to its ring

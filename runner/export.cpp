@@ -310,7 +310,8 @@ struct DatasetInfo {
   std::string algorithm;  // "random", "heuristic" or "ALGO (latest, step N)"
   uint64_t policy_step = 0;
   size_t instances = 0;
-  RowLayout layout;  // of the episodes' rows
+  RowLayout layout;          // of the episodes' rows
+  bool from_replay = false;  // episodes of a run's replay buffer (no reset identity, no infos)
 };
 
 // --- Writers: episodes arrive in start order, each once -----------------------------------------
@@ -352,11 +353,19 @@ class MinariWriter {
     // Not Minari's "seed" (a Gymnasium reset seed, which would not reproduce
     // this episode): lockstep's own reset stream (seed, purpose, instance) at
     // the word counter its reset began at.
-    file_.attribute(g, "lockstep_seed", static_cast<int64_t>(info_.seed));
-    file_.attribute(g, "lockstep_reset_stream", std::string("export_reset"));
-    file_.attribute(g, "lockstep_instance", static_cast<int64_t>(e.instance));
-    file_.attribute(g, "lockstep_instance_episode", static_cast<int64_t>(e.instance_episode));
-    file_.attribute(g, "lockstep_reset_counter", static_cast<int64_t>(e.reset_counter));
+    if (info_.from_replay) {
+      // A training episode: the training instance and the slot (in written
+      // order) its first row was stored at.
+      file_.attribute(g, "lockstep_source", std::string("replay"));
+      file_.attribute(g, "lockstep_instance", static_cast<int64_t>(e.instance));
+      file_.attribute(g, "lockstep_replay_slot", static_cast<int64_t>(e.reset_counter));
+    } else {
+      file_.attribute(g, "lockstep_seed", static_cast<int64_t>(info_.seed));
+      file_.attribute(g, "lockstep_reset_stream", std::string("export_reset"));
+      file_.attribute(g, "lockstep_instance", static_cast<int64_t>(e.instance));
+      file_.attribute(g, "lockstep_instance_episode", static_cast<int64_t>(e.instance_episode));
+      file_.attribute(g, "lockstep_reset_counter", static_cast<int64_t>(e.reset_counter));
+    }
     if (spec.observation_space.dtype == Dtype::UInt8) {
       // The space's own dtype and shape (MinAtar's 10x10xC bytes), back from the float copy.
       const double scale = 1.0 / byte_float_scale(spec.observation_space);
@@ -793,8 +802,7 @@ Collected collect(const ExportOptions& o, algos::Actor& actor, const DatasetInfo
         std::memcpy(row + l.reward, &rewards[i], sizeof(double));
         row[l.flags] = terminated[i];
         row[l.flags + 1] = truncated[i];
-        if (!(terminated[i] | truncated[i]))
-          copy_floats(next_row(i), &obs[i * d], d);
+        if (!(terminated[i] | truncated[i])) copy_floats(next_row(i), &obs[i * d], d);
       }
       // The state at the new observations, a component at a time (one dtype
       // switch per component and shard, not per value).
@@ -837,13 +845,97 @@ Collected collect(const ExportOptions& o, algos::Actor& actor, const DatasetInfo
   return c;
 }
 
+// A run's replay buffer as episodes: every episode whose first and last
+// rows are stored (the oldest, cut by the ring, and those still under way are
+// left out), in the order they start (slot, then instance) as the policy
+// export's rule, the first E (or S steps' worth) of them, or all.
+template <class Write>
+Collected collect_replay(const ExportOptions& o, const ReplayBuffer& replay,
+                         const DatasetInfo& info, EpisodeRecords& records,
+                         const std::string& keep_key, Write&& write) {
+  const auto start = std::chrono::steady_clock::now();
+  const ReplaySpec& spec = replay.spec();
+  const size_t n = spec.instances, d = spec.obs_dim, ad = spec.action_dim;
+  const size_t stored = replay.stored_slots();
+  // written_slot: the slot number in written order (the ring's age + the slots it dropped).
+  const RowLayout& l = info.layout;
+  std::vector<float> obs(d);
+  uint64_t rank = 0, written = 0, written_steps = 0;
+  const auto done = [&] {
+    return (o.episodes && written >= o.episodes) || (o.steps && written_steps >= o.steps);
+  };
+  for (size_t age = 0; age < stored && !done(); ++age) {
+    const size_t first_slot = replay.slot_at_age(age);
+    for (size_t i = 0; i < n && !done(); ++i) {
+      if (!replay.begins_episode(first_slot, i)) continue;
+      size_t last = age;
+      while (last < stored && !replay.terminated(replay.slot_at_age(last), i) &&
+             !replay.truncated(replay.slot_at_age(last), i))
+        ++last;
+      if (last == stored) continue;  // under way when the checkpoint was taken
+      if (records.free.empty()) records.all.push_back(std::make_unique<EpisodeRows>());
+      EpisodeRows* e = records.free.empty() ? records.all.back().get() : records.free.back();
+      if (!records.free.empty()) records.free.pop_back();
+      e->rank = rank++;
+      e->instance = static_cast<uint32_t>(i);
+      e->instance_episode = 0;
+      e->reset_counter = age;  // its first row's place among the stored slots
+      double episode_return = 0;
+      for (size_t a = age; a <= last; ++a) {
+        const size_t slot = replay.slot_at_age(a);
+        uint8_t* row = e->open_row(a - age, l);
+        replay.observation(slot, i, obs.data());
+        copy_floats(row, obs.data(), d);
+        if (spec.discrete) {
+          const int64_t action = replay.action(slot, i);
+          std::memcpy(row + l.action, &action, sizeof action);
+        } else {
+          std::memcpy(row + l.action, replay.float_action(slot, i), ad * sizeof(float));
+        }
+        const double reward = replay.reward(slot, i);  // stored as float32
+        episode_return += reward;
+        std::memcpy(row + l.reward, &reward, sizeof reward);
+        row[l.flags] = replay.terminated(slot, i);
+        row[l.flags + 1] = replay.truncated(slot, i);
+      }
+      if (!replay.end_observation(replay.slot_at_age(last), i, obs.data()))
+        throw InputError("--source replay: " + o.run_dir +
+                         "'s replay keeps no final observation of a termination, so its "
+                         "episodes cannot be written whole (train with " +
+                         keep_key + " = true)");
+      copy_floats(e->open_row(last - age + 1, l), obs.data(), d);
+      e->rows = last - age + 2;
+      e->logged_return = episode_return;
+      e->ended = true;
+      ++written;
+      written_steps += e->steps();
+      write(e, records.free);
+    }
+  }
+  if (written == 0)
+    throw InputError("--source replay: the checkpoint's replay holds no complete episode");
+  Collected c;
+  c.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  c.transitions = written_steps;
+  return c;
+}
+
 }  // namespace
 
 ExportResult export_dataset(const ExportOptions& o) {
   if (o.format != "minari" && o.format != "d4rl")
     throw InputError("--format must be minari or d4rl, got '" + o.format + "'");
-  if ((o.episodes == 0) == (o.steps == 0))
+  if (o.source != "policy" && o.source != "replay")
+    throw InputError("--source must be policy or replay, got '" + o.source + "'");
+  const bool from_replay = o.source == "replay";
+  if (o.episodes && o.steps) throw InputError("give one of --episodes E or --steps S, not both");
+  if (!from_replay && !o.episodes && !o.steps)
     throw InputError("give one of --episodes E or --steps S (at least 1)");
+  if (from_replay && (o.policy == "random" || o.policy == "heuristic"))
+    throw InputError(
+        "--source replay writes a checkpoint's replay buffer: --policy must be "
+        "latest or checkpoint:step_N, got '" +
+        o.policy + "'");
   if (o.instances < 1) throw InputError("--instances must be at least 1");
   if (o.compression != "none" && o.compression != "gzip")
     throw InputError("--compression must be none or gzip, got '" + o.compression + "'");
@@ -901,23 +993,39 @@ ExportResult export_dataset(const ExportOptions& o) {
   const uint64_t seed = o.seed >= 0 ? static_cast<uint64_t>(o.seed) : config->seed();
 
   ThreadPool pool(o.threads);
-  const std::unique_ptr<algos::Actor> actor =
-      config->actor(pool, o.instances, seed, algos::ActorUse::Export);
-  if (!checkpoint.empty()) load_checkpoint(run, checkpoint, actor->checkpoint_buffers());
-  WrappedVectorEnv& raw = actor->env();
   DatasetInfo info;
-  info.spec = actor->env_spec();
   info.seed = seed;
   info.policy_step = policy_step;
   info.instances = o.instances;
   info.algorithm = checkpoint.empty() ? o.policy
                                       : stored.algo + " (" + o.policy + ", step " +
                                             std::to_string(policy_step) + ")";
+  // --source replay: the trainer as the checkpoint left it, for its replay.
+  std::unique_ptr<algos::Trainer> trainer;
+  std::unique_ptr<algos::Actor> actor;
+  if (from_replay) {
+    trainer = config->trainer(pool);
+    if (!trainer->replay())
+      throw InputError("--source replay: " + o.run_dir + " is a " + stored.algo +
+                       " run, which has no replay buffer");
+    load_checkpoint(run, checkpoint, trainer->state());
+    info.spec = trainer->env_spec();
+    info.from_replay = true;
+    info.instances = trainer->replay()->spec().instances;
+    info.algorithm =
+        stored.algo + " replay (" + o.policy + ", step " + std::to_string(policy_step) + ")";
+  } else {
+    actor = config->actor(pool, o.instances, seed, algos::ActorUse::Export);
+    if (!checkpoint.empty()) load_checkpoint(run, checkpoint, actor->checkpoint_buffers());
+    info.spec = actor->env_spec();
+  }
   // infos/<state>: one value per instance, in a dtype a double holds exactly
   // (Space Invaders' two-word boards are left out), at every observation: the
-  // final one from the env's copy of an ended instance's state.
+  // final one from the env's copy of an ended instance's state. (A replay
+  // keeps no env state.)
   std::vector<BufferView> state_views, final_state_views;
-  if (raw.keep_final_state()) {
+  if (actor && actor->env().keep_final_state()) {
+    WrappedVectorEnv& raw = actor->env();
     const std::vector<BufferView> live = raw.physics_state(), kept = raw.final_physics_state();
     for (size_t c = 0; c < live.size(); ++c)
       if (live[c].count == o.instances && live[c].dtype != Dtype::Int64) {
@@ -928,7 +1036,7 @@ ExportResult export_dataset(const ExportOptions& o) {
   }
   info.layout = RowLayout(info.spec.observation_space.flat_size(), info.state_names.size(),
                           info.spec.action_space.flat_size(), info.spec.action_space.is_discrete());
-  actor->reset();
+  if (actor) actor->reset();
   const io::H5Layout layout{true, o.compression == "gzip" ? 4 : 0};
 
   ExportResult r;
@@ -945,6 +1053,17 @@ ExportResult export_dataset(const ExportOptions& o) {
     write_seconds +=
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   };
+  // Episodes from the policy's rollouts or the replay, each handed to the writer.
+  const auto collect_from = [&](auto& writer) {
+    const auto write = [&](EpisodeRows* e, std::vector<EpisodeRows*>& freed) {
+      r.returns.push_back(e->logged_return);
+      timed([&] { writer.write(e, freed); });
+    };
+    return from_replay
+               ? collect_replay(o, *trainer->replay(), info, records, stored.algo + ".keep_end_obs",
+                                write)
+               : collect(o, *actor, info, records, state_views, final_state_views, pool, write);
+  };
   Collected c;
   if (o.format == "minari") {
     // The dataset folder is written beside an older export of the same id and
@@ -953,11 +1072,7 @@ ExportResult export_dataset(const ExportOptions& o) {
     const fs::path data = folder.path() / "data";
     {
       MinariWriter writer(data, info, layout);
-      c = collect(o, *actor, info, records, state_views, final_state_views, pool,
-                  [&](EpisodeRows* e, std::vector<EpisodeRows*>& freed) {
-                    r.returns.push_back(e->logged_return);
-                    timed([&] { writer.write(e, freed); });
-                  });
+      c = collect_from(writer);
       timed([&] { writer.commit(); });
     }
     timed([&] {
@@ -968,11 +1083,7 @@ ExportResult export_dataset(const ExportOptions& o) {
   } else {
     if (d4rl_path.has_parent_path()) fs::create_directories(d4rl_path.parent_path());
     D4rlWriter writer(d4rl_path, info, layout, pool);
-    c = collect(o, *actor, info, records, state_views, final_state_views, pool,
-                [&](EpisodeRows* e, std::vector<EpisodeRows*>& freed) {
-                  r.returns.push_back(e->logged_return);
-                  timed([&] { writer.write(e, freed); });
-                });
+    c = collect_from(writer);
     timed([&] { writer.commit(records.free); });
     r.path = d4rl_path.string();
   }

@@ -21,7 +21,10 @@ struct ExportOptions {
   bool deterministic = false;
   long long seed = -1;  // -1: the run's seed (with export's own stream purposes)
   int threads = 0;
-  bool force = false;                // replace an existing dataset (only one lockstep exported)
+  bool force = false;  // replace an existing dataset (only one lockstep exported)
+  // policy: rollouts of the run's policy; replay: the episodes in a checkpoint's
+  // replay buffer (off-policy runs; --episodes/--steps optional: default all).
+  std::string source = "policy";
   std::string compression = "none";  // none or gzip (chunked datasets, level 4)
   // Minari's metadata: who made the dataset, and what it is (default: said from the collection).
   std::string author = "lockstep", author_email, code_permalink = "lockstep export", description;

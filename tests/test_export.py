@@ -378,6 +378,87 @@ class Export(unittest.TestCase):
         self.assertLess(large - small, 48, (small, large))
         self.assertLess(peak(300_000, "minari"), 256)
 
+    def test_replay_source_writes_the_stored_training_episodes(self):
+        # A DQN run's replay (2 instances, 1,500 slots that wrap) as episodes:
+        # each instance's newest complete episodes, in the order they started,
+        # the same lengths and returns as the run's own episode log.
+        run_dir = f"{self.work}/dqn_replay"
+        lockstep("train", f"{CONFIGS}/dqn/cartpole.toml", "--out", run_dir, "--total-steps", 12000,
+                 "--set", "num_envs=2", "--set", "dqn.buffer_size=3000",
+                 "--set", "dqn.learning_starts=1000", "--set", "dqn.keep_end_obs=true")
+        out = json.loads(lockstep("export", run_dir, "--source", "replay", "--format", "minari",
+                                  "--out", f"{self.work}/replay_minari",
+                                  "--dataset-id", "lockstep/replay-v0", "--json"))
+        with h5py.File(f"{run_dir}/run.h5", "r") as f:
+            log = {k: f["episodes"][k][:] for k in ("instance", "length", "return", "step")}
+        data = f"{self.work}/replay_minari/lockstep/replay-v0/data/main_data.hdf5"
+        by_instance = {0: [], 1: []}
+        with h5py.File(data, "r") as f:
+            self.assertEqual(len(f), out["episodes"])
+            previous_slot = -1
+            for k in range(len(f)):
+                g = f[f"episode_{k}"]
+                self.assertEqual(g.attrs["lockstep_source"], b"replay")
+                self.assertGreaterEqual(int(g.attrs["lockstep_replay_slot"]), previous_slot)
+                previous_slot = int(g.attrs["lockstep_replay_slot"])
+                t = int(g.attrs["total_steps"])
+                self.assertEqual(g["observations"].shape, (t + 1, 4))
+                ends = g["terminations"][:] | g["truncations"][:]
+                self.assertTrue(ends[-1])
+                self.assertFalse(ends[:-1].any())
+                by_instance[int(g.attrs["lockstep_instance"])].append((t, g["rewards"][:].sum()))
+        total = 0
+        for i, exported in by_instance.items():
+            mine = log["instance"] == i
+            logged = list(zip(log["length"][mine].tolist(), log["return"][mine].tolist()))
+            self.assertGreaterEqual(len(exported), 3, i)
+            self.assertEqual(exported, logged[-len(exported):], i)
+            # ... and every complete one the ring still holds: the episode
+            # before the first exported one began before the oldest slot.
+            total += sum(t for t, _ in exported)
+        self.assertLessEqual(total, 3000)
+        self.assertGreater(total, 3000 - 2 * 2 * 500)  # at most one cut episode per lane and end
+        # D4RL from the same replay: the same transitions.
+        d4rl = json.loads(lockstep("export", run_dir, "--source", "replay", "--format", "d4rl",
+                                   "--out", f"{self.work}/replay_d4rl.hdf5", "--json"))
+        self.assertEqual(d4rl["returns"], out["returns"])
+        # First E episodes of the same order.
+        first = json.loads(lockstep("export", run_dir, "--source", "replay", "--format", "d4rl",
+                                    "--episodes", 3, "--out", f"{self.work}/replay3.hdf5", "--json"))
+        self.assertEqual(first["returns"], out["returns"][:3])
+
+    def test_replay_source_refusals_and_minatar_bits(self):
+        plain = f"{self.work}/dqn_plain"
+        lockstep("train", f"{CONFIGS}/dqn/cartpole.toml", "--out", plain, "--total-steps", 3000,
+                 "--set", "dqn.learning_starts=1000")
+        for run_dir, extra, message in (
+                (plain, (), "dqn.keep_end_obs = true"),
+                (self.run_dir, (), "has no replay buffer"),
+                (plain, ("--policy", "random"), "--policy must be latest or checkpoint"),
+                (plain, ("--source", "memory"), "--source must be policy or replay")):
+            args = ["export", run_dir, "--format", "d4rl", "--out", f"{self.work}/refused.hdf5"]
+            args += ["--source", "replay"] if "--source" not in extra else []
+            p = subprocess.run([LOCKSTEP, *args, *extra], capture_output=True, text=True)
+            self.assertEqual(p.returncode, 2, p.stderr)
+            self.assertIn(message, p.stderr)
+            self.assertFalse(os.path.exists(f"{self.work}/refused.hdf5"))
+        # MinAtar: bit-packed frames back to the game's 0/1 grids.
+        run_dir = f"{self.work}/dqn_breakout"
+        lockstep("train", f"{CONFIGS}/dqn/minatar_breakout.toml", "--out", run_dir,
+                 "--total-steps", 3000, "--set", "num_envs=4", "--set", "dqn.buffer_size=2000",
+                 "--set", "dqn.learning_starts=1000", "--set", "dqn.iteration_steps=500",
+                 "--set", "dqn.keep_end_obs=true")
+        lockstep("export", run_dir, "--source", "replay", "--format", "minari",
+                 "--out", f"{self.work}/breakout_replay", "--dataset-id", "lockstep/br-v0")
+        with h5py.File(f"{self.work}/breakout_replay/lockstep/br-v0/data/main_data.hdf5") as f:
+            self.assertGreater(len(f), 0)
+            for g in f.values():
+                obs = g["observations"][:]
+                self.assertEqual(obs.dtype, np.uint8)
+                self.assertEqual(obs.shape[1:], (10, 10, 4))
+                self.assertTrue(set(np.unique(obs)) <= {0, 1})
+                self.assertTrue((obs[:, 9, :, 0].sum(axis=1) == 1).all())  # one paddle cell
+
     def test_random_policy_and_bad_input(self):
         out = json.loads(lockstep("export", self.run_dir, "--format", "d4rl", "--steps", 5000,
                                   "--policy", "random", "--out", f"{self.work}/random.hdf5", "--json"))

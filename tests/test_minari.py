@@ -141,6 +141,31 @@ class WithMinari(unittest.TestCase):
         self.assertEqual(self.replay("lockstep/pendulum/ppo-v0", ("theta", "theta_dot"), np.float64, 6),
                          1200)
 
+    def test_a_replay_export_loads_and_its_episodes_replay(self):
+        # export --source replay: a DQN run's stored training episodes, loaded
+        # by Minari; CartPole's observations are its state in float32, so the
+        # recovered env, started from observation 0, gives the next ones
+        # within float32 rounding and the same rewards and ends.
+        run_dir = f"{self.work}/dqn"
+        lockstep("train", f"{CONFIGS}/dqn/cartpole.toml", "--out", run_dir, "--total-steps", 6000,
+                 "--set", "dqn.learning_starts=1000", "--set", "dqn.buffer_size=4000",
+                 "--set", "dqn.keep_end_obs=true")
+        lockstep("export", run_dir, "--source", "replay", "--format", "minari", "--out", self.root,
+                 "--dataset-id", "lockstep/cartpole/dqn-replay-v0")
+        ds = minari.load_dataset("lockstep/cartpole/dqn-replay-v0")
+        self.assertGreater(ds.total_episodes, 5)
+        env = ds.recover_environment()
+        for ep in ds.iterate_episodes():
+            self.assertIsNone(ep.infos or None)
+            env.reset(seed=0)
+            env.unwrapped.state = ep.observations[0].astype(np.float64)
+            for t, action in enumerate(ep.actions[:20]):
+                obs, reward, terminated, _, _ = env.step(action)
+                np.testing.assert_allclose(obs, ep.observations[t + 1], rtol=0, atol=1e-5)
+                self.assertEqual(reward, ep.rewards[t])
+                self.assertEqual(terminated, ep.terminations[t])
+        env.close()
+
     def test_d4rl_get_dataset_and_qlearning_dataset(self):
         path = f"{self.work}/cartpole_d4rl.hdf5"
         lockstep("export", self.cartpole, "--format", "d4rl", "--steps", 5000, "--out", path)

@@ -1,6 +1,7 @@
 // Replay storage and the sum tree, on cases small enough to compute by hand.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <map>
 #include <set>
@@ -217,19 +218,25 @@ TEST(Replay, EveryTruncatedRowKeepsItsFinalObservation) {
   }
 }
 
+// Byte frames stacked `stack` deep on `lanes` lanes of `slots` slots, episodes of at most 4 steps.
+ReplaySpec byte_stacks(size_t lanes, size_t slots, size_t pixels, size_t stack) {
+  ReplaySpec s;
+  s.instances = lanes;
+  s.capacity = lanes * slots;
+  s.obs_dim = pixels * stack;
+  s.frame_stack = stack;
+  s.storage = ReplaySpec::Storage::Bytes;
+  s.max_episode_steps = 4;
+  return s;
+}
+
 // Frame stacks stored once per frame: every sampled stack (and next stack,
 // the final one after a truncation) is the one the pipeline showed, episode
 // starts padded with their first frame; frames cost a third of the stack.
 TEST(Replay, FrameStacksAreRebuiltFromOneFrameARow) {
   constexpr size_t kStack = 3, kPixels = 2, kLanes = 2, kSlots = 12;
   for (bool prioritized : {false, true}) {
-    ReplaySpec s;
-    s.instances = kLanes;
-    s.capacity = kLanes * kSlots;
-    s.obs_dim = kPixels * kStack;
-    s.frame_stack = kStack;
-    s.storage = ReplaySpec::Storage::Bytes;
-    s.max_episode_steps = 4;
+    ReplaySpec s = byte_stacks(kLanes, kSlots, kPixels, kStack);
     s.prioritized = prioritized;
     ReplayBuffer replay(s);
     EXPECT_EQ(s.obs_bytes(), kPixels);
@@ -299,6 +306,100 @@ TEST(Replay, FrameStacksAreRebuiltFromOneFrameARow) {
       }
     }
     EXPECT_EQ(seen.size(), replay.sampleable_rows()) << prioritized;
+  }
+}
+
+// Reading the stored episodes back (export --source replay): every episode
+// whose first and last rows are still stored, with its observations as the
+// pipeline showed them (stacks made whole) and the observation after its last
+// step, a termination's too when keep_end_obs is on; the oldest slot after the
+// ring wraps is never taken for a start (its predecessor is gone).
+TEST(Replay, StoredEpisodesReadBackWholeWithTheirEndObservations) {
+  constexpr size_t kStack = 2, kPixels = 2, kLanes = 2, kSlots = 10;
+  for (bool keep : {true, false}) {
+    ReplaySpec s = byte_stacks(kLanes, kSlots, kPixels, kStack);
+    s.keep_end_obs = keep;
+    ReplayBuffer replay(s);
+    // Frame of step t on lane i: {t, 100 + i} (end frames {200 + t, i}); stacks [pixel][frame].
+    auto stack_of = [](const std::vector<std::array<uint8_t, 2>>& frames) {
+      std::vector<uint8_t> stack(kPixels * kStack);
+      for (size_t p = 0; p < kPixels; ++p)
+        for (size_t j = 0; j < kStack; ++j) stack[p * kStack + j] = frames[j][p];
+      return stack;
+    };
+    struct Episode {
+      size_t first_written = 0;  // the slot (in written order) of its first row
+      std::vector<std::vector<uint8_t>> obs;
+      std::vector<uint8_t> end;
+      bool terminated = false;
+    };
+    std::vector<std::vector<Episode>> episodes(kLanes);
+    std::vector<std::vector<std::array<uint8_t, 2>>> frames(kLanes);
+    for (size_t i = 0; i < kLanes; ++i) {
+      frames[i] = {{0, uint8_t(100 + i)}, {0, uint8_t(100 + i)}};
+      episodes[i].push_back({0, {}, {}, false});
+    }
+    constexpr int kSteps = 32;  // the newest row ends lane 0's episode (t = 31)
+    for (int t = 0; t < kSteps; ++t) {
+      std::vector<uint8_t> obs, final_obs(kLanes * kPixels * kStack), terminated(kLanes),
+          truncated(kLanes);
+      for (size_t i = 0; i < kLanes; ++i) {
+        Episode& e = episodes[i].back();
+        e.obs.push_back(stack_of(frames[i]));
+        obs.insert(obs.end(), e.obs.back().begin(), e.obs.back().end());
+        terminated[i] = i == 0 && t % 3 == 1;
+        truncated[i] = !terminated[i] && e.obs.size() == 4;
+        if (terminated[i] || truncated[i]) {
+          e.end = stack_of({frames[i][1], {uint8_t(200 + t), uint8_t(i)}});
+          e.terminated = terminated[i];
+          std::copy(e.end.begin(), e.end.end(), final_obs.begin() + i * kPixels * kStack);
+          const uint8_t first = static_cast<uint8_t>(t + 1);
+          frames[i] = {{first, uint8_t(100 + i)}, {first, uint8_t(100 + i)}};
+          episodes[i].push_back({static_cast<size_t>(t + 1), {}, {}, false});
+        } else {
+          frames[i] = {frames[i][1], {uint8_t(t + 1), uint8_t(100 + i)}};
+        }
+      }
+      const std::vector<int32_t> actions = {t, -t};
+      const std::vector<double> rewards = {0.5 * t, -0.5 * t};
+      replay.add(ObsRows{{}, obs}, actions, rewards, terminated, truncated, ObsRows{{}, final_obs});
+    }
+    // Expected: the episodes that began at or after the oldest stored slot
+    // plus one and have ended (their end observation kept, or truncated).
+    const size_t oldest_written = kSteps - kSlots;
+    std::vector<float> got(kPixels * kStack);
+    size_t found = 0;
+    for (size_t i = 0; i < kLanes; ++i) {
+      for (const Episode& e : episodes[i]) {
+        const bool stored = e.first_written > oldest_written && !e.end.empty();
+        const size_t slot = e.first_written % kSlots;
+        if (e.first_written < oldest_written || e.obs.empty()) continue;  // gone, or not begun
+        EXPECT_EQ(replay.begins_episode(slot, i), e.first_written > oldest_written)
+            << "lane " << i << " episode at " << e.first_written;
+        if (!stored) continue;
+        ++found;
+        for (size_t k = 0; k < e.obs.size(); ++k) {
+          const size_t at = (e.first_written + k) % kSlots;
+          replay.observation(at, i, got.data());
+          for (size_t v = 0; v < got.size(); ++v) ASSERT_EQ(got[v], e.obs[k][v]) << k;
+          EXPECT_EQ(replay.action(at, i),
+                    i == 0 ? int(e.first_written + k) : -int(e.first_written + k));
+          EXPECT_EQ(replay.reward(at, i), (i == 0 ? 0.5f : -0.5f) * float(e.first_written + k));
+          const bool last = k + 1 == e.obs.size();
+          EXPECT_EQ(replay.terminated(at, i) || replay.truncated(at, i), last);
+        }
+        const size_t last_slot = (e.first_written + e.obs.size() - 1) % kSlots;
+        const bool has_end = replay.end_observation(last_slot, i, got.data());
+        EXPECT_EQ(has_end, keep || !e.terminated);
+        if (has_end) {
+          for (size_t v = 0; v < got.size(); ++v) ASSERT_EQ(got[v], e.end[v]) << "end";
+        }
+      }
+    }
+    EXPECT_GE(found, 4u);
+    // The oldest slot after the wrap is no start, whatever its predecessor was.
+    for (size_t i = 0; i < kLanes; ++i)
+      EXPECT_FALSE(replay.begins_episode(replay.slot_at_age(0), i));
   }
 }
 

@@ -73,7 +73,7 @@ class RunFiles(unittest.TestCase):
                              "--set", "dqn.learning_starts=1000", "--set", "dqn.train_every=8",
                              "--set", "dqn.target_every=400", "--set", "dqn.prioritized=true",
                              "--set", "dqn.n_step=3", "--set", "dqn.double_q=true",
-                             "--set", "net.dueling=true"]),
+                             "--set", "net.dueling=true", "--set", "dqn.keep_end_obs=true"]),
             # LunarLander: Box2D worlds rebuilt from their action logs on resume,
             # checkpoints taken mid-episode (discrete and continuous actions).
             "ppo_lunar": (f"{CONFIGS}/ppo/lunarlander.toml",
@@ -113,7 +113,7 @@ class RunFiles(unittest.TestCase):
             "sac": (f"{CONFIGS}/sac/pendulum.toml",
                     ["--total-steps", 30 * 200, "--set", "num_envs=2",
                      "--set", "sac.learning_starts=1000", "--set", "sac.buffer_size=2000",
-                     "--set", "sac.iteration_steps=200",
+                     "--set", "sac.iteration_steps=200", "--set", "sac.keep_end_obs=true",
                      "--set", "net.actor_hidden=[32, 32]", "--set", "net.critic_hidden=[32, 32]",
                      "--set", "shard_size=16"]),
             # Racing: the chassis's floats put back into rebuilt worlds on resume.

@@ -83,6 +83,29 @@ BufferView view_of(std::string name, std::vector<T, Allocator>& values, StatePar
   return {std::move(name), dtype_of<T>(), values.data(), values.size(), part, std::move(shape)};
 }
 
+// Element i of a buffer as a double (exact for every dtype but 64-bit
+// integers past 2^53, which no env's state holds).
+inline double element_as_double(const BufferView& b, size_t i) {
+  switch (b.dtype) {
+    case Dtype::Float64:
+      return static_cast<const double*>(b.data)[i];
+    case Dtype::Float32:
+      return static_cast<const float*>(b.data)[i];
+    case Dtype::Int32:
+      return static_cast<const int32_t*>(b.data)[i];
+    case Dtype::UInt32:
+      return static_cast<const uint32_t*>(b.data)[i];
+    case Dtype::UInt64:
+      return static_cast<double>(static_cast<const uint64_t*>(b.data)[i]);
+    case Dtype::Int64:
+      return static_cast<double>(static_cast<const int64_t*>(b.data)[i]);
+    case Dtype::UInt8:
+    case Dtype::Bool:
+      return static_cast<const uint8_t*>(b.data)[i];
+  }
+  return 0;
+}
+
 // The dimensions a buffer is stored with: its shape, or {count}.
 inline std::vector<uint64_t> dims_of(const BufferView& b) {
   return b.shape.empty() ? std::vector<uint64_t>{b.count} : b.shape;

@@ -181,7 +181,9 @@ const std::vector<Entry>& entries() {
     e.push_back({{spec("Racing-v0", Space::box(racing_low, racing_high, Dtype::Float32),
                        Space::box({-1.0, 0.0, 0.0}, {1.0, 1.0, 1.0}, Dtype::Float32),
                        box2d::Racing::kTimeLimit, std::nullopt),
-                  false, true},
+                  false,
+                  true,
+                  {"laps", "distance_raced"}},
                  &make_env<box2d::Racing>,
                  &no_reference_replay,
                  &racing_heuristic});

@@ -20,6 +20,9 @@ struct EnvInfo {
   // cost, and each episode builds a new world, whose Box2D allocations are
   // bounded per episode rather than zero.
   bool box2d_worlds = false;
+  // State components that measure how far an episode got (Racing's laps and
+  // distance): `eval` reports them at each episode's end.
+  std::vector<std::string> progress = {};
 };
 
 const std::vector<EnvInfo>& registered_envs();

@@ -26,8 +26,17 @@ EvalResult evaluate(const EvalOptions& o) {
   const envs::HeuristicPolicy heuristic =
       o.policy == "heuristic" ? envs::find_heuristic(actor->env_spec().id) : nullptr;
   if (!heuristic) load_checkpoint(o.run, find_checkpoint(o.run), actor->checkpoint_buffers());
-  actor->reset();
   WrappedVectorEnv& env = actor->env();
+  // Progress measures, read from the state each instance ended its episode in.
+  const std::vector<std::string>& progress = envs::find_env(actor->env_spec().id).progress;
+  std::vector<BufferView> progress_state;
+  if (!progress.empty() && env.keep_final_state())
+    for (const std::string& name : progress)
+      for (const BufferView& b : env.final_physics_state())
+        if (b.name == name && b.count == o.episodes) progress_state.push_back(b);
+  std::vector<std::vector<double>> progress_at_end(progress_state.size(),
+                                                   std::vector<double>(o.episodes, 0.0));
+  actor->reset();
   const bool discrete = actor->env_spec().action_space.is_discrete();
   const size_t d = env.obs_dim(), ad = env.action_dim();
   std::vector<int32_t> int_actions(discrete ? o.episodes : 0);
@@ -53,6 +62,8 @@ EvalResult evaluate(const EvalOptions& o) {
         done[e.instance] = 1;
         first[e.instance] = {(step + 1) * o.episodes, e.instance, e.length, e.episode_return,
                              e.terminated};
+        for (size_t c = 0; c < progress_state.size(); ++c)
+          progress_at_end[c][e.instance] = element_as_double(progress_state[c], e.instance);
         --remaining;
       }
   }
@@ -79,6 +90,13 @@ EvalResult evaluate(const EvalOptions& o) {
     sum_sq += (e.episode_return - r.mean_return) * (e.episode_return - r.mean_return);
   r.std_return = std::sqrt(sum_sq / n);
   r.mean_length = length / n;
+  for (size_t c = 0; c < progress_state.size(); ++c) {
+    const std::vector<double>& v = progress_at_end[c];
+    double total = 0;
+    for (double x : v) total += x;
+    r.progress.push_back({progress_state[c].name, total / n, *std::min_element(v.begin(), v.end()),
+                          *std::max_element(v.begin(), v.end())});
+  }
   return r;
 }
 

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 namespace lockstep::runner {
 
@@ -26,6 +27,13 @@ struct EvalResult {
   double mean_return = 0, std_return = 0, min_return = 0, max_return = 0;
   double mean_length = 0;
   size_t terminated = 0;  // episodes that ended before the time limit
+  // The env's progress measures at each episode's end (Racing: laps,
+  // distance_raced): name, mean, min, max over the episodes.
+  struct Progress {
+    std::string name;
+    double mean = 0, min = 0, max = 0;
+  };
+  std::vector<Progress> progress;
 };
 
 EvalResult evaluate(const EvalOptions& options);

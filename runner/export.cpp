@@ -279,29 +279,6 @@ void visit_values(const BufferView& b, Fn&& fn) {
   }
 }
 
-// Element i of a per-instance state array, as a double (exact for every dtype
-// but 64-bit values past 2^53, which no env's state holds).
-[[gnu::always_inline]] inline double state_value(const BufferView& b, size_t i) {
-  switch (b.dtype) {
-    case Dtype::Float64:
-      return static_cast<const double*>(b.data)[i];
-    case Dtype::Float32:
-      return static_cast<const float*>(b.data)[i];
-    case Dtype::Int32:
-      return static_cast<const int32_t*>(b.data)[i];
-    case Dtype::UInt32:
-      return static_cast<const uint32_t*>(b.data)[i];
-    case Dtype::UInt64:
-      return static_cast<double>(static_cast<const uint64_t*>(b.data)[i]);
-    case Dtype::UInt8:
-    case Dtype::Bool:
-      return static_cast<const uint8_t*>(b.data)[i];
-    case Dtype::Int64:
-      return static_cast<double>(static_cast<const int64_t*>(b.data)[i]);
-  }
-  return 0;
-}
-
 // What every writer is told about the collection.
 struct DatasetInfo {
   EnvSpec spec;
@@ -708,7 +685,7 @@ Collected collect(const ExportOptions& o, algos::Actor& actor, const DatasetInfo
     for (size_t k = 0; k < d; ++k)
       std::memcpy(row + k * sizeof(float), obs + k, sizeof(float));  // a loop, as copy_floats
     for (size_t c = 0; c < components; ++c) {
-      const double value = state_value(views[c], i);
+      const double value = element_as_double(views[c], i);
       std::memcpy(row + l.state + c * sizeof(double), &value, sizeof value);
     }
   };

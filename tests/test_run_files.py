@@ -170,9 +170,17 @@ class RunFiles(unittest.TestCase):
         with open(gif, "rb") as f:
             self.assertEqual(f.read(6), b"GIF89a")
         # Racing's driver laps its tracks: ~72 reward a step for the 3000 steps.
-        out = run("eval", f"{self.work}/ppo_racing", "--policy", "heuristic", "--episodes", 4,
-                  "--json")
-        self.assertGreater(json.loads(out)["mean_return"], 150000)
+        out = json.loads(run("eval", f"{self.work}/ppo_racing", "--policy", "heuristic",
+                             "--episodes", 4, "--json"))
+        self.assertGreater(out["mean_return"], 150000)
+        # ... and eval counts its laps (from each episode's final state): a lap
+        # is 0.8-1.3 km, and the distance must agree.
+        laps, distance = out["laps"], out["distance_raced"]
+        self.assertGreaterEqual(laps["min"], 3)
+        self.assertLess(laps["mean"] * 800, distance["mean"])
+        self.assertGreater((laps["mean"] + 1) * 1330, distance["mean"])
+        self.assertNotIn("laps", json.loads(run("eval", f"{self.work}/ppo", "--episodes", 2,
+                                                "--json")))
         gif = f"{self.work}/racing.gif"
         out = run("render", f"{self.work}/ppo_racing", "--out", gif, "--policy", "heuristic",
                   "--max-frames", 50)

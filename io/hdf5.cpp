@@ -256,6 +256,7 @@ int64_t H5Writer::begin_rows(const std::string& path, Dtype dtype,
 }
 
 void H5Writer::append_rows(int64_t array, Dtype memory, uint64_t rows, const void* data) {
+  quiet();  // the export appends from a thread of its own: one error line there too
   if (rows == 0) return;
   const hid_t file_space = H5Dget_space(array);
   hsize_t dims[8] = {};

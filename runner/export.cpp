@@ -29,6 +29,10 @@
 namespace lockstep::runner {
 namespace fs = std::filesystem;
 
+const char* const kReplaySelectionRule =
+    "the episodes whose first and last rows the replay buffer still holds, in the order they "
+    "started (slot, then instance); --episodes E or --steps S: the first ones of that order";
+
 const char* const kEpisodeSelectionRule =
     "episodes are numbered in the order they start (vector step, then instance) and the dataset "
     "holds the first ones of that order (--episodes E: the first E; --steps S: the shortest such "
@@ -461,7 +465,9 @@ class D4rlWriter {
     file_.scalar("metadata/env_id", info_.spec.id);
     file_.scalar("metadata/lockstep_seed", static_cast<int64_t>(info_.seed));
     file_.scalar("metadata/lockstep_instances", static_cast<int64_t>(info_.instances));
-    file_.scalar("metadata/episode_selection", kEpisodeSelectionRule);
+    file_.scalar("metadata/source", std::string(info_.from_replay ? "replay" : "policy"));
+    file_.scalar("metadata/episode_selection",
+                 info_.from_replay ? kReplaySelectionRule : kEpisodeSelectionRule);
     file_.commit();
   }
   uint64_t episodes() const { return episodes_; }
@@ -594,14 +600,20 @@ void write_minari_metadata(const fs::path& data_dir, const std::string& dataset_
     out.push_back(']');
     return out;
   };
-  const std::string description =
-      !o.description.empty()
-          ? o.description
-          : spec.id + ": " + std::to_string(episodes) + " episodes of the " + info.algorithm +
-                " policy" + (o.deterministic ? " (deterministic)" : "") +
-                ", collected by `lockstep export` on " + std::to_string(info.instances) +
-                " instances from seed " + std::to_string(info.seed) + "; " + kEpisodeSelectionRule +
-                ".";
+  const char* rule = info.from_replay ? kReplaySelectionRule : kEpisodeSelectionRule;
+  std::string description = o.description;
+  if (description.empty() && info.from_replay)
+    description = spec.id + ": " + std::to_string(episodes) + " training episodes from the " +
+                  info.algorithm + " checkpoint's replay buffer (" +
+                  std::to_string(info.instances) +
+                  " instances), written by `lockstep export "
+                  "--source replay`; " +
+                  rule + ".";
+  else if (description.empty())
+    description = spec.id + ": " + std::to_string(episodes) + " episodes of the " + info.algorithm +
+                  " policy" + (o.deterministic ? " (deterministic)" : "") +
+                  ", collected by `lockstep export` on " + std::to_string(info.instances) +
+                  " instances from seed " + std::to_string(info.seed) + "; " + rule + ".";
   std::ostringstream head, tail;
   head << "{\"dataset_id\": " << io::json_string(dataset_id) << ", \"total_episodes\": " << episodes
        << ", \"total_steps\": " << steps << ", \"data_format\": \"hdf5\""
@@ -615,8 +627,9 @@ void write_minari_metadata(const fs::path& data_dir, const std::string& dataset_
        << ", \"description\": " << io::json_string(description) << ", \"minari_version\": \""
        << kMinariVersion << "\"";
   if (gym) tail << ", \"requirements\": [" << io::json_string(gym->requirement) << "]";
-  tail << ", \"lockstep_seed\": " << info.seed
-       << ", \"lockstep_episode_selection\": " << io::json_string(kEpisodeSelectionRule) << "}";
+  tail << ", \"lockstep_seed\": " << info.seed << ", \"lockstep_source\": \""
+       << (info.from_replay ? "replay" : "policy") << "\""
+       << ", \"lockstep_episode_selection\": " << io::json_string(rule) << "}";
   // The size counts this file too (Minari sums the folder); 0.1 MB steps make
   // the few bytes of the number itself immaterial.
   const double bytes = static_cast<double>(fs::file_size(data_dir / "main_data.hdf5")) +

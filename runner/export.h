@@ -30,8 +30,10 @@ struct ExportOptions {
   std::string author = "lockstep", author_email, code_permalink = "lockstep export", description;
 };
 
-// How `export` picks episodes, as README and the datasets' metadata state it.
+// How `export` picks episodes, as README and the datasets' metadata state it:
+// from the policy's rollouts, and from a replay buffer.
 extern const char* const kEpisodeSelectionRule;
+extern const char* const kReplaySelectionRule;
 
 struct ExportResult {
   std::string format, path;       // where: the Minari data folder or the D4RL file

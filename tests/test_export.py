@@ -68,6 +68,7 @@ class Export(unittest.TestCase):
         self.assertEqual(meta["author_email"], [])
         self.assertEqual(meta["requirements"], ["gymnasium>=1.0"])
         self.assertIn("order they start", meta["description"])
+        self.assertEqual(meta["lockstep_source"], "policy")
         # Minari's get_size: the data folder's bytes in MB, rounded to 0.1.
         size = sum(os.path.getsize(f"{self.data}/{n}") for n in os.listdir(self.data)) / 1e6
         self.assertAlmostEqual(meta["dataset_size"], round(size, 1), delta=0.1001)
@@ -211,7 +212,8 @@ class Export(unittest.TestCase):
                 self.assertEqual(f[key].shape, shape, key)
                 self.assertEqual(f[key].dtype, dtype, key)
             # Metadata as datasets, which D4RL's get_dataset collects (it skips attributes).
-            for key in ("algorithm", "policy_step", "env_id", "lockstep_seed", "episode_selection"):
+            for key in ("algorithm", "policy_step", "env_id", "lockstep_seed", "source",
+                        "episode_selection"):
                 self.assertIsInstance(f["metadata"][key], h5py.Dataset, key)
             self.assertEqual(int(f["metadata/policy_step"][()]), 40960)
             self.assertEqual(f["metadata/env_id"][()], b"CartPole-v1")
@@ -418,6 +420,10 @@ class Export(unittest.TestCase):
             total += sum(t for t, _ in exported)
         self.assertLessEqual(total, 3000)
         self.assertGreater(total, 3000 - 2 * 2 * 500)  # at most one cut episode per lane and end
+        with open(f"{self.work}/replay_minari/lockstep/replay-v0/data/metadata.json") as f:
+            meta = json.load(f)
+        self.assertEqual(meta["lockstep_source"], "replay")
+        self.assertIn("replay buffer", meta["description"])
         # D4RL from the same replay: the same transitions.
         d4rl = json.loads(lockstep("export", run_dir, "--source", "replay", "--format", "d4rl",
                                    "--out", f"{self.work}/replay_d4rl.hdf5", "--json"))

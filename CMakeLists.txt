@@ -24,6 +24,15 @@ add_compile_options(-march=${LOCKSTEP_ISA} -ffp-contract=off -fno-fast-math -Wal
 if(LOCKSTEP_WERROR)
   add_compile_options(-Werror)
 endif()
+# x86-64-v4 with GCC: the sources that inline Eigen's AVX-512 packet math
+# (kernels/, bench kernels) get GCC 12's false "'__Y' may be used
+# uninitialized": _mm512_undefined_ps() initialises a variable with itself.
+# Those two warnings are off for those sources only, and only at v4; the
+# default v3 build compiles the same code with them on (and -Werror).
+set(LOCKSTEP_AVX512_EIGEN_FLAGS "")
+if(LOCKSTEP_ISA STREQUAL "x86-64-v4" AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set(LOCKSTEP_AVX512_EIGEN_FLAGS -Wno-uninitialized -Wno-maybe-uninitialized)
+endif()
 # Eigen must never spawn its own threads: all parallelism goes through the
 # engine's shard loop, whose reductions are ordered.
 add_compile_definitions(EIGEN_DONT_PARALLELIZE)

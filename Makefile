@@ -1,7 +1,7 @@
 # Human entry points. Everything goes through the CMake presets.
 #   make deps   install the Debian packages lockstep needs (idempotent)
 #   make build  deps if missing, then the release build
-#   make test   build, then every ctest suite
+#   make test   build, then every ctest suite, the fuzz smoke and the x86-64-v4 build
 #   make demo   build, then the main job
 #   make bench  build, then the benchmarks (figures go to bench/RESULTS.md by hand)
 #   make fuzz   the libFuzzer targets (tests/fuzz), a minute each; make fuzz-smoke: seconds each
@@ -27,7 +27,7 @@ MISSING = $(shell dpkg-query -W -f='$${Package} $${Status}\n' $(DEB_PACKAGES) 2>
   | awk '$$NF == "installed" {print $$1}' | sort > .deps-have; \
   echo $(DEB_PACKAGES) | tr ' ' '\n' | sort | comm -23 - .deps-have; rm -f .deps-have)
 
-.PHONY: deps venv build test demo bench fuzz fuzz-smoke clean format
+.PHONY: deps venv build test test-v4 demo bench fuzz fuzz-smoke clean format
 
 deps:
 	@missing="$(MISSING)"; \
@@ -60,6 +60,15 @@ build: deps
 test: build
 	ctest --preset $(PRESET) -j $(JOBS)
 	$(MAKE) --no-print-directory fuzz-smoke
+	$(MAKE) --no-print-directory test-v4
+
+# The x86-64-v4 (AVX-512) build must compile warning-free everywhere; its
+# unit tests run only on a CPU with AVX-512 (its training bits are its own).
+test-v4: deps
+	cmake --preset release-v4 >/dev/null
+	cmake --build --preset release-v4 -j $(JOBS) --target lockstep lockstep_tests
+	@if grep -qw avx512f /proc/cpuinfo; then ctest --preset release-v4 -L unit -j $(JOBS); \
+	else echo "test-v4: built; this CPU has no AVX-512, so the v4 tests are skipped"; fi
 
 # libFuzzer (clang, with ASan and UBSan) on the config, CSV and HDF5 readers,
 # from the seed corpus in tests/fuzz/corpus/<target>/; what it adds to the

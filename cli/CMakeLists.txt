@@ -5,3 +5,4 @@ target_link_libraries(lockstep_cli PUBLIC lockstep_envs lockstep_io lockstep_ker
 
 add_executable(lockstep main.cpp)
 target_link_libraries(lockstep PRIVATE lockstep_cli CLI11::CLI11)
+set_source_files_properties(bench_kernels.cpp PROPERTIES COMPILE_OPTIONS "${LOCKSTEP_AVX512_EIGEN_FLAGS}")

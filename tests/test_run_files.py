@@ -221,6 +221,16 @@ class RunFiles(unittest.TestCase):
     def test_verify_reproduces_and_names_a_tampered_update(self):
         out = run("verify", f"{self.work}/ppo", "--threads", 1)
         self.assertIn("reproduced 30 updates", out)
+        # A run of another ISA level (its bits differ by design) is refused in one line.
+        other = f"{self.work}/ppo_other_isa"
+        shutil.copytree(f"{self.work}/ppo", other)
+        with h5py.File(f"{other}/run.h5", "r+") as f:
+            mine = f.attrs["isa"].decode()
+            del f.attrs["isa"]
+            f.attrs.create("isa", np.bytes_(b"x86-64-v2" if mine != "x86-64-v2" else b"x86-64-v4"))
+        out = run("verify", other, expect=2)
+        self.assertIn(f"this is an {mine} build", out)
+        self.assertEqual(len(out.strip().splitlines()), 1, out)
         copy = f"{self.work}/ppo_tampered"
         shutil.copytree(f"{self.work}/ppo", copy)
         run("verify", copy, "--from-checkpoint", "step_10240")  # untampered: passes

@@ -132,6 +132,11 @@ H5Writer::~H5Writer() {
   }
 }
 
+void H5Writer::create_parents(const std::string& path) {
+  const size_t slash = path.rfind('/');
+  if (slash != std::string::npos && slash > 0) create_group(path.substr(0, slash));
+}
+
 void H5Writer::create_group(const std::string& path) {
   // Parents first, each without timestamps.
   size_t slash = 0;
@@ -161,8 +166,7 @@ void H5Writer::write_chunked(const std::string& path, Dtype dtype, const void* d
 
 void H5Writer::put_array(const std::string& path, Dtype dtype, const void* data,
                          const std::vector<uint64_t>& dims, Storage storage) {
-  const size_t slash = path.rfind('/');
-  if (slash != std::string::npos && slash > 0) create_group(path.substr(0, slash));
+  create_parents(path);
   std::vector<hsize_t> shape(dims.begin(), dims.end()), max = shape, chunk = shape;
   const hid_t dcpl = dataset_properties();
   // Datasets that will carry no attribute get HDF5's smallest object header.
@@ -197,8 +201,7 @@ void H5Writer::put_array(const std::string& path, Dtype dtype, const void* data,
 
 int64_t H5Writer::begin_array(const std::string& path, Dtype dtype,
                               const std::vector<uint64_t>& dims) {
-  const size_t slash = path.rfind('/');
-  if (slash != std::string::npos && slash > 0) create_group(path.substr(0, slash));
+  create_parents(path);
   std::vector<hsize_t> shape(dims.begin(), dims.end());
   const hid_t dcpl = dataset_properties();
   const hid_t space = H5Screate_simple(static_cast<int>(shape.size()), shape.data(), nullptr);
@@ -234,8 +237,7 @@ void H5Writer::write_rows(int64_t array, Dtype memory, uint64_t first_row, uint6
 
 int64_t H5Writer::begin_rows(const std::string& path, Dtype dtype,
                              const std::vector<uint64_t>& row_dims, uint64_t chunk_rows) {
-  const size_t slash = path.rfind('/');
-  if (slash != std::string::npos && slash > 0) create_group(path.substr(0, slash));
+  create_parents(path);
   std::vector<hsize_t> shape = {0}, max = {H5S_UNLIMITED},
                        chunk = {std::max<hsize_t>(chunk_rows, 1)};
   for (uint64_t d : row_dims) {
@@ -273,8 +275,7 @@ void H5Writer::append_rows(int64_t array, Dtype memory, uint64_t rows, const voi
 
 // A scalar dataset at `path` (groups created as needed) of `type`, holding `value`.
 void H5Writer::scalar_dataset(const std::string& path, int64_t type, const void* value) {
-  const size_t slash = path.rfind('/');
-  if (slash != std::string::npos && slash > 0) create_group(path.substr(0, slash));
+  create_parents(path);
   const hid_t space = H5Screate(H5S_SCALAR);
   const hid_t dcpl = dataset_properties();
   const hid_t set = H5Dcreate2(file_, path.c_str(), type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);

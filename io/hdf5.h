@@ -73,6 +73,7 @@ class H5Writer {
 
  private:
   enum class Storage { Contiguous, Extendible, Chunked };
+  void create_parents(const std::string& path);  // the groups above a dataset's path
   void scalar_dataset(const std::string& path, int64_t type, const void* value);
   void scalar_attribute(const std::string& object, const std::string& name, int64_t type,
                         const void* value);

@@ -71,6 +71,7 @@ struct EpisodeRows {
   uint32_t instance = 0;          // the instance that played it
   uint64_t instance_episode = 0;  // episodes that instance began before it
   uint64_t reset_counter = 0;     // the instance's reset stream's word counter at its reset
+  uint64_t replay_slot = 0;       // from a replay: its first row's place among the stored slots
   std::vector<uint8_t> bytes;     // room for rows of RowLayout::bytes (grown by doubling)
   size_t rows = 0;                // observations recorded (T + 1 once ended)
   double logged_return = 0;       // the environment's own episode return
@@ -339,7 +340,7 @@ class MinariWriter {
       // order) its first row was stored at.
       file_.attribute(g, "lockstep_source", std::string("replay"));
       file_.attribute(g, "lockstep_instance", static_cast<int64_t>(e.instance));
-      file_.attribute(g, "lockstep_replay_slot", static_cast<int64_t>(e.reset_counter));
+      file_.attribute(g, "lockstep_replay_slot", static_cast<int64_t>(e.replay_slot));
     } else {
       file_.attribute(g, "lockstep_seed", static_cast<int64_t>(info_.seed));
       file_.attribute(g, "lockstep_reset_stream", std::string("export_reset"));
@@ -383,18 +384,15 @@ class MinariWriter {
                           {t + 1});
     }
     ++episodes_;
-    steps_ += t;
     freed.push_back(record);
   }
 
   void commit() { file_.commit(); }
-  uint64_t episodes() const { return episodes_; }
-  uint64_t steps() const { return steps_; }
 
  private:
   const DatasetInfo& info_;
   io::H5Writer file_;
-  uint64_t episodes_ = 0, steps_ = 0;
+  uint64_t episodes_ = 0;  // written so far: the next episode's id
   // Each field of the episode in turn, de-interleaved from its rows.
   std::vector<float> observations_, float_actions_;
   std::vector<int64_t> int_actions_;
@@ -448,8 +446,6 @@ class D4rlWriter {
     block_.push_back(e);
     block_first_.push_back(rows_);
     rows_ += e->steps();
-    steps_ += e->steps();
-    ++episodes_;
     if (rows_ >= kBlockRows) flush(freed);
   }
 
@@ -470,8 +466,6 @@ class D4rlWriter {
                  info_.from_replay ? kReplaySelectionRule : kEpisodeSelectionRule);
     file_.commit();
   }
-  uint64_t episodes() const { return episodes_; }
-  uint64_t steps() const { return steps_; }
 
  private:
   // One block's rows, field by field. The arrays only grow, so a block does
@@ -578,7 +572,7 @@ class D4rlWriter {
   std::vector<int64_t> state_ids_;
   std::vector<EpisodeRows*> block_;  // this block's episodes, in dataset order
   std::vector<size_t> block_first_;  // ... and the staging row each begins at
-  uint64_t rows_ = 0, steps_ = 0, episodes_ = 0;
+  uint64_t rows_ = 0;                // staged in the current block
   Staging staging_[2];
   int next_set_ = 0;
   std::thread appending_;  // appends the previous block's set
@@ -869,7 +863,8 @@ Collected collect_replay(const ExportOptions& o, const ReplayBuffer& replay,
       e->rank = rank++;
       e->instance = static_cast<uint32_t>(i);
       e->instance_episode = 0;
-      e->reset_counter = age;  // its first row's place among the stored slots
+      e->reset_counter = 0;
+      e->replay_slot = age;
       double episode_return = 0;
       for (size_t a = age; a <= last; ++a) {
         const size_t slot = replay.slot_at_age(a);

@@ -42,18 +42,23 @@ UpdateStats A2c::iterate() {
 }
 
 UpdateStats A2c::optimise() {
-  Rollout& r = run_.rollout;
-  ActorCritic& agent = run_.agent;
-  ThreadPool& pool = run_.pool;
-  PhaseTimes& times = run_.times;
-  const size_t batch = config_.steps_per_update(), shard = config_.env.shard_size,
-               ad = r.action_dim;
-  const float scale = config_.sum_losses ? 1.0f : 1.0f / static_cast<float>(batch);
   UpdateStats stats;
   stats.lr = run_.optimizer.lr_at(run_.update());
+  actor_critic_gradient(run_.agent, run_.rollout, config_, config_.sum_losses, run_.pool,
+                        run_.times, shard_stats_, stats);
+  PhaseTimer timer(run_.times.optimizer);
+  stats.grad_norm = run_.optimizer.step(run_.params, run_.grads, run_.update());
+  return stats;
+}
+
+void actor_critic_gradient(ActorCritic& agent, Rollout& r, const OnPolicyConfig& config,
+                           bool sum_losses, ThreadPool& pool, PhaseTimes& times,
+                           std::vector<ActorCriticShardStats>& shard_stats, UpdateStats& stats) {
+  const size_t batch = r.steps * r.envs, shard = config.env.shard_size, ad = r.action_dim;
+  const float scale = sum_losses ? 1.0f : 1.0f / static_cast<float>(batch);
   {
     PhaseTimer timer(times.advantages);
-    if (config_.norm_adv) normalize_advantages(r.advantages.data(), batch);
+    if (config.norm_adv) normalize_advantages(r.advantages.data(), batch);
   }
   {
     PhaseTimer timer(times.forward);
@@ -65,14 +70,14 @@ UpdateStats A2c::optimise() {
     const auto values = agent.values();
     const auto value_grads = agent.value_grads();
     pool.for_each_shard(batch, shard, [&](size_t s, size_t begin, size_t end) {
-      ShardStats st{};
+      ActorCriticShardStats st{};
       for (size_t k = begin; k < end; ++k) {
         const float advantage = r.advantages[k];
         auto coefficients = [&](float log_prob, float entropy) {
           st.policy_loss += -advantage * log_prob;
           st.entropy += entropy;
           return std::pair<float, float>{-advantage * scale,
-                                         -static_cast<float>(config_.ent_coef) * scale};
+                                         -static_cast<float>(config.ent_coef) * scale};
         };
         if (agent.discrete())
           agent.policy_loss_row(k, &r.int_actions[k], coefficients);
@@ -80,29 +85,22 @@ UpdateStats A2c::optimise() {
           agent.policy_loss_row(k, &r.float_actions[k * ad], coefficients);
         const float err = values[k] - r.returns[k];
         st.value_loss += 0.5 * err * err;
-        value_grads[k] = static_cast<float>(config_.vf_coef) * err * scale;
+        value_grads[k] = static_cast<float>(config.vf_coef) * err * scale;
       }
-      shard_stats_[s] = st;
+      shard_stats[s] = st;
     });
     for (size_t s = 0; s < ThreadPool::shard_count(batch, shard); ++s) {
-      stats.policy_loss += shard_stats_[s].policy_loss;
-      stats.value_loss += shard_stats_[s].value_loss;
-      stats.entropy += shard_stats_[s].entropy;
+      stats.policy_loss += shard_stats[s].policy_loss;
+      stats.value_loss += shard_stats[s].value_loss;
+      stats.entropy += shard_stats[s].entropy;
     }
     const double n = static_cast<double>(batch);
     stats.policy_loss /= n;
     stats.value_loss /= n;
     stats.entropy /= n;
   }
-  {
-    PhaseTimer timer(times.backward);
-    agent.backward(pool);
-  }
-  {
-    PhaseTimer timer(times.optimizer);
-    stats.grad_norm = run_.optimizer.step(run_.params, run_.grads, run_.update());
-  }
-  return stats;
+  PhaseTimer timer(times.backward);
+  agent.backward(pool);
 }
 
 }  // namespace lockstep::algos

@@ -32,6 +32,19 @@ void visit_fields(V& v, A2cConfig& c) {
 }
 void validate(const A2cConfig& config);
 
+// The actor-critic loss on a whole rollout, A2C's and A3C's: policy
+// -A log pi, value vf_coef x 0.5 (V - R)^2 and the entropy bonus, summed
+// (the book) or averaged over the batch, advantages normalised first if the
+// config says so. Its gradient goes into the agent's grad blocks, its means
+// into stats' policy_loss, value_loss and entropy; `shard_stats` has one
+// entry per shard of the batch.
+struct ActorCriticShardStats {
+  double policy_loss, value_loss, entropy;
+};
+void actor_critic_gradient(ActorCritic& agent, Rollout& rollout, const OnPolicyConfig& config,
+                           bool sum_losses, ThreadPool& pool, PhaseTimes& times,
+                           std::vector<ActorCriticShardStats>& shard_stats, UpdateStats& stats);
+
 class A2c {
  public:
   A2c(const A2cConfig& config, ThreadPool& pool);
@@ -47,10 +60,7 @@ class A2c {
 
   A2cConfig config_;
   OnPolicyRun run_;
-  struct ShardStats {
-    double policy_loss, value_loss, entropy;
-  };
-  std::vector<ShardStats> shard_stats_;
+  std::vector<ActorCriticShardStats> shard_stats_;
 };
 
 }  // namespace lockstep::algos

@@ -17,6 +17,10 @@ float softplus(float x) {
   return x > 20.0f ? x : std::log1p(std::exp(x));
 }
 
+void get_flat(std::span<const float> block, std::span<float> flat, size_t offset) {
+  std::copy(block.begin(), block.end(), flat.begin() + static_cast<std::ptrdiff_t>(offset));
+}
+
 }  // namespace
 
 // --- ActorCritic ---------------------------------------------------------------------------
@@ -35,10 +39,16 @@ ActorCritic::ActorCritic(const NetConfig& c, const EnvSpec& spec, size_t max_bat
     head_ = PolicyHead::Gaussian;
   else if (c.head == "gaussian_sigma")
     head_ = PolicyHead::GaussianSigma;
+  else if (c.head == "gsde")
+    head_ = PolicyHead::Gsde;
   else
     throw InputError(
-        "key 'net.head' must be auto, categorical, gaussian or gaussian_sigma, got \"" + c.head +
-        "\"");
+        "key 'net.head' must be auto, categorical, gaussian, gaussian_sigma or gsde, got \"" +
+        c.head + "\"");
+  if (head_ == PolicyHead::Gsde && c.actor_hidden.empty())
+    throw InputError(
+        "key 'net.actor_hidden': gsde draws its noise from the actor's last hidden layer, and "
+        "there is none");
   if (discrete_env && head_ != PolicyHead::Categorical)
     throw InputError("key 'net.head': a Gaussian policy needs continuous actions; " + spec.id +
                      " has " + spec.action_space.describe());
@@ -127,13 +137,17 @@ ActorCritic::ActorCritic(const NetConfig& c, const EnvSpec& spec, size_t max_bat
   };
   output_uniform(*critic_, c.critic_hidden, "critic_out_uniform", c.critic_out_uniform);
   output_uniform(*actor_, c.actor_hidden, "actor_out_uniform", c.actor_out_uniform);
-  if (head_ == PolicyHead::Gaussian) {
-    log_std_.assign(action_dim_, static_cast<float>(c.init_log_std));
-    log_std_grad_.assign(action_dim_, 0.0f);
+  if (head_ == PolicyHead::Gaussian || head_ == PolicyHead::Gsde) {
+    // gsde: a latent x actions matrix; gaussian: one per action.
+    latent_ = head_ == PolicyHead::Gsde ? c.actor_hidden.back() : 1;
+    gsde_every_ = std::max<size_t>(c.gsde_sample_every, 1);
+    log_std_.assign(latent_ * action_dim_, static_cast<float>(c.init_log_std));
+    log_std_grad_.assign(log_std_.size(), 0.0f);
     d_log_std_rows_.assign(max_batch * action_dim_, 0.0f);
   }
   d_policy_.resize(max_batch * out_width_);
   d_value_.resize(max_batch);
+  tangent_.resize(max_batch * out_width_);
 }
 
 // The trunk, actor and critic of a shard run one after the other in the same
@@ -186,6 +200,20 @@ std::span<const float> ActorCritic::values() const {
 
 void ActorCritic::gaussian_row(size_t row, GaussianRow& g) const {
   const float* out = actor_out(row);
+  if (head_ == PolicyHead::Gsde) {
+    const float* phi = features(row);
+    for (size_t k = 0; k < action_dim_; ++k) {
+      float variance = 1e-6f;  // SB3's epsilon
+      for (size_t j = 0; j < latent_; ++j) {
+        const float s = std::exp(log_std_[j * action_dim_ + k]);
+        variance += phi[j] * phi[j] * s * s;
+      }
+      g.mean[k] = out[k];
+      g.std[k] = std::sqrt(variance);
+      g.log_std[k] = std::log(g.std[k]);
+    }
+    return;
+  }
   for (size_t k = 0; k < action_dim_; ++k) {
     if (head_ == PolicyHead::Gaussian) {
       g.mean[k] = out[k];
@@ -241,9 +269,22 @@ float ActorCritic::sample<float>(size_t row, RngStream& rng, bool deterministic,
                                  float* action) const {
   GaussianRow g;
   gaussian_row(row, g);
-  for (size_t k = 0; k < action_dim_; ++k) {
-    const float noise = rng.normal_float();
-    action[k] = deterministic ? g.mean[k] : g.mean[k] + g.std[k] * noise;
+  if (head_ == PolicyHead::Gsde) {
+    // noise = phi E, E_jk = exp(log_std_jk) eps_jk: the stream sits at the
+    // stretch's start (sample_position), so every step of a stretch reads
+    // the same eps.
+    float noise[kMaxActions] = {};
+    const float* phi = features(row);
+    for (size_t j = 0; j < latent_; ++j)
+      for (size_t k = 0; k < action_dim_; ++k)
+        noise[k] += phi[j] * std::exp(log_std_[j * action_dim_ + k]) * rng.normal_float();
+    for (size_t k = 0; k < action_dim_; ++k)
+      action[k] = deterministic ? g.mean[k] : g.mean[k] + noise[k];
+  } else {
+    for (size_t k = 0; k < action_dim_; ++k) {
+      const float noise = rng.normal_float();
+      action[k] = deterministic ? g.mean[k] : g.mean[k] + g.std[k] * noise;
+    }
   }
   return kernels::gaussian_log_prob(g.mean, g.log_std, action, action_dim_);
 }
@@ -255,13 +296,28 @@ void ActorCritic::zero_policy_grads(size_t batch) {
   std::fill_n(d_log_std_rows_.begin(), std::min(d_log_std_rows_.size(), batch * action_dim_), 0.0f);
 }
 
-void ActorCritic::backward(ThreadPool& pool) {
-  if (!log_std_grad_.empty()) {  // row order: the same sum for any thread count
-    std::fill(log_std_grad_.begin(), log_std_grad_.end(), 0.0f);
+void ActorCritic::log_std_gradient(float* grad) const {
+  // Row order: the same sums for any thread count.
+  std::fill_n(grad, log_std_.size(), 0.0f);
+  if (head_ == PolicyHead::Gaussian) {
     for (size_t r = 0; r < batch_; ++r)
-      for (size_t k = 0; k < action_dim_; ++k)
-        log_std_grad_[k] += d_log_std_rows_[r * action_dim_ + k];
+      for (size_t k = 0; k < action_dim_; ++k) grad[k] += d_log_std_rows_[r * action_dim_ + k];
+    return;
   }
+  // gsde: d/d log_std_jk = sum_r d/d log sigma_rk x phi_rj^2 S_jk^2 / sigma_rk^2.
+  GaussianRow g;
+  for (size_t r = 0; r < batch_; ++r) {
+    gaussian_row(r, g);
+    const float* phi = features(r);
+    for (size_t j = 0; j < latent_; ++j)
+      for (size_t k = 0; k < action_dim_; ++k)
+        grad[j * action_dim_ + k] +=
+            d_log_std_rows_[r * action_dim_ + k] * gsde_weight(phi, j, k, g);
+  }
+}
+
+void ActorCritic::backward(ThreadPool& pool) {
+  if (!log_std_grad_.empty()) log_std_gradient(log_std_grad_.data());
   const bool trunk = trunk_ != nullptr;
   actor_->begin_backward(d_policy_.data(), trunk);
   critic_->begin_backward(d_value_.data(), trunk);
@@ -280,6 +336,130 @@ void ActorCritic::backward(ThreadPool& pool) {
   // Every network's partial gradients summed in shard order.
   kernels::Network* nets[3] = {trunk_.get(), actor_.get(), critic_.get()};
   kernels::reduce_grads_together(pool, nets);
+}
+
+void ActorCritic::value_backward(ThreadPool& pool) {
+  if (trunk_) throw std::logic_error("ActorCritic::value_backward: the critic shares a trunk");
+  critic_->backward(pool, d_value_.data());
+}
+
+void ActorCritic::actor_backward(ThreadPool& pool) {
+  if (trunk_) throw std::logic_error("ActorCritic: the policy shares a trunk with the critic");
+  actor_->backward(pool, d_policy_.data());
+}
+
+void ActorCritic::get_policy_params(std::span<float> out) const {
+  const auto actor = actor_->params();
+  std::copy(actor.begin(), actor.end(), out.begin());
+  std::copy(log_std_.begin(), log_std_.end(),
+            out.begin() + static_cast<std::ptrdiff_t>(actor.size()));
+}
+
+void ActorCritic::set_policy_params(std::span<const float> in) {
+  const auto actor = actor_->params();
+  std::copy_n(in.begin(), actor.size(), actor.begin());
+  std::copy_n(in.begin() + static_cast<std::ptrdiff_t>(actor.size()), log_std_.size(),
+              log_std_.begin());
+}
+
+void ActorCritic::policy_backward(ThreadPool& pool, std::span<float> grad) {
+  actor_backward(pool);
+  get_flat(actor_->grads(), grad, 0);
+  if (!log_std_.empty()) log_std_gradient(&grad[actor_->num_params()]);
+}
+
+void ActorCritic::distribution(size_t row, float* out) const {
+  if (discrete()) {
+    std::copy_n(actor_out(row), out_width_, out);
+    return;
+  }
+  GaussianRow g;
+  gaussian_row(row, g);
+  std::copy_n(g.mean, action_dim_, out);
+  std::copy_n(g.log_std, action_dim_, out + action_dim_);
+}
+
+float ActorCritic::kl_from(size_t row, const float* old) const {
+  if (discrete()) {
+    float old_lp[kMaxActions], lp[kMaxActions];
+    kernels::log_softmax(old, out_width_, old_lp);
+    kernels::log_softmax(actor_out(row), out_width_, lp);
+    return kernels::categorical_kl(old_lp, lp, out_width_);
+  }
+  GaussianRow g;
+  gaussian_row(row, g);
+  return kernels::gaussian_kl(old, old + action_dim_, g.mean, g.log_std, action_dim_);
+}
+
+// The KL's Hessian in output space, per row (p: the row's probabilities; mu,
+// sigma: its Gaussian):
+//   categorical logits z:  H = diag(p) - p p^T;
+//   Gaussian mean:         1 / sigma^2; the log-std parameter: 2 (every row);
+//   the book's head:       mu = tanh(m), sigma = softplus(s) + offset, with
+//                          H_mu = 1 / sigma^2, H_sigma = 2 / sigma^2 chained
+//                          through the elementwise dmu/dm = 1 - tanh^2 (0 where
+//                          the mean is clipped) and dsigma/ds = sigmoid(s).
+// Every row weighs 1 / batch: F is the Hessian of the batch's mean KL.
+void ActorCritic::fisher_vector_product(ThreadPool& pool, std::span<const float> v,
+                                        std::span<float> out) {
+  if (trunk_) throw std::logic_error("ActorCritic: the policy shares a trunk with the critic");
+  const size_t actor_params = actor_->num_params();
+  actor_->jvp(pool, v.first(actor_params), std::span<float>(tangent_).first(batch_ * out_width_));
+  const float inv_batch = 1.0f / static_cast<float>(batch_);
+  pool.for_each_shard(batch_, shard_size_, [&](size_t, size_t begin, size_t end) {
+    for (size_t row = begin; row < end; ++row) {
+      const float* t = &tangent_[row * out_width_];
+      const float* z = actor_out(row);
+      float* d = &d_policy_[row * out_width_];
+      if (discrete()) {
+        float lp[kMaxActions];
+        kernels::log_softmax(z, out_width_, lp);
+        float p_dot_t = 0.0f;
+        for (size_t j = 0; j < out_width_; ++j) p_dot_t += std::exp(lp[j]) * t[j];
+        for (size_t j = 0; j < out_width_; ++j)
+          d[j] = std::exp(lp[j]) * (t[j] - p_dot_t) * inv_batch;
+        continue;
+      }
+      GaussianRow g;
+      gaussian_row(row, g);
+      for (size_t k = 0; k < action_dim_; ++k) {
+        const float inv_var = 1.0f / (g.std[k] * g.std[k]);
+        if (head_ == PolicyHead::Gaussian || head_ == PolicyHead::Gsde) {
+          d[k] = t[k] * inv_var * inv_batch;
+          continue;
+        }
+        const float th = std::tanh(z[k]);
+        const float dmu = std::fabs(th) < kMuLimit ? 1.0f - th * th : 0.0f;
+        const float dsigma = 1.0f / (1.0f + std::exp(-z[action_dim_ + k]));
+        d[k] = dmu * dmu * inv_var * t[k] * inv_batch;
+        d[action_dim_ + k] = dsigma * dsigma * 2.0f * inv_var * t[action_dim_ + k] * inv_batch;
+      }
+    }
+  });
+  actor_backward(pool);
+  get_flat(actor_->grads(), out, 0);
+  const float* v_log_std = &v[actor_params];
+  float* out_log_std = &out[actor_params];
+  if (head_ == PolicyHead::Gaussian) {
+    for (size_t k = 0; k < log_std_.size(); ++k) out_log_std[k] = 2.0f * v_log_std[k];
+    return;
+  }
+  if (head_ != PolicyHead::Gsde) return;
+  // gsde: log sigma_rk's tangent is sum_j w_rjk v_jk (w = d log sigma / d
+  // log_std), its Hessian 2; back through w, summed in row order.
+  std::fill_n(out_log_std, log_std_.size(), 0.0f);
+  GaussianRow g;
+  for (size_t r = 0; r < batch_; ++r) {
+    gaussian_row(r, g);
+    const float* phi = features(r);
+    for (size_t k = 0; k < action_dim_; ++k) {
+      float tangent = 0.0f;
+      for (size_t j = 0; j < latent_; ++j)
+        tangent += gsde_weight(phi, j, k, g) * v_log_std[j * action_dim_ + k];
+      for (size_t j = 0; j < latent_; ++j)
+        out_log_std[j * action_dim_ + k] += gsde_weight(phi, j, k, g) * 2.0f * tangent * inv_batch;
+    }
+  }
 }
 
 std::vector<std::span<float>> ActorCritic::param_blocks() {

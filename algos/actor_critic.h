@@ -43,10 +43,16 @@ struct NetConfig {
   // "auto" (categorical for Discrete, gaussian for Box); "gaussian": the net
   // gives the mean, the log-std is a state-independent parameter (CleanRL);
   // "gaussian_sigma": the net gives mu = tanh(.) (clipped to +-(1 - 1e-6)) and
-  // sigma = softplus(.) + sigma_offset (the book's PPO).
+  // sigma = softplus(.) + sigma_offset (the book's PPO); "gsde": generalised
+  // state-dependent exploration (Raffin et al. 2021, SB3's use_sde with
+  // full_std): the noise is phi(s) E, phi the actor's last hidden layer
+  // (no gradient flows into it through the noise) and E a latent x actions
+  // matrix drawn from N(0, exp(log_std)^2) every gsde_sample_every steps, so
+  // sigma_k(s) = sqrt(sum_j phi_j^2 exp(2 log_std_jk) + 1e-6).
   std::string head = "auto";
-  double init_log_std = 0.0;  // gaussian
-  double sigma_offset = 0.1;  // gaussian_sigma
+  double init_log_std = 0.0;     // gaussian, gsde
+  double sigma_offset = 0.1;     // gaussian_sigma
+  size_t gsde_sample_every = 4;  // gsde: steps an exploration matrix is held (RL Zoo's 4)
 };
 
 template <class V>
@@ -70,13 +76,16 @@ void visit_fields(V& v, NetConfig& c) {
   v("net.actor_out_uniform", c.actor_out_uniform, "> 0: policy-head weights U(-a, a)",
     non_negative);
   v("net.head", c.head,
-    "auto, categorical, gaussian (state-independent log-std) or gaussian_sigma (the book's)",
-    OneOf{"auto", "categorical", "gaussian", "gaussian_sigma"});
-  v("net.init_log_std", c.init_log_std, "gaussian: the initial log-std");
+    "auto, categorical, gaussian (state-independent log-std), gaussian_sigma (the book's) or "
+    "gsde (state-dependent exploration)",
+    OneOf{"auto", "categorical", "gaussian", "gaussian_sigma", "gsde"});
+  v("net.init_log_std", c.init_log_std, "gaussian, gsde: the initial log-std");
   v("net.sigma_offset", c.sigma_offset, "gaussian_sigma: sigma = softplus(.) + this");
+  v("net.gsde_sample_every", c.gsde_sample_every,
+    "gsde: steps each instance holds its exploration matrix", between(1, 1 << 30));
 }
 
-enum class PolicyHead { Categorical, Gaussian, GaussianSigma };
+enum class PolicyHead { Categorical, Gaussian, GaussianSigma, Gsde };
 
 class ActorCritic {
  public:
@@ -86,8 +95,18 @@ class ActorCritic {
   PolicyHead head() const { return head_; }
   bool discrete() const { return head_ == PolicyHead::Categorical; }
   size_t action_dim() const { return action_dim_; }  // 1 for discrete
-  // Random words one sampled action consumes (the sampling stream's stride).
-  size_t words_per_sample() const { return discrete() ? 2 : 4 * action_dim_; }
+  // Random words one sampled action consumes (the sampling stream's stride;
+  // gsde: one exploration matrix).
+  size_t words_per_sample() const {
+    return discrete() ? 2 : 4 * action_dim_ * (head_ == PolicyHead::Gsde ? latent_ : 1);
+  }
+  // Where an instance's sampling stream starts for its vector_step-th action:
+  // a fresh stretch every step, or (gsde) one per gsde_sample_every steps, so
+  // the exploration matrix is redrawn from the same words within a stretch.
+  uint64_t sample_position(uint64_t vector_step) const {
+    const uint64_t draw = head_ == PolicyHead::Gsde ? vector_step / gsde_every_ : vector_step;
+    return draw * words_per_sample();
+  }
 
   // Actor and critic on a batch of observations (rows = samples). The input
   // is read in place: keep it until backward() is done.
@@ -129,6 +148,36 @@ class ActorCritic {
   // Parameter blocks (trunk, actor, critic, log-std) and their gradients.
   std::vector<std::span<float>> param_blocks();
   std::vector<std::span<float>> grad_blocks();
+  // The critic's own block and its gradient (TRPO fits it alone).
+  std::span<float> critic_params() { return critic_->params(); }
+  std::span<float> critic_grads() { return critic_->grads(); }
+  // critic_grads() from value_grads() of the last forward_value (no trunk).
+  void value_backward(ThreadPool& pool);
+
+  // --- The policy on its own, for TRPO's natural gradient. Separate networks
+  // only (with a trunk, the policy's parameters would also be the critic's).
+  // The policy's parameter vector: the actor's parameters, then the log-std
+  // (Gaussian head).
+  bool has_trunk() const { return trunk_ != nullptr; }
+  size_t policy_param_count() const { return actor_->num_params() + log_std_.size(); }
+  void get_policy_params(std::span<float> out) const;
+  void set_policy_params(std::span<const float> in);
+  // grad = d(loss)/d(policy parameters) from the rows policy_loss_row wrote
+  // since zero_policy_grads (the critic's gradient is not formed).
+  void policy_backward(ThreadPool& pool, std::span<float> grad);
+  // The policy's distribution on row `row` of the last forward, as
+  // distribution_width() floats: the logits (categorical) or the means, then
+  // the log-stds (every Gaussian head).
+  size_t distribution_width() const { return discrete() ? out_width_ : 2 * action_dim_; }
+  void distribution(size_t row, float* out) const;
+  // KL(old || current) on row `row` of the last forward; `old` as distribution() wrote it.
+  float kl_from(size_t row, const float* old) const;
+  std::span<const float> log_std() const { return log_std_; }
+  // out = F v, F the Fisher matrix of the policy on the last forward's batch:
+  // the Hessian of the mean KL(current || new) at new = current. Exact, as
+  // J^T H J v: a forward-mode product of the actor (J v), the KL's closed-form
+  // Hessian in output space per row (H), and a backward pass (J^T).
+  void fisher_vector_product(ThreadPool& pool, std::span<const float> v, std::span<float> out);
   std::vector<BufferView> state_buffers();
   Digest128 param_digest() const;
 
@@ -139,6 +188,18 @@ class ActorCritic {
   };
   const float* actor_out(size_t row) const { return actor_->output().data() + row * out_width_; }
   void gaussian_row(size_t row, GaussianRow& g) const;
+  // gsde's features: the actor's last hidden layer on `row` (latent_ floats).
+  const float* features(size_t row) const {
+    return actor_->layer_output(actor_->spec().layers.size() - 2).data() + row * latent_;
+  }
+  // d log sigma_k / d log_std_jk on `row` (gsde): phi_j^2 S_jk^2 / sigma_k^2.
+  float gsde_weight(const float* phi, size_t j, size_t k, const GaussianRow& g) const {
+    const float s = std::exp(log_std_[j * action_dim_ + k]);
+    return phi[j] * phi[j] * s * s / (g.std[k] * g.std[k]);
+  }
+  void actor_backward(ThreadPool& pool);  // actor_->grads() from d_policy_
+  // The log-std parameters' gradient from the rows' d loss / d log sigma, in row order.
+  void log_std_gradient(float* grad) const;
   void begin_parts(const float* obs, size_t batch, bool policy, bool value);
   void part_rows(size_t begin, size_t end, bool policy, bool value);
   void forward_parts(ThreadPool& pool, const float* obs, size_t batch, bool policy, bool value);
@@ -146,6 +207,7 @@ class ActorCritic {
 
   PolicyHead head_;
   size_t action_dim_, out_width_;
+  size_t latent_ = 0, gsde_every_ = 1;  // gsde: features per row, steps per exploration matrix
   float sigma_offset_;
   size_t max_batch_, shard_size_;
   std::unique_ptr<kernels::Network> trunk_, actor_, critic_;
@@ -153,6 +215,7 @@ class ActorCritic {
   std::vector<float> d_log_std_rows_;  // max_batch x action_dim: summed in row order in backward
   std::vector<float> d_policy_, d_value_;  // max_batch x out_width, max_batch
   std::vector<float> d_trunk_;             // max_batch x trunk width
+  std::vector<float> tangent_;             // max_batch x out_width: J v (Fisher products)
   size_t batch_ = 0;
 };
 
@@ -193,8 +256,8 @@ void ActorCritic::policy_loss_row(size_t row, const Action* action, Coefficients
       const float z = (action[k] - g.mean[k]) * inv_std;
       const float d_mean = c_log_prob * z * inv_std;  // d log p / d mu = z / sigma
       const float d_log_std = c_log_prob * (z * z - 1.0f) + c_entropy;  // d log p / d log sigma
-      if (head_ == PolicyHead::Gaussian) {
-        d[k] = d_mean;
+      if (head_ == PolicyHead::Gaussian || head_ == PolicyHead::Gsde) {
+        d[k] = d_mean;  // gsde: the features get no gradient through sigma (SB3's)
         d_log_std_rows_[row * action_dim_ + k] = d_log_std;
       } else {
         const float t = std::tanh(out[k]);

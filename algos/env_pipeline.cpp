@@ -108,7 +108,6 @@ void OnPolicyEnv::collect(ThreadPool& pool, ActorCritic& agent, Rollout& r,
                           std::vector<EpisodeRecord>& episodes, PhaseTimes& times) {
   const size_t n = num_envs(), d = env_->obs_dim(), ad = env_->action_dim();
   const bool discrete = agent.discrete();
-  const uint64_t words = agent.words_per_sample();
   const bool wrapped = env_->changes_actions();
   for (size_t t = 0; t < r.steps; ++t) {
     const uint64_t vector_step = first_vector_step + t;
@@ -124,7 +123,7 @@ void OnPolicyEnv::collect(ThreadPool& pool, ActorCritic& agent, Rollout& r,
       pool.for_each_shard(n, config_.shard_size, [&](size_t, size_t begin, size_t end) {
         for (size_t i = begin; i < end; ++i) {
           RngStream rng(seed_, StreamPurpose::Sample, static_cast<uint32_t>(i),
-                        vector_step * words);
+                        agent.sample_position(vector_step));
           r.log_probs[t * n + i] = discrete ? agent.sample(i, rng, false, &int_actions_[i])
                                             : agent.sample(i, rng, false, &float_actions_[i * ad]);
         }
@@ -206,7 +205,6 @@ void OnPolicyEnv::draw_actions(ThreadPool& pool, ActorCritic& agent, uint64_t ve
                                bool deterministic, std::span<int32_t> int_actions,
                                std::span<float> float_actions) {
   const size_t n = num_envs(), ad = env_->action_dim();
-  const uint64_t words = agent.words_per_sample();
   // One parallel region: each shard's rows go through the actor, then draw
   // their actions while the outputs are in cache (the agent's shards must be
   // the env's, as forward_policy would cut them).
@@ -216,7 +214,8 @@ void OnPolicyEnv::draw_actions(ThreadPool& pool, ActorCritic& agent, uint64_t ve
   pool.for_each_shard(n, config_.shard_size, [&](size_t, size_t begin, size_t end) {
     agent.policy_rows(begin, end);
     for (size_t i = begin; i < end; ++i) {
-      RngStream rng(seed_, act_purpose_, static_cast<uint32_t>(i), vector_step * words);
+      RngStream rng(seed_, act_purpose_, static_cast<uint32_t>(i),
+                    agent.sample_position(vector_step));
       if (agent.discrete())
         agent.sample(i, rng, deterministic, &int_actions[i]);
       else

@@ -87,17 +87,23 @@ void validate(const OnPolicyConfig& c, const std::string& t, uint64_t max_batch)
                      ".rollout_steps' x 'num_envs' = " + std::to_string(c.steps_per_update()));
 }
 
-OnPolicyRun::OnPolicyRun(const OnPolicyConfig& c, ThreadPool& pool_, size_t max_batch)
+OnPolicyRun::OnPolicyRun(const OnPolicyConfig& c, ThreadPool& pool_, size_t max_batch,
+                         Optimised optimised)
     : config(c),
       pool(pool_),
       total_updates(c.total_steps / c.steps_per_update()),
       env(c.env, pool_, c.seed, true),
       agent(c.net, env.spec(), max_batch, c.env.shard_size, c.seed),
-      optimizer(c.optim, agent.param_blocks(), total_updates),
+      optimizer(c.optim,
+                optimised == Optimised::CriticOnly ? std::vector{agent.critic_params()}
+                                                   : agent.param_blocks(),
+                total_updates),
       rollout(c.rollout_steps, c.env.num_envs, env.spec().observation_space.flat_size(),
               agent.action_dim(), agent.discrete()),
-      params(agent.param_blocks()),
-      grads(agent.grad_blocks()) {
+      params(optimised == Optimised::CriticOnly ? std::vector{agent.critic_params()}
+                                                : agent.param_blocks()),
+      grads(optimised == Optimised::CriticOnly ? std::vector{agent.critic_grads()}
+                                               : agent.grad_blocks()) {
   episodes.reserve(c.steps_per_update());  // at most one episode per step: never reallocates
   env.reset();
 }

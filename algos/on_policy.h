@@ -67,7 +67,11 @@ void validate(const OnPolicyConfig& config, const std::string& table, uint64_t m
 // The state of an on-policy run and the half of each update that PPO and A2C
 // share: collect a rollout with the current policy, then its advantages.
 struct OnPolicyRun {
-  OnPolicyRun(const OnPolicyConfig& config, ThreadPool& pool, size_t max_batch);
+  // Which of the agent's blocks the optimiser steps: all of them (PPO, A2C),
+  // or the critic alone (TRPO, whose policy moves by its own natural step).
+  enum class Optimised { AllBlocks, CriticOnly };
+  OnPolicyRun(const OnPolicyConfig& config, ThreadPool& pool, size_t max_batch,
+              Optimised optimised = Optimised::AllBlocks);
   // Another update to run before total_steps (or until_steps, if non-zero)
   // and total_episodes (if non-zero)?
   bool more(uint64_t until_steps) const;
@@ -91,7 +95,7 @@ struct OnPolicyRun {
   ActorCritic agent;
   BlockOptimizer optimizer;
   Rollout rollout;
-  std::vector<std::span<float>> params, grads;  // the agent's blocks
+  std::vector<std::span<float>> params, grads;  // the optimised blocks
   std::vector<EpisodeRecord> episodes;          // of the current update
   PhaseTimes times;
   std::vector<uint64_t> counters{0, 0, 0};  // {update, steps, episodes}: a buffer, for checkpoints

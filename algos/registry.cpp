@@ -1,12 +1,14 @@
 #include "algos/registry.h"
 
 #include "algos/a2c.h"
+#include "algos/a3c.h"
 #include "algos/ddpg.h"
 #include "algos/dqn.h"
 #include "algos/on_policy_trainer.h"
 #include "algos/ppo.h"
 #include "algos/sac.h"
 #include "algos/tabular.h"
+#include "algos/trpo.h"
 #include "engine/error.h"
 
 namespace lockstep::algos {
@@ -18,6 +20,10 @@ void ppo_metrics(const UpdateStats& u, std::vector<double>& out) {
 }
 void a2c_metrics(const UpdateStats& u, std::vector<double>& out) {
   out = {u.lr, u.policy_loss, u.value_loss, u.entropy, u.grad_norm};
+}
+void trpo_metrics(const UpdateStats& u, std::vector<double>& out) {
+  out = {u.lr,         u.surrogate,  u.improvement, u.approx_kl,
+         u.backtracks, u.value_loss, u.entropy,     u.grad_norm};
 }
 
 template <class Algo, class Config>
@@ -38,6 +44,18 @@ const Algorithm kAlgorithms[] = {
      [] {
        return on_policy<A2c, A2cConfig>({"lr", "policy_loss", "value_loss", "entropy", "grad_norm"},
                                         &a2c_metrics);
+     }},
+    {"a3c",
+     "A3C (the book's chapter 6) with a deterministic schedule: W workers, gradients applied in "
+     "(round, worker) order, rollouts reading the global network S gradients behind",
+     &new_a3c_config},
+    {"trpo",
+     "Trust Region Policy Optimization (SB3-contrib's TRPO semantics): conjugate gradient on "
+     "exact Fisher-vector products, a KL-bounded line search",
+     [] {
+       return on_policy<Trpo, TrpoConfig>({"lr", "surrogate", "improvement", "kl", "backtracks",
+                                           "value_loss", "entropy", "grad_norm"},
+                                          &trpo_metrics);
      }},
     {"dqn",
      "batched DQN (CleanRL's dqn.py semantics) and Rainbow's parts: Double, dueling, n-step, "

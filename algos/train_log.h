@@ -36,6 +36,9 @@ struct UpdateStats {
   double lr = 0;
   double policy_loss = 0, value_loss = 0, entropy = 0;
   double approx_kl = 0, clip_fraction = 0, grad_norm = 0;
+  // TRPO: the surrogate E[ratio A] before the step, its gain, and the line
+  // search's backtracks (line_search_steps: no step was taken).
+  double surrogate = 0, improvement = 0, backtracks = 0;
   StateDigest digest;       // of the state after this update
   double wall_seconds = 0;  // since the run started (logging only; set by the caller)
 };

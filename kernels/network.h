@@ -105,6 +105,12 @@ class Network {
   void forward(ThreadPool& pool, const float* input, size_t batch);
   void forward(ThreadPool& pool, const uint8_t* input, size_t batch);
   std::span<const float> output() const;  // batch x output_size() of the last forward
+  // Layer l's output of the last forward (batch x its width): the features a
+  // head reads besides the output (gSDE's noise).
+  std::span<const float> layer_output(size_t l) const {
+    return {outputs_[l].data(), batch_ * layers_[l].out_width};
+  }
+  size_t layer_width(size_t l) const { return layers_[l].out_width; }
 
   // grads() = d(loss)/d(params) for d_output = d(loss)/d(output) of the last
   // forward (batch x output_size()). With want_input_grad, input_grad() holds

@@ -1,7 +1,7 @@
 include(GoogleTest)
 
-add_executable(lockstep_tests test_config.cpp test_golden.cpp test_lunar_lander.cpp test_racing.cpp test_ddpg.cpp test_sac.cpp test_minatar.cpp test_kernels.cpp test_math.cpp test_on_policy.cpp test_paths.cpp
-  test_dqn.cpp test_pinned.cpp test_replay.cpp test_rng.cpp test_state.cpp test_tabular.cpp test_vector_env.cpp)
+add_executable(lockstep_tests test_a3c.cpp test_config.cpp test_golden.cpp test_lunar_lander.cpp test_racing.cpp test_ddpg.cpp test_sac.cpp test_minatar.cpp test_kernels.cpp test_math.cpp test_on_policy.cpp test_paths.cpp
+  test_dqn.cpp test_pinned.cpp test_replay.cpp test_rng.cpp test_state.cpp test_tabular.cpp test_trpo.cpp test_vector_env.cpp)
 target_link_libraries(lockstep_tests PRIVATE lockstep_cli lockstep_kernels lockstep_algos GIF::GIF GTest::gtest_main)
 target_compile_definitions(lockstep_tests PRIVATE LOCKSTEP_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
   LOCKSTEP_CONFIGS="${PROJECT_SOURCE_DIR}/configs")
@@ -116,6 +116,16 @@ learning_test(ppo_pendulum_fast ppo/pendulum_fast.toml --min-return -200)
 learning_test(ppo_mountaincar_continuous ppo/mountaincar_continuous.toml
               --eval-min-return 90 --eval-min-terminated 0.9)
 learning_test(a2c_cartpole a2c/cartpole.toml --min-return 475)
+# TRPO (RL Zoo's settings): CartPole's greedy policy holds 500 steps (measured
+# 500 on seeds 1-3, ~2 s); Pendulum with gSDE at 100k steps (greedy -161 /
+# -206 / -171, ~3 s); the book's MountainCarContinuous reaches the flag.
+learning_test(trpo_cartpole trpo/cartpole.toml --eval-min-return 475)
+learning_test(trpo_pendulum trpo/pendulum.toml --eval-min-return -260)
+learning_test(book_trpo_mountaincar_continuous book/trpo_mountaincar_continuous.toml
+              --eval-min-terminated 0.9)
+# The book's A3C on CartPole-v0 (W = 4, staleness 3): greedy 200 on seeds 1-3
+# at 300k steps (~5 s).
+learning_test(book_a3c_cartpole book/a3c_cartpole.toml --eval-min-return 195)
 # DQN on CartPole: the greedy policy balances the pole for the whole 500 steps.
 learning_test(dqn_cartpole dqn/cartpole.toml --eval-min-return 475)
 # DDPG and TD3 on Pendulum with RLtools-sized 64-64 nets, 12k steps (~4 s on
@@ -180,6 +190,22 @@ bad_train_test(dqn_continuous "env_id: DQN needs discrete actions. Pendulum-v1 h
                ${DQN} --set env_id=Pendulum-v1)
 bad_train_test(dqn_memory "dqn.buffer_size. needs about [0-9.]+ GiB .the replay [0-9.]+ GiB"
                ${DQN} --set dqn.buffer_size=4000000000 --total-steps 8000000000000)
+# TRPO's and A3C's bad input: one line naming the key, no run folder.
+set(TRPO ${CONFIGS}/trpo/cartpole.toml)
+bad_train_test(trpo_delta_zero "--set trpo.target_kl must be > 0, got 0" ${TRPO} --set trpo.target_kl=0)
+bad_train_test(trpo_delta_negative "--set trpo.target_kl must be > 0, got -0.01"
+               ${TRPO} --set trpo.target_kl=-0.01)
+bad_train_test(trpo_cg_zero "--set trpo.cg_iterations must be in \\[1, 1000\\], got 0"
+               ${TRPO} --set trpo.cg_iterations=0)
+bad_train_test(trpo_trunk "key 'net.trunk': TRPO needs separate actor and critic networks"
+               ${TRPO} --set net.trunk=[64])
+set(A3C ${CONFIGS}/book/a3c_cartpole.toml)
+bad_train_test(a3c_staleness_too_large "key 'a3c.staleness' .4. must be below 'a3c.workers' .4."
+               ${A3C} --set a3c.staleness=4)
+bad_train_test(a3c_staleness_negative "--set a3c.staleness must not be negative, got -1"
+               ${A3C} --set a3c.staleness=-1)
+bad_train_test(a3c_workers_zero "--set a3c.workers must be in \\[1, 4096\\], got 0"
+               ${A3C} --set a3c.workers=0)
 
 cli_test(train.ppo_summary 0 "reward threshold 475 (reached at step [0-9]+ |not reached)"
          train ${CONFIGS}/ppo/cartpole.toml --total-steps 20480 --out ${RUNS}/ppo_short --threads 2 --force)
@@ -333,7 +359,9 @@ cli_test(bad.empty_out 2 "--out: 1 required TEXT missing" train ${PPO_CONFIG} --
 cli_test(train.help_config 0 "^ppo.lr = 0.00025$" train --help-config ppo)
 cli_test(train.help_config_checks 0 "^    discount .must be in \\[0, 1\\].$" train --help-config a2c)
 cli_test(train.help_config_tabular 0 "^tabular.alpha = 0.1$" train --help-config tabular)
-cli_test(bad.help_config 2 "unknown algorithm 'c51' .known: ppo, a2c, dqn, ddpg, td3, sac, tabular." train --help-config c51)
+cli_test(bad.help_config 2 "unknown algorithm 'c51' .known: ppo, a2c, a3c, trpo, dqn, ddpg, td3, sac, tabular." train --help-config c51)
+cli_test(train.help_config_trpo 0 "^trpo.cg_iterations = 15$" train --help-config trpo)
+cli_test(train.help_config_a3c 0 "^a3c.staleness = 0$" train --help-config a3c)
 cli_test(train.help_config_dqn 0 "^dqn.double_q = false$" train --help-config dqn)
 cli_test(train.help_config_td3 0 "^td3.twin_critics = true$" train --help-config td3)
 cli_test(train.help_config_sac 0 "^sac.autotune = true$" train --help-config sac)

@@ -9,11 +9,13 @@
 #include <vector>
 
 #include "algos/a2c.h"
+#include "algos/a3c.h"
 #include "algos/ddpg.h"
 #include "algos/dqn.h"
 #include "algos/ppo.h"
 #include "algos/sac.h"
 #include "algos/tabular.h"
+#include "algos/trpo.h"
 #include "engine/thread_pool.h"
 #include "envs/registry.h"
 #include "kernels/network.h"
@@ -194,6 +196,51 @@ TEST(Allocation, PpoAndA2cUpdatesAllocateNothing) {
       const long before = g_allocations.load();
       a2c.train(nullptr);
       EXPECT_EQ(g_allocations.load() - before, 0) << "A2C, " << threads << " threads";
+    }
+  }
+}
+
+// TRPO updates (collection, the policy gradient, CG on Fisher products, the
+// line search, the value fit) and A3C rounds (waves of workers side by side,
+// ordered applications, the version ring) allocate nothing once running.
+TEST(Allocation, TrpoAndA3cUpdatesAllocateNothing) {
+  for (int threads : {1, 2}) {
+    {
+      algos::TrpoConfig c;
+      c.env.env_id = "Pendulum-v1";
+      c.env.num_envs = 16;
+      c.env.shard_size = 16;
+      c.env.normalize_obs = c.env.normalize_reward = true;
+      c.env.max_episode_steps = 50;
+      c.rollout_steps = 32;
+      c.critic_minibatch = 100;  // a short last minibatch
+      c.critic_epochs = 2;
+      c.total_steps = 16 * 32 * 5;
+      ThreadPool pool(threads);
+      algos::Trpo trpo(c, pool);
+      trpo.iterate();
+      trpo.iterate();
+      const long before = g_allocations.load();
+      while (trpo.run().more(0)) trpo.iterate();
+      EXPECT_EQ(g_allocations.load() - before, 0) << "TRPO, " << threads << " threads";
+    }
+    for (size_t staleness : {0, 2}) {
+      algos::A3cConfig c;
+      c.env.env_id = "CartPole-v1";
+      c.env.num_envs = 12;
+      c.workers = 4;
+      c.staleness = staleness;
+      c.net.trunk = {32};
+      c.rollout_steps = 10;
+      c.total_steps = 12 * 10 * 6;
+      ThreadPool pool(threads);
+      algos::A3c a3c(c, pool);
+      a3c.iterate();
+      a3c.iterate();
+      const long before = g_allocations.load();
+      while (a3c.more(0)) a3c.iterate();
+      EXPECT_EQ(g_allocations.load() - before, 0)
+          << "A3C, staleness " << staleness << ", " << threads << " threads";
     }
   }
 }

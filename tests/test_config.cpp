@@ -93,8 +93,8 @@ TEST(Config, ChecksNameTheKeyAndWhereItsValueCameFrom) {
   EXPECT_EQ(error(base + "[ppo]\nlr = -1.0\n"), "x.toml: key 'ppo.lr' must be > 0, got -1");
   EXPECT_EQ(error(base, {"ppo.gamma=1.5"}), "--set ppo.gamma must be in [0, 1], got 1.5");
   EXPECT_EQ(error(base + "[net]\nhead = \"beta\"\n"),
-            "x.toml: key 'net.head' must be \"auto\", \"categorical\", \"gaussian\" or "
-            "\"gaussian_sigma\", got \"beta\"");
+            "x.toml: key 'net.head' must be \"auto\", \"categorical\", \"gaussian\", "
+            "\"gaussian_sigma\" or \"gsde\", got \"beta\"");
   EXPECT_EQ(error(base + "num_envs = 0\n"),
             "x.toml: key 'num_envs' must be in [1, 16777216], got 0");
   EXPECT_EQ(error(base), "");

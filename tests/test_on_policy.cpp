@@ -185,6 +185,74 @@ TEST(OnPolicy, SamplingFollowsThePolicy) {
     EXPECT_NEAR(counts[static_cast<size_t>(a)] / draws, std::exp(ac.log_prob(0, &a)), 0.01);
 }
 
+// gSDE (SB3's use_sde, full_std): the noise phi(s) E holds for
+// gsde_sample_every steps and is redrawn after; over many draws it has the
+// head's variance sigma_k^2 = sum_j phi_j^2 exp(2 log_std_jk) + 1e-6; the
+// log-std matrix's gradient matches differences (the features carry none).
+TEST(OnPolicy, GsdeHoldsItsNoiseAndHasTheHeadsVariance) {
+  ThreadPool pool(1);
+  NetConfig net;
+  net.actor_hidden = {6, 5};
+  net.head = "gsde";
+  net.gsde_sample_every = 4;
+  net.init_log_std = -0.7;
+  const EnvSpec& spec = envs::find_env("Pendulum-v1").spec;
+  ActorCritic ac(net, spec, 2, 2, 5);
+  const std::vector<float> obs = {0.3f, -0.8f, 1.5f, -0.6f, 0.2f, 0.4f};
+  ac.forward(pool, obs.data(), 2);
+  ASSERT_EQ(ac.log_std().size(), 5u);  // latent 5 x 1 action
+  auto action_at = [&](uint64_t vector_step, uint32_t instance, size_t row) {
+    RngStream rng(1, StreamPurpose::Test, instance, ac.sample_position(vector_step));
+    float a = 0;
+    const float lp = ac.sample(row, rng, false, &a);
+    EXPECT_FLOAT_EQ(lp, ac.log_prob(row, &a));
+    return a;
+  };
+  for (uint64_t t = 1; t < 4; ++t) EXPECT_EQ(action_at(t, 0, 0), action_at(0, 0, 0));
+  EXPECT_NE(action_at(4, 0, 0), action_at(3, 0, 0));
+  EXPECT_NE(action_at(0, 1, 0), action_at(0, 0, 0));  // another instance, another matrix
+  // Variance over many stretches, for both rows (two states, two sigmas).
+  float dist[2];
+  for (size_t row = 0; row < 2; ++row) {
+    ac.distribution(row, dist);
+    double sum = 0, sum2 = 0;
+    const int draws = 40000;
+    for (int k = 0; k < draws; ++k) {
+      const double noise = action_at(4 * static_cast<uint64_t>(k), 7, row) - dist[0];
+      sum += noise;
+      sum2 += noise * noise;
+    }
+    const double sigma = std::exp(static_cast<double>(dist[1]));
+    EXPECT_NEAR(sum / draws, 0.0, 4 * sigma / std::sqrt(draws));
+    EXPECT_NEAR(sum2 / draws / (sigma * sigma), 1.0, 0.03) << "row " << row;
+  }
+  // d/d log_std of a log-prob and entropy loss against central differences.
+  const std::vector<float> actions = {0.4f, -1.1f};
+  auto loss = [&] {
+    ac.forward(pool, obs.data(), 2);
+    double l = 0;
+    for (size_t r = 0; r < 2; ++r) l += 0.6 * ac.log_prob(r, &actions[r]) - 0.2 * ac.entropy(r);
+    return l;
+  };
+  loss();
+  ac.zero_policy_grads(2);
+  for (size_t r = 0; r < 2; ++r)
+    ac.policy_loss_row(r, &actions[r], [](float, float) { return std::pair{0.6f, -0.2f}; });
+  ac.backward(pool);
+  const auto blocks = ac.param_blocks();
+  const auto grads = ac.grad_blocks();
+  const std::span<float> log_std = blocks.back(), grad = grads.back();
+  for (size_t i = 0; i < log_std.size(); ++i) {
+    const float saved = log_std[i], h = 1e-3f;
+    log_std[i] = saved + h;
+    const double up = loss();
+    log_std[i] = saved - h;
+    const double down = loss();
+    log_std[i] = saved;
+    EXPECT_NEAR(grad[i], (up - down) / (2 * h), 1e-3) << "log_std " << i;
+  }
+}
+
 // --- GAE -------------------------------------------------------------------------------------
 
 TEST(OnPolicy, GaeMatchesTheRecursionByHand) {
@@ -369,6 +437,19 @@ TEST(OnPolicy, PpoContinuousWithNormalisersIsBitIdenticalForAnyThreadCount) {
   c.minibatches = 6;
   c.total_steps = 24 * 40 * 3;
   c.target_kl = 0.5;
+  expect_same_for_any_threads<Ppo>(c);
+}
+
+TEST(OnPolicy, PpoGsdeIsBitIdenticalForAnyThreadCount) {
+  PpoConfig c;
+  c.env.env_id = "Pendulum-v1";
+  c.env.num_envs = 24;
+  c.env.shard_size = 8;
+  c.net.head = "gsde";
+  c.net.gsde_sample_every = 4;
+  c.rollout_steps = 40;
+  c.minibatches = 6;
+  c.total_steps = 24 * 40 * 3;
   expect_same_for_any_threads<Ppo>(c);
 }
 

@@ -15,11 +15,13 @@
 #include <vector>
 
 #include "algos/a2c.h"
+#include "algos/a3c.h"
 #include "algos/ddpg.h"
 #include "algos/dqn.h"
 #include "algos/ppo.h"
 #include "algos/sac.h"
 #include "algos/tabular.h"
+#include "algos/trpo.h"
 #include "cli/bench_env.h"
 #include "engine/build_info.h"
 #include "envs/registry.h"
@@ -97,6 +99,51 @@ TEST(Pinned, A2cRuns) {
                                       preset(pin.preset, pin.overrides), pin.preset, "a2c"),
                                   threads),
           pin.digest);
+}
+
+// TRPO: RL Zoo's CartPole and Pendulum presets, shortened (the line search
+// takes and refuses steps; Pendulum's continuous head and short last
+// value-fit minibatch).
+TEST(Pinned, TrpoRuns) {
+  if (!default_isa()) GTEST_SKIP();
+  const Pin pins[] = {
+      {"trpo/cartpole.toml", {"total_steps=8192"}, "7b9da677d6eb375da7f16dac560ad73e"},
+      {"trpo/pendulum.toml",
+       {"total_steps=8192", "trpo.critic_minibatch=100"},
+       "42bd9a8038aec70f9b12f1c7c9f0db4d"},
+  };
+  for (const Pin& pin : pins)
+    for (int threads : {1, 2}) {
+      ThreadPool pool(threads);
+      algos::Trpo trpo(runner::read_config_as<algos::TrpoConfig>(preset(pin.preset, pin.overrides),
+                                                                 pin.preset, "trpo"),
+                       pool);
+      while (trpo.run().more(0)) trpo.iterate();
+      expect_pinned(std::string(pin.preset) + ", " + std::to_string(threads) + " threads",
+                    trpo.run().state_digest().total, pin.digest);
+    }
+}
+
+// A3C: the book's CartPole preset (W = 4, staleness 3), and serial (S = 0).
+TEST(Pinned, A3cRuns) {
+  if (!default_isa()) GTEST_SKIP();
+  const Pin pins[] = {
+      {"book/a3c_cartpole.toml", {"total_steps=4000"}, "5dba953cab02535999cb160f91466431"},
+      {"book/a3c_cartpole.toml",
+       {"total_steps=4000", "a3c.staleness=0"},
+       "b167cabbd2bb22c8711944263776697f"},
+  };
+  for (const Pin& pin : pins)
+    for (int threads : {1, 2}) {
+      ThreadPool pool(threads);
+      algos::A3c a3c(runner::read_config_as<algos::A3cConfig>(preset(pin.preset, pin.overrides),
+                                                              pin.preset, "a3c"),
+                     pool);
+      while (a3c.more(0)) a3c.iterate();
+      expect_pinned(std::string(pin.preset) + (pin.overrides.size() > 1 ? " (S = 0)" : "") + ", " +
+                        std::to_string(threads) + " threads",
+                    a3c.state_digest().total, pin.digest);
+    }
 }
 
 // DQN: CleanRL's preset, shortened, plain and with Rainbow's parts (Double,

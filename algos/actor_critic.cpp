@@ -462,6 +462,14 @@ void ActorCritic::fisher_vector_product(ThreadPool& pool, std::span<const float>
   }
 }
 
+double ActorCritic::flops_per_sample(bool policy, bool value, bool with_backward) const {
+  const bool trunk = trunk_ != nullptr;
+  double flops = trunk ? trunk_->flops_per_sample(with_backward) : 0.0;
+  if (policy) flops += actor_->flops_per_sample(with_backward, trunk);
+  if (value) flops += critic_->flops_per_sample(with_backward, trunk);
+  return flops;
+}
+
 std::vector<std::span<float>> ActorCritic::param_blocks() {
   std::vector<std::span<float>> blocks;
   if (trunk_) blocks.push_back(trunk_->params());

@@ -145,6 +145,11 @@ class ActorCritic {
   // collected above.
   void backward(ThreadPool& pool);
 
+  // Multiply-adds x 2 per sample of a pass through the policy and/or the
+  // value network (with a trunk, once through it): the forward alone, or
+  // forward and backward (bench train's GFLOP/s).
+  double flops_per_sample(bool policy, bool value, bool with_backward) const;
+
   // Parameter blocks (trunk, actor, critic, log-std) and their gradients.
   std::vector<std::span<float>> param_blocks();
   std::vector<std::span<float>> grad_blocks();

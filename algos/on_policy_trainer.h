@@ -11,7 +11,8 @@
 
 namespace lockstep::algos {
 
-// `Algo` (Ppo, A2c) has iterate() -> UpdateStats, run(); `metrics` maps an
+// `Algo` (Ppo, A2c, Trpo) has iterate() -> UpdateStats, run() and
+// network_flops_per_update(); `metrics` maps an
 // update's stats to the log row named by `names`.
 template <class Algo, class Config>
 class OnPolicyTrainer final : public Trainer {
@@ -42,6 +43,7 @@ class OnPolicyTrainer final : public Trainer {
   std::vector<BufferView> state() override { return algo_.run().state_buffers(); }
   Digest128 param_digest() const override { return run().agent.param_digest(); }
   const PhaseTimes& times() const override { return run().times; }
+  double network_flops_per_iteration() const override { return algo_.network_flops_per_update(); }
 
  private:
   const OnPolicyRun& run() const { return const_cast<Algo&>(algo_).run(); }

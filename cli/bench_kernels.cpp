@@ -12,6 +12,7 @@
 #include <fstream>
 #include <functional>
 
+#include "engine/build_info.h"
 #include "engine/rng.h"
 #include "engine/thread_pool.h"
 #include "kernels/network.h"
@@ -168,13 +169,15 @@ int bench_kernels_command(int threads, double seconds, bool json) {
   const double peak = peak_gflops(used), measured = measured_fma_gflops(used);
   if (json) {
     std::printf(
-        "{\"threads\": %d, \"peak_gflops_nominal\": %.1f, \"peak_gflops_measured\": %.1f, "
-        "\"load_avg\": \"%s\", \"cases\": [",
-        used, peak, measured, load_average().c_str());
+        "{\"threads\": %d, \"isa\": \"%s\", \"peak_gflops_nominal\": %.1f, "
+        "\"peak_gflops_measured\": %.1f, \"load_avg\": \"%s\", \"cases\": [",
+        used, build_info::kIsa, peak, measured, load_average().c_str());
     for (size_t k = 0; k < results.size(); ++k) {
       const auto& r = results[k];
-      std::printf("%s{\"name\": \"%s\", \"batch\": %zu, \"samples_per_s\": %.1f, \"gflops\": %.3f",
-                  k ? ", " : "", r.name.c_str(), r.batch, r.samples_per_s, r.gflops);
+      std::printf(
+          "%s{\"name\": \"%s\", \"batch\": %zu, \"samples_per_s\": %.1f, \"gflops\": %.3f, "
+          "\"of_measured_peak\": %.3f",
+          k ? ", " : "", r.name.c_str(), r.batch, r.samples_per_s, r.gflops, r.gflops / measured);
       if (r.baseline_samples_per_s > 0)
         std::printf(", \"unfused_samples_per_s\": %.1f, \"fused_over_unfused\": %.3f",
                     r.baseline_samples_per_s, r.samples_per_s / r.baseline_samples_per_s);
@@ -184,13 +187,15 @@ int bench_kernels_command(int threads, double seconds, bool json) {
     return 0;
   }
   std::printf(
-      "kernels (networks: forward + backward), %d threads; float32 FMA peak %.0f GFLOP/s nominal "
-      "(cpu MHz x 32 FLOP/cycle), %.0f GFLOP/s measured (load average %s)\n",
-      used, peak, measured, load_average().c_str());
-  std::printf("  %-42s %6s %14s %9s %16s %7s\n", "case", "batch", "samples/s", "GFLOP/s",
-              "unfused samples/s", "ratio");
+      "kernels (networks: forward + backward), %d threads, %s build; float32 FMA peak %.0f "
+      "GFLOP/s nominal (cpu MHz x 32 FLOP/cycle), %.0f GFLOP/s measured (load average %s); "
+      "'of peak': of the measured\n",
+      used, build_info::kIsa, peak, measured, load_average().c_str());
+  std::printf("  %-42s %6s %14s %9s %8s %16s %7s\n", "case", "batch", "samples/s", "GFLOP/s",
+              "of peak", "unfused samples/s", "ratio");
   for (const auto& r : results) {
-    std::printf("  %-42s %6zu %14.0f %9.2f", r.name.c_str(), r.batch, r.samples_per_s, r.gflops);
+    std::printf("  %-42s %6zu %14.0f %9.2f %7.0f%%", r.name.c_str(), r.batch, r.samples_per_s,
+                r.gflops, 100 * r.gflops / measured);
     if (r.baseline_samples_per_s > 0)
       std::printf(" %16.0f %7.2f", r.baseline_samples_per_s,
                   r.samples_per_s / r.baseline_samples_per_s);

@@ -24,8 +24,12 @@ int bench_train_command(const BenchTrainOptions& options) {
         r.algo.c_str(), r.env_id.c_str(), r.num_envs, r.threads, r.warmup_updates, r.updates,
         r.steps, r.wall_seconds, r.steps_per_second);
     for (const auto& [phase, share] : r.phase_shares) std::printf("\"%s\": %.4f, ", phase, share);
-    std::printf("\"untimed\": %.4f}, \"load_avg\": \"%s\"}\n", r.untimed_share,
-                load_average().c_str());
+    std::printf("\"untimed\": %.4f}", r.untimed_share);
+    if (r.network_gflop > 0)
+      std::printf(
+          ", \"network_gflop\": %.4f, \"network_gflops\": %.3f, \"measured_peak_gflops\": %.1f",
+          r.network_gflop, r.network_gflops, measured_fma_gflops(r.threads));
+    std::printf(", \"load_avg\": \"%s\"}\n", load_average().c_str());
     return 0;
   }
   std::printf("%s on %s: %zu instances, %d threads, %zu updates after %zu warm-up\n",
@@ -34,6 +38,13 @@ int bench_train_command(const BenchTrainOptions& options) {
               r.steps, r.wall_seconds, load_average().c_str());
   for (const auto& [phase, share] : r.phase_shares) std::printf(" %s %.1f%%,", phase, 100 * share);
   std::printf(" untimed %.1f%%\n", 100 * r.untimed_share);
+  if (r.network_gflop > 0) {
+    const double peak = measured_fma_gflops(r.threads);
+    std::printf(
+        "  networks: %.3g GFLOP forward and backward, %.1f GFLOP/s over those phases (%.0f%% of "
+        "the %.0f GFLOP/s FMA peak measured on %d threads)\n",
+        r.network_gflop, r.network_gflops, 100 * r.network_gflops / peak, peak, r.threads);
+  }
   return 0;
 }
 

@@ -104,6 +104,11 @@ BenchTrainResult bench_train(io::Config& config, const BenchTrainOptions& o) {
     seconds /= r.wall_seconds;
   }
   r.untimed_share = (r.wall_seconds - timed) / r.wall_seconds;
+  const double network_seconds =
+      (after.forward - before.forward) + (after.backward - before.backward);
+  r.network_gflop = trainer->network_flops_per_iteration() * static_cast<double>(o.updates) * 1e-9;
+  if (r.network_gflop > 0 && network_seconds > 0)
+    r.network_gflops = r.network_gflop / network_seconds;
   r.steps = static_cast<double>(trainer->steps() - steps_before);
   r.steps_per_second = r.steps / r.wall_seconds;
   return r;

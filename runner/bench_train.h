@@ -27,6 +27,10 @@ struct BenchTrainResult {
   double steps = 0, wall_seconds = 0, steps_per_second = 0;
   std::vector<std::pair<const char*, double>> phase_shares;  // of the wall time
   double untimed_share = 0;
+  // The network passes' multiply-adds x 2 over the timed iterations (0: the
+  // algorithm does not count them), and their rate over the forward and
+  // backward phases' time.
+  double network_gflop = 0, network_gflops = 0;
 };
 
 // `config`: any registered algorithm's (its `algo` key); the budget is set to

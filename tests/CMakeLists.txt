@@ -211,6 +211,8 @@ cli_test(train.ppo_summary 0 "reward threshold 475 (reached at step [0-9]+ |not 
          train ${CONFIGS}/ppo/cartpole.toml --total-steps 20480 --out ${RUNS}/ppo_short --threads 2 --force)
 cli_test(bench_train_json 0 "\"steps_per_s\": [0-9.]+, \"share\": \\{\"env\""
          bench train ${CONFIGS}/ppo/cartpole.toml --warmup 1 --updates 2 --json)
+cli_test(bench_train_flops 0 "\"network_gflop\": [0-9.]+, \"network_gflops\": [0-9.]+, \"measured_peak_gflops\": [0-9.]+"
+         bench train ${CONFIGS}/ppo/cartpole.toml --warmup 1 --updates 2 --json)
 cli_test(bench_replay_json 0 "\"n_step\": 3, \"prioritized\": true, \"batch\": 32, \"bytes\": [0-9]+, \"fill_rows_per_s\""
          bench replay --rows 10000 --n-step 3 --prioritized --seconds 0.05 --json)
 cli_test(bad.bench_replay_rows 2 "--rows: fewer than n_step . frame_stack steps"

@@ -153,6 +153,19 @@ TEST(OnPolicy, OutputHeadsCanBeDrawnFromASmallUniform) {
                InputError);
 }
 
+// The FLOP count bench train divides by: 2 x the multiply-adds of CleanRL's
+// CartPole nets, counted by hand (actor 4-64-64-2, critic 4-64-64-1).
+TEST(OnPolicy, FlopsPerSampleCountTheLayers) {
+  NetConfig net;
+  ActorCritic ac(net, envs::find_env("CartPole-v1").spec, 4, 4, 1);
+  const double actor = 2.0 * (4 * 64 + 64 * 64 + 64 * 2), critic = 2.0 * (4 * 64 + 64 * 64 + 64);
+  EXPECT_EQ(ac.flops_per_sample(true, false, false), actor);
+  EXPECT_EQ(ac.flops_per_sample(true, true, false), actor + critic);
+  // Backward: dW for every layer, dX for all but the first.
+  const double actor_backward = 2.0 * (4 * 64 + 64 * 64 + 64 * 2) + 2.0 * (64 * 64 + 64 * 2);
+  EXPECT_EQ(ac.flops_per_sample(true, false, true), actor + actor_backward);
+}
+
 TEST(OnPolicy, HeadMustFitTheActionSpace) {
   NetConfig net;
   net.head = "gaussian";

@@ -12,6 +12,7 @@
 
 #include "algos/on_policy_trainer.h"
 #include "engine/error.h"
+#include "engine/rng.h"
 
 namespace lockstep::algos {
 
@@ -42,11 +43,8 @@ const A3cConfig& checked(const A3cConfig& c) {
 // Worker w's streams: its own seed, so that no two workers' instances share
 // a reset, sampling or noise stream (each worker numbers its instances from 0).
 uint64_t worker_seed(uint64_t seed, size_t worker) {
-  if (worker == 0) return seed;                              // one worker: A2C's streams
-  uint64_t z = seed + 0x9E3779B97F4A7C15ull * (worker + 1);  // splitmix64's finaliser
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
+  if (worker == 0) return seed;  // one worker: A2C's streams
+  return splitmix64_mix(seed + 0x9E3779B97F4A7C15ull * (worker + 1));
 }
 
 EnvConfig worker_env(const A3cConfig& c) {

@@ -40,6 +40,15 @@ enum class StreamPurpose : uint32_t {
   Test = 0xFFFF,       // unit tests
 };
 
+// splitmix64's finaliser: a 64-bit mix for keys and derived seeds (not a stream).
+inline uint64_t splitmix64_mix(uint64_t x) {
+  x ^= x >> 30;
+  x *= 0xbf58476d1ce4e5b9ull;
+  x ^= x >> 27;
+  x *= 0x94d049bb133111ebull;
+  return x ^ (x >> 31);
+}
+
 inline std::array<uint32_t, 4> philox_block(uint64_t seed, uint32_t purpose, uint32_t index,
                                             uint64_t block) {
   using Philox = r123::Philox4x32;

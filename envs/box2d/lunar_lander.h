@@ -279,13 +279,7 @@ struct LunarLander {
     std::copy(pose.begin(), pose.end(), &lander_pose[i * 6]);
   }
 
-  static uint64_t mix(uint64_t x) {  // splitmix64's finaliser
-    x ^= x >> 30;
-    x *= 0xbf58476d1ce4e5b9ull;
-    x ^= x >> 27;
-    x *= 0x94d049bb133111ebull;
-    return x ^ (x >> 31);
-  }
+  static uint64_t mix(uint64_t x) { return splitmix64_mix(x); }
   static uint64_t action_bits(Action a) {
     if constexpr (kContinuous) {
       uint32_t bits;

@@ -54,11 +54,6 @@ class A2c {
 
   // The run's state: environments, agent, optimiser, counters, timings.
   OnPolicyRun& run() { return run_; }
-  // Collection, then one forward and backward pass over the rollout.
-  double network_flops_per_update() const {
-    return run_.collection_flops() + static_cast<double>(config_.steps_per_update()) *
-                                         run_.agent.flops_per_sample(true, true, true);
-  }
 
  private:
   UpdateStats optimise();

@@ -99,6 +99,12 @@ const EnvSpec& A3c::env_spec() const {
   return workers_.front()->env.spec();
 }
 
+double A3c::network_flops_done() const {
+  double flops = global_.flops_done();
+  for (const auto& worker : workers_) flops += worker->agent.flops_done();
+  return flops;
+}
+
 bool A3c::more(uint64_t until_steps) const {
   return round() < total_rounds_ && (until_steps == 0 || steps() < until_steps) &&
          (config_.total_episodes == 0 || episodes_done() < config_.total_episodes);
@@ -230,6 +236,7 @@ class A3cTrainer final : public Trainer {
   std::vector<BufferView> state() override { return a3c_.state_buffers(); }
   Digest128 param_digest() const override { return const_cast<A3c&>(a3c_).global().param_digest(); }
   const PhaseTimes& times() const override { return a3c_.times(); }
+  double network_flops_done() const override { return a3c_.network_flops_done(); }
 
  private:
   A3c a3c_;

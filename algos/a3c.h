@@ -86,6 +86,7 @@ class A3c {
   ActorCritic& global() { return global_; }
   std::span<const EpisodeRecord> episodes() const { return episodes_; }  // of the last round
   const PhaseTimes& times() const { return times_; }
+  double network_flops_done() const;  // the global network's and every worker's
   // The global network, its optimiser, the version ring, every worker's
   // environments and the counters.
   std::vector<BufferView> state_buffers();

@@ -470,6 +470,10 @@ double ActorCritic::flops_per_sample(bool policy, bool value, bool with_backward
   return flops;
 }
 
+double ActorCritic::flops_done() const {
+  return (trunk_ ? trunk_->flops_done() : 0.0) + actor_->flops_done() + critic_->flops_done();
+}
+
 std::vector<std::span<float>> ActorCritic::param_blocks() {
   std::vector<std::span<float>> blocks;
   if (trunk_) blocks.push_back(trunk_->params());

@@ -149,6 +149,8 @@ class ActorCritic {
   // value network (with a trunk, once through it): the forward alone, or
   // forward and backward (bench train's GFLOP/s).
   double flops_per_sample(bool policy, bool value, bool with_backward) const;
+  // The networks' count of every pass run so far (Network::flops_done).
+  double flops_done() const;
 
   // Parameter blocks (trunk, actor, critic, log-std) and their gradients.
   std::vector<std::span<float>> param_blocks();

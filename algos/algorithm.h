@@ -60,9 +60,10 @@ class Trainer {
   virtual std::vector<BufferView> state() = 0;
   virtual Digest128 param_digest() const = 0;  // the parameters alone (the summary's digest)
   virtual const PhaseTimes& times() const = 0;
-  // Multiply-adds x 2 of the network passes (forward and backward) of one
-  // iteration, counted from the layer shapes; 0: not counted.
-  virtual double network_flops_per_iteration() const { return 0; }
+  // Multiply-adds x 2 of every network pass (forward, backward, JVP) run so
+  // far, counted by the networks from their layer shapes (bench train's
+  // GFLOP/s); 0: not counted. A statistic: in no state, no digest.
+  virtual double network_flops_done() const { return 0; }
   virtual RunReport report() { return {}; }
   // An off-policy learner's replay buffer (`export --source replay` reads it
   // after a checkpoint is loaded into state()); null for the others.

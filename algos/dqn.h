@@ -172,6 +172,7 @@ class DqnTrainer final : public Trainer {
   std::vector<BufferView> state() override { return state_; }
   Digest128 param_digest() const override { return online_.param_digest(); }
   const PhaseTimes& times() const override { return times_; }
+  double network_flops_done() const override { return online_.flops_done() + target_.flops_done(); }
   const ReplayBuffer* replay() const override { return &replay_; }
 
  private:

@@ -122,13 +122,6 @@ void OnPolicyRun::collect() {
   compute_gae(rollout, config.gamma, config.gae_lambda, pool, config.env.shard_size);
 }
 
-double OnPolicyRun::collection_flops() const {
-  const auto steps = static_cast<double>(config.steps_per_update());
-  const auto envs = static_cast<double>(config.env.num_envs);
-  return steps * agent.flops_per_sample(true, true, false) +
-         envs * agent.flops_per_sample(false, true, false);
-}
-
 UpdateStats OnPolicyRun::count(UpdateStats stats) {
   stats.update = ++counters[0];
   stats.steps = steps();

@@ -77,9 +77,6 @@ struct OnPolicyRun {
   bool more(uint64_t until_steps) const;
   // T steps on N instances, then GAE; `episodes` holds the episodes that ended.
   void collect();
-  // The network FLOPs of collect(): the policy's and the critic's forward
-  // passes on every step's observations, and the critic's on the last ones.
-  double collection_flops() const;
   // Counts the update; its stats with the update number, steps and state digest.
   UpdateStats count(UpdateStats stats);
   uint64_t update() const { return counters[0]; }  // updates done

@@ -11,9 +11,8 @@
 
 namespace lockstep::algos {
 
-// `Algo` (Ppo, A2c, Trpo) has iterate() -> UpdateStats, run() and
-// network_flops_per_update(); `metrics` maps an
-// update's stats to the log row named by `names`.
+// `Algo` (Ppo, A2c, Trpo) has iterate() -> UpdateStats and run(); `metrics`
+// maps an update's stats to the log row named by `names`.
 template <class Algo, class Config>
 class OnPolicyTrainer final : public Trainer {
  public:
@@ -43,7 +42,7 @@ class OnPolicyTrainer final : public Trainer {
   std::vector<BufferView> state() override { return algo_.run().state_buffers(); }
   Digest128 param_digest() const override { return run().agent.param_digest(); }
   const PhaseTimes& times() const override { return run().times; }
-  double network_flops_per_iteration() const override { return algo_.network_flops_per_update(); }
+  double network_flops_done() const override { return run().agent.flops_done(); }
 
  private:
   const OnPolicyRun& run() const { return const_cast<Algo&>(algo_).run(); }

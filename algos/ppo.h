@@ -44,13 +44,6 @@ class Ppo {
 
   // The run's state: environments, agent, optimiser, counters, timings.
   OnPolicyRun& run() { return run_; }
-  // Collection, then `epochs` forward and backward passes over the rollout
-  // (all of them: an early stop on target_kl is not foreseen).
-  double network_flops_per_update() const {
-    return run_.collection_flops() +
-           static_cast<double>(config_.epochs * config_.steps_per_update()) *
-               run_.agent.flops_per_sample(true, true, true);
-  }
 
  private:
   UpdateStats optimise();

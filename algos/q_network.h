@@ -95,6 +95,11 @@ class QNetwork {
   uint64_t noise_words() const;
   std::vector<BufferView> state_buffers(const std::string& prefix);
   Digest128 param_digest() const;
+  // Its networks' count of every pass run so far (Network::flops_done).
+  double flops_done() const {
+    return (trunk_ ? trunk_->flops_done() : 0.0) + (value_ ? value_->flops_done() : 0.0) +
+           (advantage_ ? advantage_->flops_done() : 0.0);
+  }
 
  private:
   QNetSpec spec_;

@@ -136,6 +136,10 @@ class SacTrainer final : public Trainer {
   std::vector<BufferView> state() override { return state_; }
   Digest128 param_digest() const override;
   const PhaseTimes& times() const override { return times_; }
+  double network_flops_done() const override {
+    return actor_.flops_done() + critic_.flops_done() + critic2_.flops_done() +
+           critic_target_.flops_done() + critic2_target_.flops_done();
+  }
   const ReplayBuffer* replay() const override { return &replay_; }
 
  private:

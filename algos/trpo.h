@@ -86,9 +86,6 @@ class Trpo {
   // One update (a rollout, the policy's step, the value fit), counted; its stats.
   UpdateStats iterate();
   OnPolicyRun& run() { return run_; }
-  // Not counted: the conjugate gradient's and the line search's passes vary
-  // from update to update.
-  double network_flops_per_update() const { return 0; }
 
  private:
   void policy_step(UpdateStats& stats);

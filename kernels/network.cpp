@@ -199,16 +199,21 @@ Network::Network(NetSpec spec, size_t max_batch, size_t shard_size, uint64_t see
   scratch_.assign(shards, Buffer(scratch));
 }
 
-double Network::flops_per_sample(bool with_backward, bool input_grad) const {
-  double forward = 0, backward = 0;
-  for (size_t l = 0; l < layers_.size(); ++l) {
+double Network::gemm_flops(size_t first_layer) const {
+  double flops = 0;
+  for (size_t l = first_layer; l < layers_.size(); ++l) {
     const Layer& L = layers_[l];
-    const double gemm = 2.0 * static_cast<double>(L.positions * L.patch * L.spec.units);
-    forward += gemm;
-    backward += gemm;                           // dW
-    if (l > 0 || input_grad) backward += gemm;  // dX
+    flops += 2.0 * static_cast<double>(L.positions * L.patch * L.spec.units);
   }
-  return with_backward ? forward + backward : forward;
+  return flops;
+}
+
+double Network::backward_flops(bool input_grad, bool param_grads) const {
+  return (param_grads ? gemm_flops(0) : 0.0) + gemm_flops(input_grad ? 0 : 1);  // dW, dX
+}
+
+double Network::flops_per_sample(bool with_backward, bool input_grad) const {
+  return gemm_flops(0) + (with_backward ? backward_flops(input_grad, true) : 0.0);
 }
 
 std::span<const float> Network::output() const {
@@ -234,6 +239,7 @@ void Network::forward_impl(ThreadPool& pool, const In* input, size_t batch) {
   batch_ = batch;
   input_is_uint8_ = std::is_same_v<In, uint8_t>;
   if constexpr (std::is_same_v<In, float>) input_ = input;
+  flops_done_ += static_cast<double>(batch) * gemm_flops(0);
   pool.for_each_shard(batch, shard_size_,
                       [&](size_t, size_t begin, size_t end) { forward_shard(input, begin, end); });
 }
@@ -245,6 +251,7 @@ void Network::begin_forward(const float* input, size_t batch) {
   batch_ = batch;
   input_is_uint8_ = false;
   input_ = input;
+  flops_done_ += static_cast<double>(batch) * gemm_flops(0);
 }
 
 // im2col of samples [begin, end) of an NHWC image batch into `cols`, which
@@ -312,6 +319,7 @@ void Network::begin_backward(const float* d_output, bool want_input_grad, bool w
   d_output_ = d_output;
   want_input_grad_ = want_input_grad;
   want_param_grads_ = want_param_grads;
+  flops_done_ += static_cast<double>(batch_) * backward_flops(want_input_grad, want_param_grads);
 }
 
 void Network::reduce_grads(size_t begin, size_t end) {
@@ -445,6 +453,8 @@ void Network::jvp(ThreadPool& pool, std::span<const float> direction, std::span<
   if (direction.size() != params_.size() || tangent.size() != batch_ * output_size())
     throw InputError(spec_.name + ": jvp takes a direction of " + std::to_string(params_.size()) +
                      " and a tangent of " + std::to_string(batch_ * output_size()) + " floats");
+  // x V_W for every layer, dx W for all but the first (its input has no tangent).
+  flops_done_ += static_cast<double>(batch_) * (gemm_flops(0) + gemm_flops(1));
   pool.for_each_shard(batch_, shard_size_, [&](size_t, size_t begin, size_t end) {
     jvp_shard(direction.data(), tangent.data(), begin, end);
   });

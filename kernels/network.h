@@ -99,6 +99,10 @@ class Network {
   // Multiply-adds x 2 per sample: forward GEMMs, and forward + backward (dW for
   // every layer, dX for all but the first unless the input gradient is wanted).
   double flops_per_sample(bool with_backward, bool input_grad = false) const;
+  // The same count over every pass this net has run (forward, backward,
+  // input gradient, JVP) at its batch: what `bench train` divides by the
+  // network phases' time. A statistic, in no state and no digest.
+  double flops_done() const { return flops_done_; }
 
   // input: batch x input_size(), row-major. A float input is read in place:
   // keep it unchanged until backward() / jvp() of this forward are done.
@@ -158,6 +162,8 @@ class Network {
                       bool want_param_grads = true);
   void jvp_shard(const float* direction, float* tangent, size_t begin, size_t end);
   size_t shard_slot(size_t begin) const { return begin / shard_size_; }
+  double gemm_flops(size_t first_layer) const;  // per sample, layers first_layer.. (x2)
+  double backward_flops(bool input_grad, bool param_grads) const;
   // The first layer's float input: the caller's, or the scaled uint8 copy.
   const float* first_input() const { return input_is_uint8_ ? input_copy_.data() : input_; }
 
@@ -182,6 +188,7 @@ class Network {
   bool want_input_grad_ = false, want_param_grads_ = true;
   const float* input_ = nullptr;     // the last forward's float input
   const float* d_output_ = nullptr;  // the current backward's output gradient
+  double flops_done_ = 0;
 };
 
 // Networks of one shard size run side by side, one parallel region a pass

@@ -85,6 +85,7 @@ BenchTrainResult bench_train(io::Config& config, const BenchTrainOptions& o) {
   }
   const algos::PhaseTimes before = trainer->times();
   const uint64_t steps_before = trainer->steps();
+  const double flops_before = trainer->network_flops_done();
   const auto start = Clock::now();
   for (size_t k = 0; k < o.updates; ++k) iterate();
   r.wall_seconds = std::chrono::duration<double>(Clock::now() - start).count();
@@ -106,7 +107,7 @@ BenchTrainResult bench_train(io::Config& config, const BenchTrainOptions& o) {
   r.untimed_share = (r.wall_seconds - timed) / r.wall_seconds;
   const double network_seconds =
       (after.forward - before.forward) + (after.backward - before.backward);
-  r.network_gflop = trainer->network_flops_per_iteration() * static_cast<double>(o.updates) * 1e-9;
+  r.network_gflop = (trainer->network_flops_done() - flops_before) * 1e-9;
   if (r.network_gflop > 0 && network_seconds > 0)
     r.network_gflops = r.network_gflop / network_seconds;
   r.steps = static_cast<double>(trainer->steps() - steps_before);

@@ -213,6 +213,12 @@ cli_test(bench_train_json 0 "\"steps_per_s\": [0-9.]+, \"share\": \\{\"env\""
          bench train ${CONFIGS}/ppo/cartpole.toml --warmup 1 --updates 2 --json)
 cli_test(bench_train_flops 0 "\"network_gflop\": [0-9.]+, \"network_gflops\": [0-9.]+, \"measured_peak_gflops\": [0-9.]+"
          bench train ${CONFIGS}/ppo/cartpole.toml --warmup 1 --updates 2 --json)
+# Off-policy learners count their passes too (acting, targets, updates).
+foreach(preset dqn/cartpole_cleanrl td3/pendulum_rltools sac/pendulum_rltools)
+  string(REPLACE "/" "_" name ${preset})
+  cli_test(bench_train_flops_${name} 0 "\"network_gflop\": [0-9.]*[1-9][0-9.]*, \"network_gflops\": [0-9.]*[1-9]"
+           bench train ${CONFIGS}/${preset}.toml --warmup 1 --warmup-seconds 0 --updates 1 --json)
+endforeach()
 cli_test(bench_replay_json 0 "\"n_step\": 3, \"prioritized\": true, \"batch\": 32, \"bytes\": [0-9]+, \"fill_rows_per_s\""
          bench replay --rows 10000 --n-step 3 --prioritized --seconds 0.05 --json)
 cli_test(bad.bench_replay_rows 2 "--rows: fewer than n_step . frame_stack steps"

@@ -231,6 +231,38 @@ std::vector<StateDigest> chain(DqnTrainer& trainer, uint64_t iterations) {
   return digests;
 }
 
+// bench train's count (network_flops_done), by hand: greedy acting is one
+// online forward of every instance a vector step; an update of Double DQN is
+// the online net's forward on s' and on s, its backward (no input gradient),
+// and the target net's forward on s'.
+TEST(Dqn, NetworkPassesAreCountedAsTheyRun) {
+  DqnConfig c;
+  c.env.env_id = "CartPole-v1";
+  c.env.num_envs = 2;
+  c.total_steps = 400;
+  c.iteration_steps = 200;
+  c.net.hidden = {120, 84};
+  c.epsilon_start = c.epsilon_mid = c.epsilon_end = 0;  // every step greedy
+  c.buffer_size = 1000;
+  c.batch_size = 16;
+  c.learning_starts = 100;
+  c.train_every = 10;
+  c.double_q = true;
+  ThreadPool pool(2);
+  DqnTrainer trainer(c, pool);
+  const double forward = 2.0 * (4 * 120 + 120 * 84 + 84 * 2);
+  const double backward = forward + 2.0 * (120 * 84 + 84 * 2);  // dW, and dX above layer 0
+  double updates = 0;
+  while (trainer.more(0)) {
+    trainer.iterate();
+    updates += trainer.metrics()[3];
+  }
+  EXPECT_GT(updates, 0);
+  const double vector_steps = 400 / 2;
+  EXPECT_EQ(trainer.network_flops_done(),
+            vector_steps * 2 * forward + updates * 16 * (3 * forward + backward));
+}
+
 TEST(Dqn, SameBitsForAnyThreadCountAndAfterAResumeFromAFullPrioritisedReplay) {
   const DqnConfig c = small_run();
   ThreadPool one(1), two(2);

@@ -166,6 +166,32 @@ TEST(OnPolicy, FlopsPerSampleCountTheLayers) {
   EXPECT_EQ(ac.flops_per_sample(true, false, true), actor + actor_backward);
 }
 
+// The running count bench train reads (ActorCritic::flops_done): one PPO
+// update is the collection's forward passes (policy and value on every step,
+// the value on the last observations) plus `epochs` forward and backward
+// passes over the rollout.
+TEST(OnPolicy, PassesAreCountedAsTheyRun) {
+  PpoConfig c;
+  c.env.env_id = "CartPole-v1";
+  c.env.num_envs = 8;
+  c.rollout_steps = 16;
+  c.epochs = 3;
+  c.minibatches = 4;
+  c.total_steps = 8 * 16 * 2;
+  ThreadPool pool(2);
+  Ppo ppo(c, pool);
+  const ActorCritic& ac = ppo.run().agent;
+  EXPECT_EQ(ac.flops_done(), 0.0);
+  const double rows = 8 * 16;
+  const double per_update = rows * ac.flops_per_sample(true, true, false) +
+                            8 * ac.flops_per_sample(false, true, false) +
+                            3 * rows * ac.flops_per_sample(true, true, true);
+  ppo.iterate();
+  EXPECT_EQ(ac.flops_done(), per_update);
+  ppo.iterate();
+  EXPECT_EQ(ac.flops_done(), 2 * per_update);
+}
+
 TEST(OnPolicy, HeadMustFitTheActionSpace) {
   NetConfig net;
   net.head = "gaussian";

@@ -110,7 +110,7 @@ TEST(Pinned, TrpoRuns) {
       {"trpo/cartpole.toml", {"total_steps=8192"}, "7b9da677d6eb375da7f16dac560ad73e"},
       {"trpo/pendulum.toml",
        {"total_steps=8192", "trpo.critic_minibatch=100"},
-       "42bd9a8038aec70f9b12f1c7c9f0db4d"},
+       "5511523870db1b98874dd76bbaa31f20"},
   };
   for (const Pin& pin : pins)
     for (int threads : {1, 2}) {

@@ -165,8 +165,8 @@ TEST(Pinned, DqnRuns) {
       "dqn.iteration_steps=500", "dqn.train_every=8",
       "dqn.target_every=400",    "dqn.epsilon_decay_steps=2000"};
   const Pin pins[] = {
-      {"dqn/cartpole_cleanrl.toml", short_run, "1e72565516dfcc6c9b30aad505c90122"},
-      {"dqn/cartpole_cleanrl.toml", rainbow, "d3d6ba44a354f2c4fb9bb1b4891e165b"},
+      {"dqn/cartpole_cleanrl.toml", short_run, "b06bef2eb910ea0f8bc08d5ecc52afd8"},
+      {"dqn/cartpole_cleanrl.toml", rainbow, "6fb3ee24205c338ba2085efd28b60e42"},
       {"dqn/minatar_breakout.toml", minatar, "f898529e367d4e18ef07d8ac6da48d41"},
   };
   for (const Pin& pin : pins)

@@ -192,7 +192,7 @@ void QNetwork::backward(ThreadPool& pool, const float* d_q) {
   value_->backward(pool, d_value_.data(), true);
   advantage_->backward(pool, d_advantage_.data(), true);
   const auto dv = value_->input_grad(), da = advantage_->input_grad();
-  const size_t width = spec_.hidden.back();
+  const size_t width = trunk_->output_size();  // hidden may be empty: conv features alone
   for (size_t k = 0; k < batch * width; ++k) d_features_[k] = dv[k] + da[k];
   trunk_->backward(pool, d_features_.data());
   for (NoisyLayers& n : noisy_) n.map_grads();

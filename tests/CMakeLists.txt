@@ -357,6 +357,12 @@ cli_test(bad.envcheck_racing 2 "Racing-v0 has no golden transitions to replay: i
          envcheck Racing-v0 ${DATA}/cartpole_transitions.csv)
 cli_test(bench_env_racing 0 "Racing-v0 \\(exact physics\\): 64 instances"
          bench env Racing-v0 --num-envs 64 --steps 20 --threads 2)
+# The book's Rainbow (all six parts on the pixel pipeline, a dueling head
+# straight on the convolutions): a few updates, through the runner.
+cli_test(train.book_rainbow_breakout 0 "done: 300 steps"
+         train ${CONFIGS}/book/rainbow_breakout.toml --total-steps 300 --set dqn.learning_starts=200
+         --set dqn.buffer_size=1000 --set dqn.iteration_steps=100 --threads 2
+         --out ${CMAKE_CURRENT_BINARY_DIR}/runs/book_rainbow --force)
 bad_train_test(pixel_buffer_too_large "dqn.buffer_size. needs about 658.5 GiB .the replay"
                ${CONFIGS}/book/dqn_breakout.toml --set dqn.buffer_size=100000000)
 bad_train_test(no_env_id "no_env_id.toml: key 'env_id' is required" ${DATA}/bad/no_env_id.toml)

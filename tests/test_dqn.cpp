@@ -113,13 +113,12 @@ TEST(Dqn, TheDuelingHeadIsValuePlusCentredAdvantage) {
 }
 
 // d(sum_b,a c_ba Q_ba)/d(theta) by backward() against central differences.
-void gradcheck(bool dueling, size_t atoms = 1, bool noisy = false) {
+void gradcheck(const QNetSpec& s, const std::vector<float>& obs) {
   ThreadPool pool(1);
-  QNetSpec s = spec(dueling, atoms);
-  s.noisy = noisy;
+  const size_t atoms = s.atoms;
+  const bool dueling = s.dueling;
   QNetwork net(s, 3, 2, 11, "q");
   const RngStream noise(5, StreamPurpose::Test, 0);  // the same draw for every evaluation
-  const std::vector<float> obs = {0.1f, -0.2f, 0.3f, 1.0f, 0.5f, -0.7f, -0.4f, 0.2f, 0.9f};
   std::vector<float> c(3 * 4 * atoms);
   for (size_t k = 0; k < c.size(); ++k) c[k] = 0.3f * static_cast<float>(k % 5) - 0.5f;
   auto loss = [&] {
@@ -152,12 +151,34 @@ void gradcheck(bool dueling, size_t atoms = 1, bool noisy = false) {
   EXPECT_GT(checked, 30u);
 }
 
+void gradcheck(bool dueling, size_t atoms = 1, bool noisy = false) {
+  QNetSpec s = spec(dueling, atoms);
+  s.noisy = noisy;
+  gradcheck(s, {0.1f, -0.2f, 0.3f, 1.0f, 0.5f, -0.7f, -0.4f, 0.2f, 0.9f});
+}
+
 TEST(Dqn, GradientsMatchFiniteDifferences) {
   gradcheck(false);
   gradcheck(true);
   gradcheck(true, 5);         // a dueling C51 head: the combination is made atom by atom
   gradcheck(false, 1, true);  // noisy layers: d/dmu and d/dsigma
   gradcheck(true, 3, true);
+}
+
+// The book's dueling net: both streams straight on the flattened conv
+// features, no fully connected trunk layer (as configs/book/rainbow_breakout.toml).
+TEST(Dqn, ADuelingHeadOnConvolutionsAloneMatchesFiniteDifferences) {
+  QNetSpec s = spec(true, 3);
+  s.input_shape = {4, 4, 2};
+  s.inputs = 32;
+  s.conv.filters = {3};
+  s.conv.kernels = {3};
+  s.conv.strides = {1};
+  s.hidden = {};
+  s.noisy = true;
+  std::vector<float> obs(3 * 32);
+  for (size_t k = 0; k < obs.size(); ++k) obs[k] = 0.05f * static_cast<float>(k % 17) - 0.4f;
+  gradcheck(s, obs);
 }
 
 TEST(Dqn, NoisyWeightsAreMuPlusSigmaTimesFactorisedNoise) {

@@ -420,11 +420,10 @@ double DqnTrainer::td_loss() {
       online_.forward(pool_, batch_.next_obs.data(), B);
       std::copy(online_.q().begin(), online_.q().end(), online_next_.begin());
     }
-    target_.forward(pool_, batch_.next_obs.data(), B);
+    QNetwork::forward_pair(pool_, target_, batch_.next_obs.data(), online_, batch_.obs.data(), B);
     q_targets(target_.q(),
               config_.double_q ? std::span<const float>(online_next_) : std::span<const float>(), A,
               batch_.returns, batch_.discounts, targets_);
-    online_.forward(pool_, batch_.obs.data(), B);
   }
   PhaseTimer timer(times_.loss);
   const auto q = online_.q();
@@ -453,7 +452,7 @@ double DqnTrainer::c51_loss() {
       online_.forward(pool_, batch_.next_obs.data(), B);
       expected_values(online_.q(), support_, values);
     }
-    target_.forward(pool_, batch_.next_obs.data(), B);
+    QNetwork::forward_pair(pool_, target_, batch_.next_obs.data(), online_, batch_.obs.data(), B);
     if (!config_.double_q) expected_values(target_.q(), support_, values);
     const auto logits = target_.q();
     for (size_t b = 0; b < B; ++b) {
@@ -462,7 +461,6 @@ double DqnTrainer::c51_loss() {
                    std::span<float>(probs_).subspan(b * Z, Z));
     }
     c51_project(probs_, support_, batch_.returns, batch_.discounts, target_probs_);
-    online_.forward(pool_, batch_.obs.data(), B);
   }
   PhaseTimer timer(times_.loss);
   const auto logits = online_.q();

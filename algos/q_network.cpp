@@ -150,16 +150,41 @@ QNetwork::QNetwork(const QNetSpec& spec, size_t max_batch, size_t shard_size, ui
 }
 
 void QNetwork::forward(ThreadPool& pool, const float* obs, size_t batch) {
+  trunk_->forward(pool, obs, batch);
+  if (spec_.dueling) {
+    const float* features = trunk_->output().data();
+    value_->forward(pool, features, batch);
+    advantage_->forward(pool, features, batch);
+  }
+  combine(batch);
+}
+
+void QNetwork::forward_pair(ThreadPool& pool, QNetwork& first, const float* first_obs,
+                            QNetwork& second, const float* second_obs, size_t batch) {
+  if (first.spec_.dueling != second.spec_.dueling)
+    throw std::logic_error("forward_pair needs two nets of one spec");
+  kernels::Network* trunks[] = {first.trunk_.get(), second.trunk_.get()};
+  const float* inputs[] = {first_obs, second_obs};
+  kernels::forward_together(pool, trunks, inputs, batch);
+  if (first.spec_.dueling) {
+    kernels::Network* streams[] = {first.value_.get(), first.advantage_.get(), second.value_.get(),
+                                   second.advantage_.get()};
+    const float* first_features = first.trunk_->output().data();
+    const float* second_features = second.trunk_->output().data();
+    const float* features[] = {first_features, first_features, second_features, second_features};
+    kernels::forward_together(pool, streams, features, batch);
+  }
+  first.combine(batch);
+  second.combine(batch);
+}
+
+void QNetwork::combine(size_t batch) {
   batch_ = batch;
   const size_t A = spec_.actions, Z = spec_.atoms;
-  trunk_->forward(pool, obs, batch);
   if (!spec_.dueling) {
     std::copy_n(trunk_->output().begin(), batch * A * Z, q_.begin());
     return;
   }
-  const float* features = trunk_->output().data();
-  value_->forward(pool, features, batch);
-  advantage_->forward(pool, features, batch);
   const auto v = value_->output(), adv = advantage_->output();
   // Output (b, a, z) is at (b A + a) Z + z; V's (b, z) at b Z + z.
   for (size_t b = 0; b < batch; ++b)

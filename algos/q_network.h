@@ -79,6 +79,12 @@ class QNetwork {
   // Q of a batch of observations (batch x inputs): q() is batch x actions
   // (x atoms: logits, for a distributional net).
   void forward(ThreadPool& pool, const float* obs, size_t batch);
+  // first.forward(first_obs) and second.forward(second_obs) of one spec, each
+  // stage of both in one parallel region (a DQN target net on s' beside the
+  // online net on s): a second thread has work even for a one-shard batch,
+  // and the bits are each net's own.
+  static void forward_pair(ThreadPool& pool, QNetwork& first, const float* first_obs,
+                           QNetwork& second, const float* second_obs, size_t batch);
   std::span<const float> q() const { return {q_.data(), batch_ * outputs()}; }
   size_t outputs() const { return spec_.actions * spec_.atoms; }  // per sample
   // The parameters' gradient for d(loss)/dQ of the last forward (like q()).
@@ -102,6 +108,8 @@ class QNetwork {
   }
 
  private:
+  void combine(size_t batch);  // q() from the trunk's output, or V + A - mean A
+
   QNetSpec spec_;
   size_t max_batch_, batch_ = 0;
   std::unique_ptr<kernels::Network> trunk_;              // all of it without dueling

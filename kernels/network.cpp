@@ -372,6 +372,15 @@ void forward_together(ThreadPool& pool, std::span<Network* const> nets, const fl
   });
 }
 
+void forward_together(ThreadPool& pool, std::span<Network* const> nets,
+                      std::span<const float* const> inputs, size_t batch) {
+  if (inputs.size() != nets.size()) throw std::logic_error("one input per network");
+  for (size_t k = 0; k < nets.size(); ++k) nets[k]->begin_forward(inputs[k], batch);
+  for_each_net_shard(pool, nets, batch, [](Network& net, size_t, size_t begin, size_t end) {
+    net.forward_rows(begin, end);
+  });
+}
+
 void backward_together(ThreadPool& pool, std::span<Network* const> nets,
                        std::span<const float* const> d_outputs, bool want_input_grad,
                        bool want_param_grads) {

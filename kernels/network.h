@@ -197,6 +197,10 @@ class Network {
 // net's own, as if run alone.
 void forward_together(ThreadPool& pool, std::span<Network* const> nets, const float* input,
                       size_t batch);
+// The same with nets[k] on inputs[k] (a DQN target net on s' beside the
+// online net on s).
+void forward_together(ThreadPool& pool, std::span<Network* const> nets,
+                      std::span<const float* const> inputs, size_t batch);
 // nets[k]'s backward from d_outputs[k] (of its last forward); with
 // want_param_grads, every net's grads() then summed in one more region.
 void backward_together(ThreadPool& pool, std::span<Network* const> nets,

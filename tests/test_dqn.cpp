@@ -86,6 +86,34 @@ QNetSpec spec(bool dueling, size_t atoms) {
   return s;
 }
 
+// forward_pair (the target net on s' beside the online net on s, shared
+// regions) gives each net the bits of its own forward, on 1 and 2 threads,
+// for a batch of one shard and of several.
+TEST(Dqn, APairOfForwardPassesEqualsEachNetsOwn) {
+  for (const bool dueling : {false, true})
+    for (const size_t shard : {2, 8})
+      for (const int threads : {1, 2}) {
+        ThreadPool pool(threads);
+        const QNetSpec s = spec(dueling, 3);
+        QNetwork online(s, 5, shard, 3, "q"), target(s, 5, shard, 4, "q_other");
+        std::vector<float> obs(15), next(15);
+        for (size_t k = 0; k < 15; ++k) {
+          obs[k] = 0.1f * static_cast<float>(k % 7) - 0.3f;
+          next[k] = 0.2f - 0.05f * static_cast<float>(k % 5);
+        }
+        target.forward(pool, next.data(), 5);
+        const std::vector<float> target_alone(target.q().begin(), target.q().end());
+        online.forward(pool, obs.data(), 5);
+        const std::vector<float> online_alone(online.q().begin(), online.q().end());
+        ASSERT_NE(target_alone, online_alone);
+        QNetwork::forward_pair(pool, target, next.data(), online, obs.data(), 5);
+        EXPECT_EQ(std::vector<float>(target.q().begin(), target.q().end()), target_alone)
+            << dueling << " " << shard << " " << threads;
+        EXPECT_EQ(std::vector<float>(online.q().begin(), online.q().end()), online_alone)
+            << dueling << " " << shard << " " << threads;
+      }
+}
+
 TEST(Dqn, TheDuelingHeadIsValuePlusCentredAdvantage) {
   ThreadPool pool(1);
   QNetwork net(spec(true), 4, 4, 3, "q");

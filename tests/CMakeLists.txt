@@ -240,19 +240,26 @@ add_test(NAME build.no_fused_add_subtract
                  $<TARGET_FILE:lockstep_algos> $<TARGET_FILE:lockstep_io>
                  $<TARGET_FILE:lockstep_runner>)
 set_tests_properties(build.no_fused_add_subtract PROPERTIES LABELS unit)
+# The Python file tests drive hundreds of CLI runs: ~3x slower under the
+# sanitizers (files.run_folders took more than 600 s in the asan preset).
+if(LOCKSTEP_SANITIZER)
+  set(FILES_TIMEOUT 1800)
+else()
+  set(FILES_TIMEOUT 600)
+endif()
 add_test(NAME files.run_folders COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_run_files.py
          ${LOCKSTEP} ${CONFIGS})
-set_tests_properties(files.run_folders PROPERTIES LABELS files TIMEOUT 600)
+set_tests_properties(files.run_folders PROPERTIES LABELS files TIMEOUT ${FILES_TIMEOUT})
 # Kill test: SIGKILL at 20 moments (and one SIGINT), resume each time to the
 # uninterrupted run's digest and episode log.
 add_test(NAME files.kill_and_resume COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/kill_test.py
          ${LOCKSTEP} ${CONFIGS}/ppo/cartpole.toml)
-set_tests_properties(files.kill_and_resume PROPERTIES LABELS files TIMEOUT 600)
+set_tests_properties(files.kill_and_resume PROPERTIES LABELS files TIMEOUT ${FILES_TIMEOUT})
 # Safety: protected paths, what --force and export may replace, run-folder
 # locks under concurrent writers, corrupt and foreign checkpoints, signals.
 add_test(NAME files.safety COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_safety.py
          ${LOCKSTEP} ${CONFIGS} ${DATA})
-set_tests_properties(files.safety PROPERTIES LABELS files TIMEOUT 600)
+set_tests_properties(files.safety PROPERTIES LABELS files TIMEOUT ${FILES_TIMEOUT})
 # Robustness: 400 generated argument vectors, configs, CSV and HDF5 files over
 # every command: exit 0, 1 or 2 only, one error line, nothing written outside
 # the sandbox (a fixed seed; `fuzz_cli.py ... CASES SEED` for other cases).
@@ -262,7 +269,7 @@ set_tests_properties(files.fuzz_cli PROPERTIES LABELS files TIMEOUT 900)
 # Export: Minari and D4RL layouts read back with h5py, replayed, reproducible.
 add_test(NAME files.export COMMAND ${LOCKSTEP_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_export.py
          ${LOCKSTEP} ${CONFIGS})
-set_tests_properties(files.export PROPERTIES LABELS files TIMEOUT 600)
+set_tests_properties(files.export PROPERTIES LABELS files TIMEOUT ${FILES_TIMEOUT})
 # The same exports through Minari 0.5.3 and Gymnasium themselves, in the venv
 # `make deps` makes (skipped, exit 77, without it).
 set(LOCKSTEP_VENV_PYTHON ${CMAKE_SOURCE_DIR}/.venv/bin/python CACHE FILEPATH

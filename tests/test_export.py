@@ -371,8 +371,12 @@ class Export(unittest.TestCase):
                     "--policy", "random", "--instances", "1024", "--out", out, "--force"]
             if fmt == "minari":
                 args += ["--dataset-id", "lockstep/big-v0"]
+            # Under AddressSanitizer (the asan preset) freed blocks wait in a
+            # quarantine that would count as the program's memory: none here.
+            options = [o for o in (os.environ.get("ASAN_OPTIONS"), "quarantine_size_mb=0") if o]
+            env = dict(os.environ, ASAN_OPTIONS=":".join(options))
             kb = int(subprocess.run([sys.executable, "-c", script, *args], capture_output=True,
-                                    text=True, check=True).stdout)
+                                    text=True, check=True, env=env).stdout)
             return kb / 1024
 
         small, large = peak(500_000, "d4rl"), peak(4_000_000, "d4rl")

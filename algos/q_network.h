@@ -103,7 +103,7 @@ class QNetwork {
   Digest128 param_digest() const;
   // Its networks' count of every pass run so far (Network::flops_done).
   double flops_done() const {
-    return (trunk_ ? trunk_->flops_done() : 0.0) + (value_ ? value_->flops_done() : 0.0) +
+    return trunk_->flops_done() + (value_ ? value_->flops_done() : 0.0) +
            (advantage_ ? advantage_->flops_done() : 0.0);
   }
 

@@ -199,7 +199,7 @@ struct LunarLander {
     uint64_t key = history[i];
     for (size_t k = 0; k < kActionDim; ++k) {
       logged[k] = action[k];
-      key = mix(key ^ action_bits(action[k]));
+      key = splitmix64_mix(key ^ action_bits(action[k]));
     }
     history[i] = key;
 
@@ -279,7 +279,6 @@ struct LunarLander {
     std::copy(pose.begin(), pose.end(), &lander_pose[i * 6]);
   }
 
-  static uint64_t mix(uint64_t x) { return splitmix64_mix(x); }
   static uint64_t action_bits(Action a) {
     if constexpr (kContinuous) {
       uint32_t bits;
@@ -290,7 +289,8 @@ struct LunarLander {
     }
   }
   static uint64_t start_key(uint64_t seed, size_t i, uint64_t counter) {
-    return mix(mix(mix(seed) ^ i) ^ counter) | 1;  // never 0, a world not yet built
+    // Never 0: that marks a world not yet built.
+    return splitmix64_mix(splitmix64_mix(splitmix64_mix(seed) ^ i) ^ counter) | 1;
   }
 
   // Re-simulates instance i's episode from the checkpointed streams and

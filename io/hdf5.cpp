@@ -10,6 +10,7 @@
 #include <functional>
 #include <map>
 #include <stdexcept>
+#include <string_view>
 
 #include "engine/digest.h"
 #include "engine/error.h"
@@ -90,6 +91,38 @@ hid_t group_properties() {
   return p;
 }
 
+// The seal: HDF5's user block (bytes HDF5 skips before its superblock)
+// holds the XXH3-128 and length of every byte after it, in three text lines.
+// H5Reader checks it before libhdf5 parses anything: libhdf5 1.10.8 crashes
+// on some corrupted files, of the oldest format and of the 1.10 format whose
+// metadata checksums catch the damage (fuzz_hdf5 found both; tests/data/bad/).
+constexpr hsize_t kSealBytes = 512;  // HDF5's smallest user block
+constexpr std::string_view kSealMagic = "lockstep HDF5 file\n";
+
+// The digest and length of `fd`'s bytes after the seal; false on a read error.
+bool sealed_digest(int fd, std::string& digest, uint64_t& bytes) {
+  std::vector<char> buffer(1 << 20);
+  Hasher h;
+  bytes = 0;
+  while (true) {
+    const ssize_t got =
+        ::pread(fd, buffer.data(), buffer.size(), static_cast<off_t>(kSealBytes + bytes));
+    if (got < 0) return false;
+    if (got == 0) break;
+    h.update(buffer.data(), static_cast<size_t>(got));
+    bytes += static_cast<uint64_t>(got);
+  }
+  digest = h.finish().hex();
+  return true;
+}
+
+std::string seal_text(const std::string& digest, uint64_t bytes) {
+  std::string text =
+      std::string(kSealMagic) + "xxh3_128 " + digest + "\nbytes " + std::to_string(bytes) + "\n";
+  text.resize(kSealBytes, '\0');
+  return text;
+}
+
 // Every error: HDF5's error stack cleared first (its records would stay
 // allocated until the library shuts down, which it does not: H5dont_atexit).
 [[noreturn]] void raise(const std::string& message) {
@@ -110,12 +143,12 @@ H5Writer::H5Writer(std::string path, bool durable, bool digests, H5Layout layout
   // that much of the file back (zeros, for a file being written) to merge into.
   const hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
   H5Pset_sieve_buf_size(fapl, 0);
-  // The 1.10 format gives the root group a timestamped header unless told not to.
+  // The 1.10 format: checksummed metadata, which H5Reader insists on. It gives
+  // the root group a timestamped header unless told not to.
+  H5Pset_libver_bounds(fapl, H5F_LIBVER_V110, H5F_LIBVER_V110);
   const hid_t fcpl = H5Pcreate(H5P_FILE_CREATE);
-  if (layout_.compact) {
-    H5Pset_libver_bounds(fapl, H5F_LIBVER_V110, H5F_LIBVER_V110);
-    H5Pset_obj_track_times(fcpl, 0);
-  }
+  H5Pset_obj_track_times(fcpl, 0);
+  H5Pset_userblock(fcpl, kSealBytes);  // the seal's place, written by commit()
   file_ = H5Fcreate(tmp_.c_str(), H5F_ACC_TRUNC, fcpl, fapl);
   H5Pclose(fcpl);
   H5Pclose(fapl);
@@ -353,11 +386,20 @@ void H5Writer::commit() {
     std::remove(tmp_.c_str());
     raise(tmp_ + ": cannot flush HDF5 file (disk full?)");
   }
-  // The bytes reach the disk before the name does.
-  const int fd = durable_ ? ::open(tmp_.c_str(), O_RDONLY) : -1;
-  if (fd >= 0) {
-    ::fsync(fd);
-    ::close(fd);
+  // The seal, then the bytes reach the disk before the name does.
+  const int fd = ::open(tmp_.c_str(), O_RDWR | O_CLOEXEC);
+  std::string digest;
+  uint64_t bytes = 0;
+  bool sealed = fd >= 0 && sealed_digest(fd, digest, bytes);
+  if (sealed) {
+    const std::string text = seal_text(digest, bytes);
+    sealed = ::pwrite(fd, text.data(), text.size(), 0) == static_cast<ssize_t>(text.size()) &&
+             (!durable_ || ::fsync(fd) == 0);
+  }
+  if (fd >= 0) ::close(fd);
+  if (!sealed) {
+    std::remove(tmp_.c_str());
+    raise(tmp_ + ": cannot seal the written file (disk full?)");
   }
   std::error_code error;
   std::filesystem::rename(tmp_, path_, error);
@@ -372,9 +414,37 @@ H5Reader::H5Reader(std::string path) : path_(std::move(path)) {
   if (!std::filesystem::exists(path_)) raise(path_ + ": no such file");
   // A FIFO or device would block the signature read; a folder is not a file.
   if (!std::filesystem::is_regular_file(path_)) raise(path_ + ": not a regular file");
+  check_seal();
   if (H5Fis_hdf5(path_.c_str()) <= 0) raise(path_ + ": not an HDF5 file");
   file_ = H5Fopen(path_.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   if (file_ < 0) raise(path_ + ": cannot open HDF5 file (corrupt?)");
+}
+
+void H5Reader::check_seal() const {
+  const int fd = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) raise(path_ + ": cannot open (permissions?)");
+  std::string head(kSealBytes, '\0');
+  const bool whole_head =
+      ::pread(fd, head.data(), head.size(), 0) == static_cast<ssize_t>(head.size());
+  std::string digest;
+  uint64_t bytes = 0;
+  const bool read = whole_head && head.starts_with(kSealMagic) && sealed_digest(fd, digest, bytes);
+  ::close(fd);
+  if (!whole_head || !head.starts_with(kSealMagic)) {
+    const bool hdf5 = head.starts_with(std::string_view("\x89HDF\r\n\x1a\n", 8));
+    raise(path_ + ": not a file lockstep wrote (" +
+          (hdf5 ? "an HDF5 file without lockstep's seal: from another program, or lockstep 0.1; "
+                : "no lockstep header; ") +
+          "lockstep opens only the HDF5 files it sealed, each checked whole before HDF5 reads "
+          "it)");
+  }
+  if (!read) raise(path_ + ": cannot read");
+  if (head != seal_text(digest, bytes)) {
+    const std::string expected = "bytes " + std::to_string(bytes) + "\n";
+    raise(path_ + (head.find(expected) == std::string::npos
+                       ? ": truncated or extended (its length is not the one in its header)"
+                       : ": corrupt (its bytes do not match the digest in its header)"));
+  }
 }
 
 H5Reader::~H5Reader() {

@@ -4,7 +4,11 @@
 // attributes. Writes go to a temporary file that is flushed, synced and
 // renamed on commit(), so a crash never leaves a half-written file under the
 // final name. Object timestamps are off, so the same content gives the same
-// bytes.
+// bytes. Every file is sealed: its first 512 bytes (HDF5's user block, which
+// h5py and every HDF5 reader skip) hold the XXH3-128 and length of the rest,
+// and H5Reader checks them before libhdf5 parses anything, so a corrupted or
+// truncated file is refused in one line (libhdf5 itself can crash on one),
+// and a file lockstep did not write is not opened.
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -13,11 +17,12 @@
 
 namespace lockstep::io {
 
-// How a file lays out its objects. Default: HDF5's oldest format, which
-// every reader opens. Compact: the 1.10 format (compact object headers, chunk
-// indexes sized to the data), for datasets of many small arrays, where the
-// old format's per-dataset B-tree costs ~2.4 KB each; h5py and every HDF5
-// since 1.10 read it. `deflate` 1-9: chunked datasets are gzip-compressed.
+// How a file lays out its objects. Every file is in HDF5's 1.10 format, whose
+// metadata (superblock, object headers, heaps, chunk indexes) carries
+// checksums, so a corrupted file fails to open instead of being parsed; h5py
+// and every HDF5 since 1.10 read it. Compact: datasets without attributes get
+// HDF5's smallest object header, for datasets of many small arrays (exports).
+// `deflate` 1-9: chunked datasets are gzip-compressed.
 struct H5Layout {
   bool compact = false;
   int deflate = 0;
@@ -118,6 +123,7 @@ class H5Reader {
   std::vector<Member> tree() const;
 
  private:
+  void check_seal() const;  // the seal commit() wrote: InputError before libhdf5 reads a byte
   void read_raw(const std::string& dataset, Dtype dtype, void* out, size_t count) const;
   std::string path_;
   int64_t file_ = -1;

@@ -16,6 +16,8 @@ import tempfile
 import h5py
 import numpy as np
 
+from sealed import reseal
+
 # Values a user might type by mistake or on purpose.
 NUMBERS = ["-1", "0", "1", "2", "3", "-5", "7", "64", "1e12", "1e3", "1.5", "0x10", "+3", "00",
            "18446744073709551615", "18446744073709551616", "9223372036854775807",
@@ -269,23 +271,31 @@ def main():
                 args += ["--episodes", "3"]
             s.run(args)
         # Files h5py writes its own way: variable-length and NULLPAD strings, a
-        # hard-link cycle; a FIFO must be refused, not read.
+        # hard-link cycle (sealed; an unsealed file is refused); a FIFO must be
+        # refused, not read.
         odd = f"{s.box}/odd.h5"
-        with h5py.File(odd, "w") as f:
+        with h5py.File(odd, "w", libver=("v110", "v110"), userblock_size=512) as f:
             f.attrs["kind"] = "lockstep run"  # variable-length
             f.attrs.create("algo", np.bytes_(b"ppo"), dtype=h5py.string_dtype("ascii", 3))
             g = f.create_group("a")
             g["loop"] = f["/"]
+        reseal(odd)  # sealed as lockstep seals its files, so it gets past the seal
         code, out = s.run(["inspect", odd])
         if code != 0 or "lockstep run" not in out or "algo             ppo" not in out:
             s.failures.append(f"inspect of h5py strings and a cycle:\n{out}")
+        oldest = f"{s.box}/oldest.h5"
+        with h5py.File(oldest, "w") as f:
+            f.attrs["kind"] = "lockstep run"
+        code, out = s.run(["inspect", oldest])
+        if code != 2 or "not a file lockstep wrote" not in out:
+            s.failures.append(f"inspect of an HDF5 file lockstep did not write: exit {code}\n{out}")
         os.mkfifo(f"{s.box}/fifo.h5")
         code, out = s.run(["inspect", f"{s.box}/fifo.h5"], timeout=10)
         if code != 2:
             s.failures.append(f"inspect of a FIFO: exit {code}\n{out}")
         if not s.outside_untouched():
             s.failures.append(f"written outside the sandbox: {os.listdir(s.parent)}")
-        print(f"{cases + 4} commands: exit 0 x{s.counts[0]}, 1 x{s.counts[1]}, 2 x{s.counts[2]}, "
+        print(f"{cases + 5} commands: exit 0 x{s.counts[0]}, 1 x{s.counts[1]}, 2 x{s.counts[2]}, "
               f"stopped after 20 s x{s.counts['timeout']}; {len(s.failures)} failures")
         for args in s.slow:
             print("stopped after 20 s (not a failure):", args)

@@ -17,6 +17,8 @@ import h5py
 import numpy as np
 import xxhash
 
+from sealed import reseal
+
 LOCKSTEP = CONFIGS = None
 
 
@@ -238,6 +240,7 @@ class RunFiles(unittest.TestCase):
             mine = f.attrs["isa"].decode()
             del f.attrs["isa"]
             f.attrs.create("isa", np.bytes_(b"x86-64-v2" if mine != "x86-64-v2" else b"x86-64-v4"))
+        reseal(f"{other}/run.h5")
         out = run("verify", other, expect=2)
         self.assertIn(f"this is an {mine} build", out)
         self.assertEqual(len(out.strip().splitlines()), 1, out)
@@ -249,6 +252,7 @@ class RunFiles(unittest.TestCase):
             bits = params[:].view(np.uint32)
             bits[17] ^= 1 << 3  # one bit of one byte of one stored parameter
             params[:] = bits.view(np.float32)
+        reseal(f"{copy}/checkpoints/step_10240.h5")
         # The checkpoint's buffers carry their digests: the flipped one is named, not used.
         out = run("verify", copy, "--from-checkpoint", "step_10240", expect=2)
         self.assertIn("'state/actor_params' is corrupt", out)
@@ -261,12 +265,14 @@ class RunFiles(unittest.TestCase):
             chain[7, 0] ^= np.uint64(1)
             f["digests/total"][...] = chain
             f["digests/total"].attrs["xxh3_128"] = xxhash.xxh3_128_hexdigest(chain.tobytes())
+        reseal(f"{copy}/run.h5")
         out = run("verify", copy, "--threads", 2, expect=1)
         self.assertIn("update 8 differs from the run (the whole-state digest only: re-run ", out)
         # Without the rewritten digest the tampered file is named as corrupt.
         with h5py.File(f"{copy}/run.h5", "r+") as f:
             chain[7, 0] ^= np.uint64(2)
             f["digests/total"][...] = chain
+        reseal(f"{copy}/run.h5")
         out = run("verify", copy, expect=2)
         self.assertIn("'digests/total' is corrupt", out)
 
@@ -277,12 +283,17 @@ class RunFiles(unittest.TestCase):
         before = read_bytes(checkpoints(copy)[0])
         for path in (f"{copy}/run.h5", newest):
             with open(path, "r+b") as f:
-                f.write(b"\0" * 8)  # the HDF5 signature
+                f.seek(512)
+                f.write(b"\0" * 8)  # the HDF5 signature, after lockstep's seal
+        reseal(f"{copy}/run.h5")  # past the seal: libhdf5 finds no signature
+        self.assertIn("run.h5: not an HDF5 file", run("inspect", f"{copy}/run.h5", expect=2))
+        self.assertIn(": corrupt (its bytes do not match the digest in its header)",
+                      run("inspect", newest, expect=2))
         for args in (("verify", copy), ("resume", copy), ("eval", copy), ("inspect", newest),
                      ("inspect", f"{copy}/run.h5"), ("verify", copy, "--from-checkpoint", "step_1024")):
             out = run(*args, expect=2)
             self.assertEqual(out.count("error"), 1, out)
-            self.assertIn("not an HDF5 file", out)
+            self.assertTrue("not an HDF5 file" in out or "corrupt" in out, out)
         self.assertEqual(read_bytes(checkpoints(copy)[0]), before)
         # A checkpoint of another config (other network shapes).
         other = f"{self.work}/other"

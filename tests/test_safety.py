@@ -19,6 +19,8 @@ import unittest
 import h5py
 import numpy as np
 
+from sealed import reseal
+
 LOCKSTEP = CONFIGS = DATA = None
 WORK = None
 
@@ -73,12 +75,26 @@ def checkpoints(run_dir):
 
 
 def flip(path, dataset, index=3):
-    """One bit of one element, written back through h5py (attributes kept)."""
+    """One bit of one element, written back through h5py (attributes kept) and
+    resealed: the dataset's own digest must catch it (behind the seal)."""
     with h5py.File(path, "r+") as f:
         data = f[dataset][:]
         raw = data.view(np.uint8).reshape(-1)
         raw[index] ^= 1 << 2
         f[dataset][...] = raw.view(data.dtype).reshape(data.shape)
+    reseal(path)
+
+
+def flip_on_disk(path, dataset, index=3):
+    """One bit of one element flipped in the file's bytes, as a disk would."""
+    with h5py.File(path, "r") as f:
+        d = f[dataset]
+        offset = d.id.get_offset() if d.chunks is None else d.id.get_chunk_info(0).byte_offset
+    with open(path, "r+b") as f:
+        f.seek(offset + index)
+        byte = f.read(1)[0]
+        f.seek(offset + index)
+        f.write(bytes([byte ^ (1 << 2)]))
 
 
 PPO = None
@@ -289,6 +305,27 @@ class Safety(unittest.TestCase):
             out = run("resume", r, "--from", "step_6144")
             self.assertEqual(digest_of(out), self.digest)
 
+    def test_a_bit_flipped_on_disk_is_refused_at_the_seal(self):
+        # No HDF5 library reads a damaged file: its seal (the digest of all its
+        # bytes) is checked first, naming the file and the checkpoint before it.
+        r = self.fresh_run("flipped_on_disk")
+        newest = checkpoints(r)[-1]
+        flip_on_disk(newest, "state/actor_params")
+        msg = run("resume", r, expect=2)
+        self.assertIn(f"{os.path.basename(newest)}: corrupt (its bytes do not match the digest in "
+                      "its header); the previous checkpoint is step_6144 (--from step_6144)", msg)
+        self.assertEqual(len(msg.strip().splitlines()), 1, msg)
+        run("eval", r, "--episodes", 2, expect=2)
+        out = run("resume", r, "--from", "step_6144")
+        self.assertEqual(digest_of(out), self.digest)
+        r = self.fresh_run("run_file_flipped_on_disk")
+        flip_on_disk(f"{r}/run.h5", "digests/total")
+        for command in ("verify", "resume"):
+            self.assertIn("run.h5: corrupt", run(command, r, expect=2))
+        with open(f"{r}/run.h5", "r+b") as f:  # cut short
+            f.truncate(os.path.getsize(f"{r}/run.h5") - 1)
+        self.assertIn("run.h5: truncated or extended", run("verify", r, expect=2))
+
     def test_a_flipped_bit_in_the_run_file_fails_verify_and_resume(self):
         # The logs live in run.h5 alone (a checkpoint records their length and
         # digest): a flipped bit there is named by verify and by resume.
@@ -309,6 +346,7 @@ class Safety(unittest.TestCase):
             returns[0] += 1.0
             f["episodes/return"][...] = returns
             f["episodes/return"].attrs["xxh3_128"] = xxhash.xxh3_128_hexdigest(returns.tobytes())
+        reseal(f"{r}/run.h5")
         msg = run("resume", r, expect=2)
         self.assertTrue("does not match" in msg, msg)
 

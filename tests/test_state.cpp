@@ -3,7 +3,11 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <string>
 #include <vector>
 
 #include "algos/train_log.h"
@@ -47,6 +51,90 @@ TEST(State, BuffersKeepTheirShapeAndAnotherShapeIsRefused) {
   io::H5Writer bad((dir / "bad.h5").string(), false);
   EXPECT_THROW(bad.write("state", view_of("x", odd, StatePart::Parameters, {2, 2})),
                std::logic_error);
+  fs::remove_all(dir);
+}
+
+// Files fuzz_hdf5 found that crash libhdf5 1.10.8 inside the library: one in
+// HDF5's oldest format (a buffer overrun in H5Aexists_by_name), one in the
+// 1.10 format whose checksums caught the damage (a wild free on the error
+// path of H5Lget_name_by_idx). Neither carries a lockstep seal, so neither
+// reaches libhdf5.
+TEST(State, FilesThatCrashLibhdf5AreRefusedBeforeItParsesThem) {
+  for (const char* name : {"hdf5_v0_corrupt.h5", "hdf5_v110_corrupt.h5"}) {
+    const std::string path = std::string(LOCKSTEP_TEST_DATA) + "/bad/" + name;
+    try {
+      const io::H5Reader in(path);
+      ADD_FAILURE() << "opened " << path;
+    } catch (const InputError& e) {
+      EXPECT_EQ(std::string(e.what()).find(path + ": not a file lockstep wrote"), 0u) << e.what();
+    }
+  }
+}
+
+// What lockstep writes is sealed: a file with any one bit flipped, cut short
+// or grown is refused with one InputError naming it. Never a crash or a
+// silently different value (the ASan preset runs this too). Unsealed, ~5% of
+// these flips read back silently and some crash libhdf5.
+TEST(State, EveryBitFlipOfAWrittenFileIsRefused) {
+  const fs::path dir = fs::temp_directory_path() / ("lockstep_flip_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  const std::string path = (dir / "state.h5").string();
+  std::vector<float> params(37);
+  for (size_t i = 0; i < params.size(); ++i) params[i] = 0.25f * static_cast<float>(i);
+  std::vector<uint64_t> counters = {3, 1u << 20, 77};
+  std::vector<double> returns(300);
+  for (size_t i = 0; i < returns.size(); ++i) returns[i] = static_cast<double>(i) - 9.5;
+  // More attributes than an object header holds compactly, and one long one:
+  // the dense attribute storage (a fractal heap and a B-tree) is in the file too.
+  const std::string config(3000, 'c');
+  std::vector<std::string> names, values;
+  for (char k = 'a'; k < 'a' + 12; ++k) {
+    names.emplace_back(1, k);
+    values.emplace_back(5, k);
+  }
+  {
+    io::H5Writer out(path, false, true);
+    out.write("state", {view_of("params", params, StatePart::Parameters, {37}),
+                        view_of("counters", counters, StatePart::Rng)});
+    out.write_array("episodes/return", Dtype::Float64, returns.data(), {returns.size()}, true);
+    for (size_t k = 0; k < names.size(); ++k) out.attribute(names[k], values[k]);
+    out.attribute("", "config", config);
+    out.commit();
+  }
+  std::ifstream in_file(path, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in_file)), {});
+  in_file.close();
+  ASSERT_GT(bytes.size(), 1000u);
+  {  // unchanged: reads back
+    const io::H5Reader in(path);
+    EXPECT_EQ(in.read_all<double>("episodes/return"), returns);
+    EXPECT_EQ(in.attribute("config"), config);
+  }
+  const std::string changed_path = (dir / "changed.h5").string();
+  auto refusal = [&](const std::string& content) -> std::string {
+    std::ofstream(changed_path, std::ios::binary | std::ios::trunc) << content;
+    try {
+      const io::H5Reader in(changed_path);
+      return "";
+    } catch (const InputError& e) {
+      return e.what();
+    }
+  };
+  size_t refused = 0;
+  for (size_t at = 0; at < bytes.size(); ++at) {
+    std::string copy = bytes;
+    copy[at] = static_cast<char>(copy[at] ^ (1 << (at % 8)));
+    const std::string message = refusal(copy);
+    refused += message.find(changed_path + ": ") == 0;
+    if (message.empty()) ADD_FAILURE() << "a flip at byte " << at << " was not refused";
+  }
+  EXPECT_EQ(refused, bytes.size());
+  EXPECT_NE(refusal(bytes.substr(0, bytes.size() - 1)).find(": truncated or extended"),
+            std::string::npos);
+  EXPECT_NE(refusal(bytes + '\0').find(": truncated or extended"), std::string::npos);
+  EXPECT_NE(refusal(bytes.substr(0, 100)).find(": not a file lockstep wrote"), std::string::npos);
+  EXPECT_NE(refusal(bytes.substr(0, 600) + std::string(bytes.size() - 600, 'x')).find(": corrupt"),
+            std::string::npos);
   fs::remove_all(dir);
 }
 

@@ -1,7 +1,9 @@
 // libFuzzer target: the HDF5 run-file and checkpoint reader behind resume,
 // verify, eval, export and inspect, on mutated real files (the seed corpus
-// holds a small run's run.h5 and checkpoint). The input is written to a
-// temporary file, as HDF5 opens files by name.
+// holds a small run's run.h5 and checkpoint, sealed). A mutated file fails
+// its seal before libhdf5 parses it (libhdf5 1.10.8 crashes on some corrupted
+// files: tests/data/bad/). The input is written to a temporary file, as HDF5
+// opens files by name.
 #include <unistd.h>
 
 #include <cstddef>

@@ -100,7 +100,7 @@ constexpr hsize_t kSealBytes = 512;  // HDF5's smallest user block
 constexpr std::string_view kSealMagic = "lockstep HDF5 file\n";
 
 // The digest and length of `fd`'s bytes after the seal; false on a read error.
-bool sealed_digest(int fd, std::string& digest, uint64_t& bytes) {
+bool sealed_digest(int fd, Digest128& digest, uint64_t& bytes) {
   std::vector<char> buffer(1 << 20);
   Hasher h;
   bytes = 0;
@@ -112,15 +112,28 @@ bool sealed_digest(int fd, std::string& digest, uint64_t& bytes) {
     h.update(buffer.data(), static_cast<size_t>(got));
     bytes += static_cast<uint64_t>(got);
   }
-  digest = h.finish().hex();
+  digest = h.finish();
   return true;
 }
 
-std::string seal_text(const std::string& digest, uint64_t bytes) {
-  std::string text =
-      std::string(kSealMagic) + "xxh3_128 " + digest + "\nbytes " + std::to_string(bytes) + "\n";
+std::string seal_text(const Digest128& digest, uint64_t bytes) {
+  std::string text = std::string(kSealMagic) + "xxh3_128 " + digest.hex() + "\nbytes " +
+                     std::to_string(bytes) + "\n";
   text.resize(kSealBytes, '\0');
   return text;
+}
+
+// The digest and length a seal states; false unless `head` is one, exactly as
+// seal_text writes it.
+bool parse_seal(const std::string& head, Digest128& digest, uint64_t& bytes) {
+  unsigned long long high = 0, low = 0, count = 0;
+  if (!head.starts_with(kSealMagic) ||
+      std::sscanf(head.c_str() + kSealMagic.size(), "xxh3_128 %16llx%16llx\nbytes %llu", &high,
+                  &low, &count) != 3)
+    return false;
+  digest = {high, low};
+  bytes = count;
+  return head == seal_text(digest, bytes);
 }
 
 // Every error: HDF5's error stack cleared first (its records would stay
@@ -388,7 +401,7 @@ void H5Writer::commit() {
   }
   // The seal, then the bytes reach the disk before the name does.
   const int fd = ::open(tmp_.c_str(), O_RDWR | O_CLOEXEC);
-  std::string digest;
+  Digest128 digest;
   uint64_t bytes = 0;
   bool sealed = fd >= 0 && sealed_digest(fd, digest, bytes);
   if (sealed) {
@@ -426,25 +439,32 @@ void H5Reader::check_seal() const {
   std::string head(kSealBytes, '\0');
   const bool whole_head =
       ::pread(fd, head.data(), head.size(), 0) == static_cast<ssize_t>(head.size());
-  std::string digest;
-  uint64_t bytes = 0;
-  const bool read = whole_head && head.starts_with(kSealMagic) && sealed_digest(fd, digest, bytes);
+  const off_t size = ::lseek(fd, 0, SEEK_END);
+  Digest128 stated, digest;
+  uint64_t stated_bytes = 0, bytes = 0;
+  const bool sealed = whole_head && parse_seal(head, stated, stated_bytes);
+  // The length first: a truncated file is not hashed.
+  const bool same_length =
+      sealed && size >= 0 && static_cast<uint64_t>(size) == kSealBytes + stated_bytes;
+  const bool read = same_length && sealed_digest(fd, digest, bytes);
   ::close(fd);
-  if (!whole_head || !head.starts_with(kSealMagic)) {
+  if (!sealed) {
     const bool hdf5 = head.starts_with(std::string_view("\x89HDF\r\n\x1a\n", 8));
     raise(path_ + ": not a file lockstep wrote (" +
           (hdf5 ? "an HDF5 file without lockstep's seal: from another program, or lockstep 0.1; "
-                : "no lockstep header; ") +
+           : head.starts_with(kSealMagic) ? "its lockstep header is damaged; "
+                                          : "no lockstep header; ") +
           "lockstep opens only the HDF5 files it sealed, each checked whole before HDF5 reads "
           "it)");
   }
+  if (!same_length)
+    raise(path_ + ": truncated or extended (" + std::to_string(size) + " bytes; its header says " +
+          std::to_string(kSealBytes + stated_bytes) + ")");
   if (!read) raise(path_ + ": cannot read");
-  if (head != seal_text(digest, bytes)) {
-    const std::string expected = "bytes " + std::to_string(bytes) + "\n";
-    raise(path_ + (head.find(expected) == std::string::npos
-                       ? ": truncated or extended (its length is not the one in its header)"
-                       : ": corrupt (its bytes do not match the digest in its header)"));
-  }
+  // Compared as numbers, not text: a fuzzer that watches string comparisons
+  // would learn the digest it must forge from them.
+  if (!(digest == stated) || bytes != stated_bytes)
+    raise(path_ + ": corrupt (its bytes do not match the digest in its header)");
 }
 
 H5Reader::~H5Reader() {

@@ -3,6 +3,7 @@
 # thread each), each then evaluated greedily; prints every seed's evaluation
 # and training figures, the mean and the worst seed.
 # Usage: bench/seeds.sh PRESET [N] [path/to/lockstep] [--set KEY=VALUE ...]
+# FIRST_SEED=2001 bench/seeds.sh ...: another block of seeds (default 1001).
 set -euo pipefail
 PRESET=${1:?usage: bench/seeds.sh PRESET [N] [lockstep] [--set ...]}
 N=${2:-10}
@@ -19,7 +20,8 @@ run() {  # run SEED: train, then evaluate over 100 episodes
 }
 echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
 seeds=()
-for ((k = 1; k <= N; k++)); do seeds+=($((1000 + k))); done
+FIRST=${FIRST_SEED:-1001}
+for ((k = 0; k < N; k++)); do seeds+=($((FIRST + k))); done
 for ((k = 0; k < N; k += 2)); do
   run "${seeds[k]}" "$@" &
   if ((k + 1 < N)); then run "${seeds[k + 1]}" "$@" & fi

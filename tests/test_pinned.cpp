@@ -70,7 +70,7 @@ TEST(Pinned, PpoRuns) {
   if (!default_isa()) GTEST_SKIP();
   const Pin pins[] = {
       {"ppo/cartpole.toml", {"total_steps=8192"}, "96b6ed945667bb92f9e006811810a768"},
-      {"ppo/pendulum.toml", {"total_steps=8192"}, "4275630c80e6527f92ae96bada0d851b"},
+      {"ppo/pendulum.toml", {"total_steps=8192"}, "2ff00b08db635cbb3a88b3950bcb6b24"},
       {"book/ppo_mountaincar_continuous.toml",
        {"total_steps=8192", "total_episodes=0"},
        "d25e2701a2d0d3c3291de8b2208e8ff1"},

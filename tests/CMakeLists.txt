@@ -139,7 +139,7 @@ foreach(algo ddpg td3 sac)
 endforeach()
 # MinAtar Breakout, short: PPO (the preset, 500k steps) well above the random
 # policy's 0.4.
-# 300k of the preset's 1M steps (~14 s on one thread): measured 22.6 / 39.7 / 47.4
+# 300k of the preset's 1M steps (~8-9 s on one thread): measured 63.2 / 71.9 / 67.0
 # for seeds 1-3, where a random policy scores -184.
 learning_test(ppo_lunarlander ppo/lunarlander.toml --set total_steps=300000 --min-return 0)
 learning_test(ppo_minatar_breakout ppo/minatar_breakout.toml --set total_steps=500000 --min-return 3)

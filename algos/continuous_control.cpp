@@ -80,14 +80,7 @@ void validate_continuous(const std::string& name, const std::string& t, const En
     throw InputError(t + ".buffer_size: " + std::to_string(loop.buffer_size) +
                      " rows hold fewer than two steps of " + std::to_string(env.num_envs) +
                      " instances");
-  if (loop.batch_size > loop.buffer_size)
-    throw InputError(t + ".batch_size: " + std::to_string(loop.batch_size) +
-                     " is more than the replay holds (" + t + ".buffer_size " +
-                     std::to_string(loop.buffer_size) + ")");
-  if (loop.learning_starts >= total_steps)
-    throw InputError(t + ".learning_starts: " + std::to_string(loop.learning_starts) +
-                     " is not below total_steps " + std::to_string(total_steps) +
-                     " (no update would run)");
+  validate_loop(t, loop, total_steps);
   // Batches sample rows with replacement (as SB3's), so a batch may be larger
   // than the rows stored; one complete row per instance is the least.
   if (loop.learning_starts < 2 * env.num_envs)

@@ -1,7 +1,7 @@
 #pragma once
 // What the continuous-control learners (DDPG and TD3: algos/ddpg.cpp,
 // algos/td3.cpp; SAC: algos/sac.cpp) share: their [net] keys and net
-// builder, the replay loop's keys, the config checks, the action bounds
+// builder, the config checks, the action bounds
 // and the replay's side of a vector step.
 #include <algorithm>
 #include <cstdint>
@@ -11,6 +11,7 @@
 
 #include "algos/env_pipeline.h"
 #include "algos/optimizer.h"
+#include "algos/replay_loop.h"
 #include "engine/config_fields.h"
 #include "engine/replay.h"
 #include "kernels/network.h"
@@ -38,56 +39,8 @@ void visit_fields(V& v, ContinuousNets& c) {
     OneOf{"torch", "book"});
 }
 
-// The replay loop: N instances step in lockstep, each step adds N rows;
-// after learning_starts steps of uniform random actions, every train_every
-// environment steps run gradient_steps critic updates, and every
-// policy_every critic updates an actor update.
-struct ReplayLoopConfig {
-  size_t buffer_size = 1'000'000;     // replay rows over all instances
-  bool keep_end_obs = false;          // replay: also keep terminations' final observations (export)
-  size_t batch_size = 256;            // rows per gradient step
-  uint64_t learning_starts = 25'000;  // environment steps of uniform random actions first
-  uint64_t train_every = 1;           // environment steps between training points
-  size_t gradient_steps = 1;          // critic updates per training point
-  uint64_t policy_every = 2;  // critic updates per actor update (CleanRL's policy_frequency)
-  double tau = 0.005;         // Polyak step of the targets
-  double gamma = 0.99;
-  uint64_t iteration_steps = 1000;  // environment steps per iteration (a log row)
-};
-
-template <class V>
-void visit_fields(V& v, ReplayLoopConfig& c, const std::string& t) {
-  using namespace config;
-  v(t + ".buffer_size", c.buffer_size, "replay rows over all instances",
-    between(1, static_cast<double>(uint64_t{1} << 32)));
-  v(t + ".keep_end_obs", c.keep_end_obs,
-    "replay: also keep the observation after every episode's last step (a termination's too), so "
-    "`lockstep export RUN --source replay` can write whole episodes; one more observation of "
-    "memory per row");
-  v(t + ".batch_size", c.batch_size, "rows per gradient step", between(1, 1 << 20));
-  v(t + ".learning_starts", c.learning_starts,
-    "environment steps of uniform random actions before the first update");
-  v(t + ".train_every", c.train_every, "environment steps between training points",
-    between(1, static_cast<double>(uint64_t{1} << 40)));
-  v(t + ".gradient_steps", c.gradient_steps, "critic updates per training point",
-    between(1, 1 << 16));
-  v(t + ".policy_every", c.policy_every,
-    "critic updates per actor update (DDPG, TD3: and per target update; SAC's targets follow "
-    "every critic update)",
-    between(1, 1 << 16));
-  v(t + ".tau", c.tau, "the targets' Polyak step, in (0, 1]", step_size);
-  v(t + ".gamma", c.gamma, "discount", unit_interval);
-  v(t + ".iteration_steps", c.iteration_steps, "environment steps per iteration (a log row)",
-    between(1, static_cast<double>(uint64_t{1} << 32)));
-}
-
 // Adam as torch.optim.Adam (eps 1e-8), constant lr, no clipping.
 OptimizerConfig off_policy_optim(double lr);
-
-// Iterations of the loop: whole vector steps of num_envs instances.
-inline uint64_t vector_steps_per_iteration(const ReplayLoopConfig& c, size_t num_envs) {
-  return std::max<uint64_t>(1, (c.iteration_steps + num_envs - 1) / num_envs);
-}
 
 // inputs -> hidden layers -> `outputs` with `output_activation`, initialised
 // as nets.init says.

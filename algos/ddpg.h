@@ -70,7 +70,7 @@ void visit_fields(V& v, DdpgConfig& c) {
   visit_fields(v, c.net);
   visit_fields(v, c.actor_optim, "actor");
   visit_fields(v, c.critic_optim, "critic");
-  visit_fields(v, c.loop, t);
+  visit_fields(v, c.loop, t, true);
   v(t + ".twin_critics", c.twin_critics, "two critics; targets take the smaller (TD3)");
   v(t + ".target_noise", c.target_noise,
     "N(0, this) on the target action, in half ranges (TD3's smoothing; 0: none)", non_negative);

@@ -44,7 +44,7 @@ double linear(double from, double to, uint64_t step, uint64_t steps) {
 ReplaySpec replay_spec(const DqnConfig& c, const EnvSpec& spec) {
   ReplaySpec r;
   r.instances = c.env.num_envs;
-  r.capacity = c.buffer_size;
+  r.capacity = c.loop.buffer_size;
   r.obs_dim = spec.observation_space.flat_size();
   r.storage =
       replay_storage_for(spec.observation_space.dtype, spec.observation_space.largest_high());
@@ -57,11 +57,11 @@ ReplaySpec replay_spec(const DqnConfig& c, const EnvSpec& spec) {
   r.action_dim = 1;
   r.discrete = true;
   r.n_step = c.n_step;
-  r.gamma = c.gamma;
+  r.gamma = c.loop.gamma;
   r.prioritized = c.prioritized;
   r.alpha = c.per_alpha;
   r.priority_eps = c.per_eps;
-  r.keep_end_obs = c.keep_end_obs;
+  r.keep_end_obs = c.loop.keep_end_obs;
   return r;
 }
 
@@ -85,8 +85,9 @@ std::vector<float> support_of(const DqnConfig& c) {
 // Gradient steps over the run (the learning-rate and beta schedules' length).
 uint64_t planned_updates(const DqnConfig& c) {
   const uint64_t steps = c.iterations() * c.steps_per_iteration();
-  if (steps <= c.learning_starts) return 1;
-  return std::max<uint64_t>(1, (steps - c.learning_starts) / c.train_every * c.gradient_steps);
+  if (steps <= c.loop.learning_starts) return 1;
+  return std::max<uint64_t>(
+      1, (steps - c.loop.learning_starts) / c.loop.train_every * c.loop.gradient_steps);
 }
 
 }  // namespace
@@ -116,32 +117,25 @@ void validate(const DqnConfig& c) {
   c.net.conv.validate(spec.observation_space.shape, c.env.env_id);
   if (c.net.hidden.empty() && c.net.conv.empty() && c.net.dueling)
     throw InputError("net.hidden: a dueling net needs at least one trunk layer");
-  const uint64_t slots = c.buffer_size / c.env.num_envs;
+  const uint64_t slots = c.loop.buffer_size / c.env.num_envs;
   const uint64_t window = c.n_step + spec.frame_stack;  // a row's steps, the next one, its stack
   if (slots < window)
-    throw InputError("dqn.buffer_size: " + std::to_string(c.buffer_size) +
+    throw InputError("dqn.buffer_size: " + std::to_string(c.loop.buffer_size) +
                      " rows hold fewer than n_step + frame_stack = " + std::to_string(window) +
                      " steps of " + std::to_string(c.env.num_envs) + " instances");
   if (c.distributional && !(c.v_min < c.v_max))
     throw InputError("dqn.v_min: " + std::to_string(c.v_min) + " is not below dqn.v_max " +
                      std::to_string(c.v_max));
-  if (c.batch_size > c.buffer_size)
-    throw InputError("dqn.batch_size: " + std::to_string(c.batch_size) +
-                     " is more than the replay holds (dqn.buffer_size " +
-                     std::to_string(c.buffer_size) + ")");
-  if (c.learning_starts >= c.total_steps)
-    throw InputError("dqn.learning_starts: " + std::to_string(c.learning_starts) +
-                     " is not below total_steps " + std::to_string(c.total_steps) +
-                     " (no update would run)");
+  validate_loop("dqn", c.loop, c.total_steps);
   // The replay's rows must be in the buffer before a batch is drawn from it.
-  if (c.learning_starts < c.batch_size)
-    throw InputError("dqn.learning_starts: " + std::to_string(c.learning_starts) +
+  if (c.loop.learning_starts < c.loop.batch_size)
+    throw InputError("dqn.learning_starts: " + std::to_string(c.loop.learning_starts) +
                      " steps are fewer than one batch (dqn.batch_size " +
-                     std::to_string(c.batch_size) + ")");
+                     std::to_string(c.loop.batch_size) + ")");
   // The first update samples rows whose n steps and the observation after them are stored.
-  if (c.learning_starts < (c.n_step + 1) * c.env.num_envs)
+  if (c.loop.learning_starts < (c.n_step + 1) * c.env.num_envs)
     throw InputError(
-        "dqn.learning_starts: " + std::to_string(c.learning_starts) +
+        "dqn.learning_starts: " + std::to_string(c.loop.learning_starts) +
         " steps do not complete a row of n_step + 1 = " + std::to_string(c.n_step + 1) +
         " steps of " + std::to_string(c.env.num_envs) + " instances");
   const auto rows = static_cast<long double>(slots * c.env.num_envs);
@@ -230,14 +224,14 @@ DqnTrainer::DqnTrainer(const DqnConfig& c, ThreadPool& pool)
     : config_(c),
       pool_(pool),
       env_((validate(c), c.env), pool, c.seed, true),
-      online_(net_spec(c, env_.spec()), std::max(c.batch_size, c.env.num_envs), c.env.shard_size,
-              c.seed, "q"),
-      target_(net_spec(c, env_.spec()), c.batch_size, c.env.shard_size, c.seed, "q"),
+      online_(net_spec(c, env_.spec()), std::max(c.loop.batch_size, c.env.num_envs),
+              c.env.shard_size, c.seed, "q"),
+      target_(net_spec(c, env_.spec()), c.loop.batch_size, c.env.shard_size, c.seed, "q"),
       optimizer_(c.optim, online_.params(), planned_updates(c)),
       replay_(replay_spec(c, env_.spec())),
-      batch_(replay_.spec(), c.batch_size) {
+      batch_(replay_.spec(), c.loop.batch_size) {
   const size_t n = c.env.num_envs, d = env_.spec().observation_space.flat_size(),
-               A = online_.actions(), B = c.batch_size;
+               A = online_.actions(), B = c.loop.batch_size;
   target_.track(online_, 1.0f);
   params_ = online_.params();  // spans into buffers that never move
   grads_ = online_.grads();
@@ -367,17 +361,17 @@ void DqnTrainer::act(uint64_t vector_step) {
   // learning_starts, train when g % train_every == 0, then update the target
   // when g % target_every == 0.
   for (uint64_t g = first_step; g < first_step + n; ++g) {
-    if (g <= config_.learning_starts) continue;
-    if (g % config_.train_every == 0)
-      for (size_t k = 0; k < config_.gradient_steps; ++k) update();
-    if (g % config_.target_every == 0) target_.track(online_, static_cast<float>(config_.tau));
+    if (g <= config_.loop.learning_starts) continue;
+    if (g % config_.loop.train_every == 0)
+      for (size_t k = 0; k < config_.loop.gradient_steps; ++k) update();
+    if (g % config_.target_every == 0) target_.track(online_, static_cast<float>(config_.loop.tau));
   }
 }
 
 // One gradient step on a sampled batch.
 void DqnTrainer::update() {
   const uint64_t u = counters_[2];
-  const size_t B = config_.batch_size;
+  const size_t B = config_.loop.batch_size;
   const double beta =
       config_.per_beta +
       (config_.per_beta_final - config_.per_beta) *
@@ -413,7 +407,7 @@ void DqnTrainer::update() {
 // y = R + gamma^n (1 - terminal) Q_target(s', a'), a' the target net's
 // argmax, or the online net's (Double DQN); MSE or Huber on Q(s, a).
 double DqnTrainer::td_loss() {
-  const size_t B = config_.batch_size, A = online_.actions();
+  const size_t B = config_.loop.batch_size, A = online_.actions();
   {
     PhaseTimer timer(times_.forward);
     if (config_.double_q) {
@@ -444,7 +438,7 @@ double DqnTrainer::td_loss() {
 // after R + gamma^n z; cross-entropy of the online net's distribution at
 // (s, a) to it, which is also the priority (Rainbow's).
 double DqnTrainer::c51_loss() {
-  const size_t B = config_.batch_size, A = online_.actions(), Z = config_.atoms;
+  const size_t B = config_.loop.batch_size, A = online_.actions(), Z = config_.atoms;
   const std::span<float> values = std::span<float>(values_).first(B * A);
   {
     PhaseTimer timer(times_.forward);

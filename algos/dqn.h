@@ -15,6 +15,7 @@
 #include "algos/env_pipeline.h"
 #include "algos/optimizer.h"
 #include "algos/q_network.h"
+#include "algos/replay_loop.h"
 #include "engine/config_fields.h"
 #include "engine/replay.h"
 
@@ -33,19 +34,13 @@ struct DqnConfig {
     o.max_grad_norm = 0;
     return o;
   }();
-  size_t buffer_size = 10'000;  // replay rows over all instances
-  bool keep_end_obs = false;    // replay: also keep terminations' final observations (export)
-  size_t batch_size = 128;
-  uint64_t learning_starts = 10'000;  // environment steps before the first update
-  uint64_t train_every = 10;          // environment steps between training points
-  size_t gradient_steps = 1;          // updates per training point
-  uint64_t target_every = 500;        // environment steps between target updates
-  double tau = 1.0;                   // 1: hard copy; < 1: Polyak averaging
-  double gamma = 0.99;
-  std::string loss = "mse";  // mse (CleanRL) or huber (the book; delta 1)
-  bool double_q = false;     // Double DQN: the online net picks, the target net values
-  size_t n_step = 1;         // n-step returns (pending rows read from the replay lane)
-  bool prioritized = false;  // prioritised replay
+  // buffer, batch, warm-up, replay ratio, target step, discount (CleanRL's dqn.py)
+  ReplayLoopConfig loop = dqn_loop();
+  uint64_t target_every = 500;  // environment steps between target updates (loop.tau: how)
+  std::string loss = "mse";     // mse (CleanRL) or huber (the book; delta 1)
+  bool double_q = false;        // Double DQN: the online net picks, the target net values
+  size_t n_step = 1;            // n-step returns (pending rows read from the replay lane)
+  bool prioritized = false;     // prioritised replay
   // C51 (Bellemare et al.): a return distribution of `atoms` atoms on
   // [v_min, v_max] per action, trained by cross-entropy to the projected target.
   bool distributional = false;
@@ -58,11 +53,19 @@ struct DqnConfig {
   double epsilon_start = 1.0, epsilon_mid = 0.1, epsilon_end = 0.05;
   uint64_t epsilon_decay_steps = 250'000;
   uint64_t epsilon_decay2_steps = 0;
-  uint64_t iteration_steps = 1000;  // environment steps per iteration (a log row)
 
+  static ReplayLoopConfig dqn_loop() {
+    ReplayLoopConfig l;
+    l.buffer_size = 10'000;
+    l.batch_size = 128;
+    l.learning_starts = 10'000;
+    l.train_every = 10;
+    l.tau = 1.0;  // a hard copy
+    return l;
+  }
   double epsilon_at(uint64_t step) const;
   uint64_t vector_steps_per_iteration() const {
-    return std::max<uint64_t>(1, (iteration_steps + env.num_envs - 1) / env.num_envs);
+    return algos::vector_steps_per_iteration(loop, env.num_envs);
   }
   uint64_t steps_per_iteration() const { return vector_steps_per_iteration() * env.num_envs; }
   uint64_t iterations() const {
@@ -92,21 +95,9 @@ void visit_fields(V& v, DqnConfig& c) {
   v("net.noisy_sigma0", c.net.noisy_sigma0, "noisy nets: sigma starts at sigma0 / sqrt(fan_in)",
     positive);
   visit_fields(v, c.optim, "dqn");
-  v("dqn.buffer_size", c.buffer_size, "replay rows over all instances",
-    between(1, static_cast<double>(uint64_t{1} << 32)));
-  v("dqn.keep_end_obs", c.keep_end_obs,
-    "replay: also keep the observation after every episode's last step (a termination's too), so "
-    "`lockstep export RUN --source replay` can write whole episodes; one more observation of "
-    "memory per row");
-  v("dqn.batch_size", c.batch_size, "rows per gradient step", between(1, 1 << 20));
-  v("dqn.learning_starts", c.learning_starts, "environment steps before the first update");
-  v("dqn.train_every", c.train_every, "environment steps between training points",
-    between(1, static_cast<double>(uint64_t{1} << 40)));
-  v("dqn.gradient_steps", c.gradient_steps, "updates per training point", between(1, 1 << 16));
+  visit_fields(v, c.loop, "dqn", false);
   v("dqn.target_every", c.target_every, "environment steps between target updates",
     between(1, static_cast<double>(uint64_t{1} << 40)));
-  v("dqn.tau", c.tau, "target update: 1 copies, < 1 Polyak-averages", step_size);
-  v("dqn.gamma", c.gamma, "discount", unit_interval);
   v("dqn.loss", c.loss, "mse, or huber (delta 1)", OneOf{"mse", "huber"});
   v("dqn.double_q", c.double_q, "Double DQN targets");
   v("dqn.n_step", c.n_step, "steps per return", between(1, 1000));
@@ -126,8 +117,6 @@ void visit_fields(V& v, DqnConfig& c) {
     between(1, static_cast<double>(uint64_t{1} << 50)));
   v("dqn.epsilon_decay2_steps", c.epsilon_decay2_steps,
     "the second piece's length; 0: one piece from start to end");
-  v("dqn.iteration_steps", c.iteration_steps, "environment steps per iteration (a log row)",
-    between(1, static_cast<double>(uint64_t{1} << 32)));
 }
 
 // What the declared checks cannot say, naming the key.

@@ -62,7 +62,7 @@ void visit_fields(V& v, SacConfig& c) {
   visit_fields(v, c.actor_optim, "actor");
   visit_fields(v, c.critic_optim, "critic");
   visit_fields(v, c.alpha_optim, "alpha");
-  visit_fields(v, c.loop, "sac");
+  visit_fields(v, c.loop, "sac", true);
   v("sac.autotune", c.autotune, "tune the temperature towards the entropy target");
   v("sac.alpha", c.alpha, "the entropy temperature: fixed, or autotune's start", positive);
   v("sac.target_entropy_per_action", c.target_entropy_per_action,

@@ -296,12 +296,12 @@ TEST(Allocation, DqnIterationsAllocateNothing) {
       c.env.shard_size = 16;
       c.total_steps = 4000;
       c.net.hidden = {32};
-      c.buffer_size = 800;
-      c.batch_size = 32;
-      c.learning_starts = 100;
-      c.train_every = 4;
+      c.loop.buffer_size = 800;
+      c.loop.batch_size = 32;
+      c.loop.learning_starts = 100;
+      c.loop.train_every = 4;
       c.target_every = 40;
-      c.iteration_steps = 400;
+      c.loop.iteration_steps = 400;
       if (rainbow) {
         c.double_q = c.net.dueling = c.net.noisy = c.prioritized = c.distributional = true;
         c.net.stream_hidden = {16};

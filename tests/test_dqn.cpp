@@ -257,17 +257,17 @@ DqnConfig small_run() {
   c.net.hidden = {16};
   c.net.dueling = true;
   c.net.stream_hidden = {8};
-  c.buffer_size = 1000;
-  c.batch_size = 32;
-  c.learning_starts = 200;
-  c.train_every = 4;
+  c.loop.buffer_size = 1000;
+  c.loop.batch_size = 32;
+  c.loop.learning_starts = 200;
+  c.loop.train_every = 4;
   c.target_every = 100;
   c.double_q = true;
   c.n_step = 3;
   c.prioritized = true;
   c.loss = "huber";
   c.epsilon_decay_steps = 2000;
-  c.iteration_steps = 400;
+  c.loop.iteration_steps = 400;
   return c;
 }
 
@@ -289,13 +289,13 @@ TEST(Dqn, NetworkPassesAreCountedAsTheyRun) {
   c.env.env_id = "CartPole-v1";
   c.env.num_envs = 2;
   c.total_steps = 400;
-  c.iteration_steps = 200;
+  c.loop.iteration_steps = 200;
   c.net.hidden = {120, 84};
   c.epsilon_start = c.epsilon_mid = c.epsilon_end = 0;  // every step greedy
-  c.buffer_size = 1000;
-  c.batch_size = 16;
-  c.learning_starts = 100;
-  c.train_every = 10;
+  c.loop.buffer_size = 1000;
+  c.loop.batch_size = 16;
+  c.loop.learning_starts = 100;
+  c.loop.train_every = 10;
   c.double_q = true;
   ThreadPool pool(2);
   DqnTrainer trainer(c, pool);

@@ -220,6 +220,17 @@ void OutputFolder::commit() {
   if (error)
     throw InputError(final_.string() + ": cannot move the old folder aside: " + error.message() +
                      " (the new one is in " + writing_.string() + ")");
+  // Once more where no one writing by the old name can reach it: a file that
+  // arrived between the check above and the move is in `old` now, and the
+  // old folder goes back to its name with it.
+  try {
+    require_owned_(old);
+  } catch (const InputError& e) {
+    std::error_code ignored;
+    fs::rename(old, final_, ignored);
+    throw InputError(final_.string() + ": changed while the new run was moved in (" + e.what() +
+                     "); the old folder is kept, the new run is in " + writing_.string());
+  }
   fs::rename(writing_, final_, error);
   if (error) {
     std::error_code ignored;

@@ -5,13 +5,12 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <string>
 
 #include "engine/error.h"
 #include "io/paths.h"
 #include "runner/run_folder.h"
-
-#include <fstream>
-#include <string>
 
 namespace lockstep {
 namespace {
@@ -77,12 +76,6 @@ TEST(Paths, ASecondLockOnAFolderIsRefusedUntilTheFirstIsDropped) {
   fs::remove(dir);
 }
 
-}  // namespace
-}  // namespace lockstep
-
-namespace lockstep {
-namespace {
-
 // A temporary is created exclusively: a file already at the next name (left
 // by an earlier process with this pid) is skipped and never truncated.
 TEST(Paths, TemporariesAreCreatedExclusivelyAndStaleSweepsTakeOnlyOurs) {
@@ -114,6 +107,41 @@ TEST(Paths, TemporariesAreCreatedExclusivelyAndStaleSweepsTakeOnlyOurs) {
   EXPECT_TRUE(fs::exists(dir / "notes.txt.tmp-4194304-1"));
   EXPECT_TRUE(fs::exists(dir / "checkpoints/mine.h5.tmp-4194304-3"));
   EXPECT_TRUE(fs::exists(taken));  // this process is alive: its names are left alone
+  fs::remove_all(dir);
+}
+
+// A file that lands in the old folder after commit()'s check and before the
+// swap (another program writing there) must not be deleted with the folder.
+TEST(Paths, AFileAddedJustBeforeTheSwapKeepsTheOldFolder) {
+  const fs::path dir = fs::temp_directory_path() / ("lockstep_swap_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  const fs::path final_path = dir / "run";
+  fs::create_directories(final_path);
+  std::ofstream(final_path / "run.h5") << "old";
+  int checks = 0;
+  const auto require_owned = [&](const fs::path& folder) {
+    if (fs::exists(folder / "notes.txt"))
+      throw InputError(folder.string() + ": holds notes.txt, which lockstep did not write");
+    // The second check of the folder by its name is commit()'s (the first the
+    // constructor's): the file arrives right after it passed.
+    if (folder == final_path && ++checks == 2)
+      std::ofstream(final_path / "notes.txt") << "written in the window";
+  };
+  fs::path new_run;
+  {
+    runner::OutputFolder folder(final_path, true, false, require_owned);
+    ASSERT_TRUE(folder.replacing());
+    new_run = folder.path();
+    std::ofstream(new_run / "run.h5") << "new";
+    EXPECT_THROW(folder.commit(), InputError);
+  }
+  std::string notes, old_run, kept_run;
+  std::getline(std::ifstream(final_path / "notes.txt"), notes);
+  std::getline(std::ifstream(final_path / "run.h5"), old_run);
+  std::getline(std::ifstream(new_run / "run.h5"), kept_run);
+  EXPECT_EQ(notes, "written in the window");
+  EXPECT_EQ(old_run, "old");
+  EXPECT_EQ(kept_run, "new");  // the new run stays where the error says
   fs::remove_all(dir);
 }
 

@@ -226,10 +226,11 @@ void OutputFolder::commit() {
   try {
     require_owned_(old);
   } catch (const InputError& e) {
-    std::error_code ignored;
-    fs::rename(old, final_, ignored);
+    std::error_code back;
+    fs::rename(old, final_, back);
     throw InputError(final_.string() + ": changed while the new run was moved in (" + e.what() +
-                     "); the old folder is kept, the new run is in " + writing_.string());
+                     "); the old folder is kept" + (back ? " in " + old.string() : std::string()) +
+                     ", the new run is in " + writing_.string());
   }
   fs::rename(writing_, final_, error);
   if (error) {

@@ -130,6 +130,19 @@ uint64_t updates_due(const ReplayLoopConfig& loop, uint64_t first_step, size_t n
   return due;
 }
 
+PlannedUpdates planned_updates(const ReplayLoopConfig& loop, uint64_t total_steps) {
+  // Multiples of train_every in [learning_starts, total_steps).
+  const auto multiples_below = [&](uint64_t end) {
+    return (end + loop.train_every - 1) / loop.train_every;
+  };
+  PlannedUpdates p;
+  if (total_steps > loop.learning_starts)
+    p.critic = (multiples_below(total_steps) - multiples_below(loop.learning_starts)) *
+               loop.gradient_steps;
+  p.actor = (p.critic + loop.policy_every - 1) / loop.policy_every;
+  return p;
+}
+
 BufferView parameters_state(const char* name, kernels::Network& net) {
   return BufferView{name, Dtype::Float32, net.params().data(), net.params().size(),
                     StatePart::Parameters};

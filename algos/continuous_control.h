@@ -88,6 +88,15 @@ void store_vector_step(const EnvConfig& config, WrappedVectorEnv& env,
 // from learning_starts on.
 uint64_t updates_due(const ReplayLoopConfig& loop, uint64_t first_step, size_t num_envs);
 
+// What updates_due adds up to over the environment steps [0, total_steps):
+// the critic updates of a whole run, and the actor updates (every
+// policy_every-th critic update, the first included). The length of an
+// annealed learning rate's schedule ([actor] / [critic] anneal_lr).
+struct PlannedUpdates {
+  uint64_t critic = 0, actor = 0;
+};
+PlannedUpdates planned_updates(const ReplayLoopConfig& loop, uint64_t total_steps);
+
 // A network's parameters as checkpoint state, and an optimiser's state
 // buffers under a prefix.
 BufferView parameters_state(const char* name, kernels::Network& net);

@@ -49,6 +49,8 @@ struct SacConfig {
   uint64_t iterations() const {
     return (total_steps + steps_per_iteration() - 1) / steps_per_iteration();
   }
+  // The environment steps the run takes: whole iterations.
+  uint64_t run_steps() const { return iterations() * steps_per_iteration(); }
 };
 
 template <class V>

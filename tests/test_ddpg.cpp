@@ -6,6 +6,7 @@
 #include <cmath>
 #include <vector>
 
+#include "algos/continuous_control.h"
 #include "algos/ddpg.h"
 #include "engine/error.h"
 #include "engine/rng.h"
@@ -122,6 +123,60 @@ TEST(Ddpg, ScriptedEpisodesActWithTheScriptedAction) {
     EXPECT_DOUBLE_EQ(episodes[i].episode_return, returns[i]);
     EXPECT_NE(episodes[2 + i].episode_return, episodes[i].episode_return);
   }
+}
+
+TEST(Ddpg, PlannedUpdatesAreWhatTheLoopRuns) {
+  // The annealed learning rates' schedule length: the sum of updates_due
+  // over the run's vector steps, and every policy_every-th of those.
+  for (size_t num_envs : {1, 3, 8})
+    for (uint64_t learning_starts : {0, 5, 100})
+      for (uint64_t train_every : {1, 2, 7})
+        for (size_t gradient_steps : {1, 3})
+          for (uint64_t policy_every : {1, 2, 3}) {
+            algos::ReplayLoopConfig loop;
+            loop.learning_starts = learning_starts;
+            loop.train_every = train_every;
+            loop.gradient_steps = gradient_steps;
+            loop.policy_every = policy_every;
+            const uint64_t run_steps = 600 * num_envs;
+            uint64_t critic = 0, actor = 0;
+            for (uint64_t first = 0; first < run_steps; first += num_envs)
+              for (uint64_t k = algos::updates_due(loop, first, num_envs); k > 0; --k)
+                actor += critic++ % policy_every == 0;
+            const algos::PlannedUpdates planned = algos::planned_updates(loop, run_steps);
+            EXPECT_EQ(planned.critic, critic) << num_envs << " " << learning_starts;
+            EXPECT_EQ(planned.actor, actor) << num_envs << " " << learning_starts;
+          }
+}
+
+TEST(Ddpg, AnnealedLearningRatesLastTheWholeRun) {
+  // lr annealed to 0 over the run's updates: the actor still moves in the
+  // last iteration (a schedule of one update would have stopped it at once).
+  algos::DdpgConfig c;
+  c.env.env_id = "Pendulum-v1";
+  c.total_steps = 600;
+  c.loop.learning_starts = 100;
+  c.loop.batch_size = 32;
+  c.loop.iteration_steps = 200;
+  c.actor_optim.anneal_lr = true;
+  c.critic_optim.anneal_lr = true;
+  ThreadPool pool(1);
+  algos::DdpgTrainer trainer(c, pool);
+  const auto actor_params = [&] {
+    for (const BufferView& b : trainer.state())
+      if (b.name == "actor_params") {
+        const auto* p = static_cast<const float*>(b.data);
+        return std::vector<float>(p, p + b.count);
+      }
+    ADD_FAILURE() << "no actor_params";
+    return std::vector<float>{};
+  };
+  trainer.iterate();
+  trainer.iterate();
+  const std::vector<float> before_last = actor_params();
+  trainer.iterate();
+  ASSERT_FALSE(trainer.more(0));
+  EXPECT_NE(actor_params(), before_last);
 }
 
 TEST(Ddpg, ConfigsItCannotTrainAreRefused) {

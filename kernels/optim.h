@@ -132,36 +132,16 @@ class RmsProp {
         return;
       case RmsPropConfig::Style::Centered:
         if (momentum > 0.0f)
-          for (size_t i = 0; i < n; ++i) {
-            const float g = grad[i];
-            square[i] = square[i] * rho + one_minus_rho * g * g;
-            mean[i] += one_minus_rho * (g - mean[i]);  // grad_avg.lerp_(grad, 1 - alpha)
-            mom[i] = mom[i] * momentum + g / (std::sqrt(square[i] - mean[i] * mean[i]) + eps);
-            p[i] -= flr * mom[i];
-          }
-        else
-          for (size_t i = 0; i < n; ++i) {
-            const float g = grad[i];
-            square[i] = square[i] * rho + one_minus_rho * g * g;
-            mean[i] += one_minus_rho * (g - mean[i]);
-            p[i] += -flr * (g / (std::sqrt(square[i] - mean[i] * mean[i]) + eps));
-          }
-        return;
+          return torch_loop<true, true>(p, grad, square, mean, mom, n, rho, one_minus_rho, momentum,
+                                        eps, flr);
+        return torch_loop<true, false>(p, grad, square, mean, mom, n, rho, one_minus_rho, momentum,
+                                       eps, flr);
       case RmsPropConfig::Style::Torch:
         if (momentum > 0.0f)
-          for (size_t i = 0; i < n; ++i) {
-            const float g = grad[i];
-            square[i] = square[i] * rho + one_minus_rho * g * g;
-            mom[i] = mom[i] * momentum + g / (std::sqrt(square[i]) + eps);
-            p[i] -= flr * mom[i];
-          }
-        else
-          for (size_t i = 0; i < n; ++i) {
-            const float g = grad[i];
-            square[i] = square[i] * rho + one_minus_rho * g * g;
-            p[i] += -flr * (g / (std::sqrt(square[i]) + eps));
-          }
-        return;
+          return torch_loop<false, true>(p, grad, square, mean, mom, n, rho, one_minus_rho,
+                                         momentum, eps, flr);
+        return torch_loop<false, false>(p, grad, square, mean, mom, n, rho, one_minus_rho, momentum,
+                                        eps, flr);
     }
   }
   std::vector<BufferView> state_buffers() {
@@ -171,6 +151,30 @@ class RmsProp {
   }
 
  private:
+  // torch.optim.RMSprop's step, eps outside the square root: centered
+  // subtracts the squared running mean of g; momentum keeps a buffer of
+  // g / denominator. One loop, resolved at compile time, so each form
+  // vectorises with the scalar form's per-element operations.
+  template <bool Centered, bool Momentum>
+  static void torch_loop(float* __restrict p, const float* __restrict grad,
+                         float* __restrict square, float* __restrict mean, float* __restrict mom,
+                         size_t n, float rho, float one_minus_rho, float momentum, float eps,
+                         float flr) {
+    for (size_t i = 0; i < n; ++i) {
+      const float g = grad[i];
+      square[i] = square[i] * rho + one_minus_rho * g * g;
+      if constexpr (Centered) mean[i] += one_minus_rho * (g - mean[i]);  // grad_avg.lerp_
+      const float denominator =
+          Centered ? std::sqrt(square[i] - mean[i] * mean[i]) + eps : std::sqrt(square[i]) + eps;
+      if constexpr (Momentum) {
+        mom[i] = mom[i] * momentum + g / denominator;
+        p[i] -= flr * mom[i];
+      } else {
+        p[i] += -flr * (g / denominator);
+      }
+    }
+  }
+
   RmsPropConfig config_;
   std::vector<float> square_, mean_, mom_;
 };

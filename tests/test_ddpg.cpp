@@ -8,6 +8,7 @@
 
 #include "algos/continuous_control.h"
 #include "algos/ddpg.h"
+#include "algos/sac.h"
 #include "engine/error.h"
 #include "engine/rng.h"
 #include "engine/thread_pool.h"
@@ -149,19 +150,8 @@ TEST(Ddpg, PlannedUpdatesAreWhatTheLoopRuns) {
           }
 }
 
-TEST(Ddpg, AnnealedLearningRatesLastTheWholeRun) {
-  // lr annealed to 0 over the run's updates: the actor still moves in the
-  // last iteration (a schedule of one update would have stopped it at once).
-  algos::DdpgConfig c;
-  c.env.env_id = "Pendulum-v1";
-  c.total_steps = 600;
-  c.loop.learning_starts = 100;
-  c.loop.batch_size = 32;
-  c.loop.iteration_steps = 200;
-  c.actor_optim.anneal_lr = true;
-  c.critic_optim.anneal_lr = true;
-  ThreadPool pool(1);
-  algos::DdpgTrainer trainer(c, pool);
+// Trains a 3-iteration run; whether its actor's parameters changed in the last.
+bool actor_moves_in_last_iteration(algos::Trainer& trainer) {
   const auto actor_params = [&] {
     for (const BufferView& b : trainer.state())
       if (b.name == "actor_params") {
@@ -175,8 +165,35 @@ TEST(Ddpg, AnnealedLearningRatesLastTheWholeRun) {
   trainer.iterate();
   const std::vector<float> before_last = actor_params();
   trainer.iterate();
-  ASSERT_FALSE(trainer.more(0));
-  EXPECT_NE(actor_params(), before_last);
+  EXPECT_FALSE(trainer.more(0));
+  return actor_params() != before_last;
+}
+
+TEST(Ddpg, AnnealedLearningRatesLastTheWholeRun) {
+  // lr annealed to 0 over the run's updates: the actor still moves in the
+  // last iteration (a schedule of one update would have stopped it at once).
+  // DDPG's wiring, and SAC's (whose LunarLanderContinuous preset anneals).
+  ThreadPool pool(1);
+  algos::DdpgConfig c;
+  c.env.env_id = "Pendulum-v1";
+  c.total_steps = 600;
+  c.loop.learning_starts = 100;
+  c.loop.batch_size = 32;
+  c.loop.iteration_steps = 200;
+  c.actor_optim.anneal_lr = true;
+  c.critic_optim.anneal_lr = true;
+  algos::DdpgTrainer ddpg(c, pool);
+  EXPECT_TRUE(actor_moves_in_last_iteration(ddpg));
+  algos::SacConfig s;
+  s.env.env_id = "Pendulum-v1";
+  s.total_steps = 600;
+  s.loop.learning_starts = 100;
+  s.loop.batch_size = 32;
+  s.loop.iteration_steps = 200;
+  s.actor_optim.anneal_lr = s.critic_optim.anneal_lr = s.alpha_optim.anneal_lr = true;
+  s.net.actor_hidden = s.net.critic_hidden = {32, 32};
+  algos::SacTrainer sac(s, pool);
+  EXPECT_TRUE(actor_moves_in_last_iteration(sac));
 }
 
 TEST(Ddpg, ConfigsItCannotTrainAreRefused) {

@@ -82,15 +82,18 @@ std::vector<float> support_of(const DqnConfig& c) {
   return z;
 }
 
-// Gradient steps over the run (the learning-rate and beta schedules' length).
-uint64_t planned_updates(const DqnConfig& c) {
-  const uint64_t steps = c.iterations() * c.steps_per_iteration();
-  if (steps <= c.loop.learning_starts) return 1;
-  return std::max<uint64_t>(
-      1, (steps - c.loop.learning_starts) / c.loop.train_every * c.loop.gradient_steps);
-}
-
 }  // namespace
+
+// Gradient steps over the run (the learning-rate and beta schedules' length):
+// act() trains at the global steps g < steps with g > learning_starts and
+// g % train_every == 0.
+uint64_t DqnConfig::planned_updates() const {
+  const uint64_t steps = iterations() * steps_per_iteration();
+  if (steps <= loop.learning_starts + 1) return 1;
+  const uint64_t training_points =
+      (steps - 1) / loop.train_every - loop.learning_starts / loop.train_every;
+  return std::max<uint64_t>(1, training_points * loop.gradient_steps);
+}
 
 double DqnConfig::epsilon_at(uint64_t step) const {
   if (epsilon_decay2_steps == 0)
@@ -227,7 +230,7 @@ DqnTrainer::DqnTrainer(const DqnConfig& c, ThreadPool& pool)
       online_(net_spec(c, env_.spec()), std::max(c.loop.batch_size, c.env.num_envs),
               c.env.shard_size, c.seed, "q"),
       target_(net_spec(c, env_.spec()), c.loop.batch_size, c.env.shard_size, c.seed, "q"),
-      optimizer_(c.optim, online_.params(), planned_updates(c)),
+      optimizer_(c.optim, online_.params(), c.planned_updates()),
       replay_(replay_spec(c, env_.spec())),
       batch_(replay_.spec(), c.loop.batch_size) {
   const size_t n = c.env.num_envs, d = env_.spec().observation_space.flat_size(),
@@ -375,7 +378,7 @@ void DqnTrainer::update() {
   const double beta =
       config_.per_beta +
       (config_.per_beta_final - config_.per_beta) *
-          std::min(1.0, static_cast<double>(u) / static_cast<double>(planned_updates(config_)));
+          std::min(1.0, static_cast<double>(u) / static_cast<double>(config_.planned_updates()));
   {
     PhaseTimer timer(times_.sampling);
     replay_.sample(config_.seed, u, B, beta, batch_);

@@ -64,6 +64,7 @@ struct DqnConfig {
     return l;
   }
   double epsilon_at(uint64_t step) const;
+  uint64_t planned_updates() const;  // gradient steps over the whole run
   uint64_t vector_steps_per_iteration() const {
     return algos::vector_steps_per_iteration(loop, env.num_envs);
   }

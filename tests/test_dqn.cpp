@@ -312,6 +312,37 @@ TEST(Dqn, NetworkPassesAreCountedAsTheyRun) {
             vector_steps * 2 * forward + updates * 16 * (3 * forward + backward));
 }
 
+// The learning-rate and beta schedules' length is the number of updates the
+// run makes, whatever the warm-up, replay ratio and instance count.
+TEST(Dqn, PlannedUpdatesAreWhatTheLoopRuns) {
+  for (size_t num_envs : {1, 3})
+    for (uint64_t learning_starts : {32, 35, 100})
+      for (uint64_t train_every : {1, 4, 7})
+        for (size_t gradient_steps : {1, 2}) {
+          DqnConfig c;
+          c.env.env_id = "CartPole-v1";
+          c.env.num_envs = num_envs;
+          c.total_steps = 300;
+          c.net.hidden = {4};
+          c.loop.buffer_size = 400;
+          c.loop.batch_size = 8;
+          c.loop.iteration_steps = 100;
+          c.loop.learning_starts = learning_starts;
+          c.loop.train_every = train_every;
+          c.loop.gradient_steps = gradient_steps;
+          ThreadPool pool(1);
+          DqnTrainer trainer(c, pool);
+          double updates = 0;
+          while (trainer.more(0)) {
+            trainer.iterate();
+            updates += trainer.metrics()[3];
+          }
+          EXPECT_EQ(static_cast<double>(c.planned_updates()), updates)
+              << num_envs << " instances, learning_starts " << learning_starts << ", train_every "
+              << train_every << ", gradient_steps " << gradient_steps;
+        }
+}
+
 TEST(Dqn, SameBitsForAnyThreadCountAndAfterAResumeFromAFullPrioritisedReplay) {
   const DqnConfig c = small_run();
   ThreadPool one(1), two(2);

@@ -194,7 +194,7 @@ TEST(Pinned, DqnRuns) {
        {"b06bef2eb910ea0f8bc08d5ecc52afd8", "cd1e17647f6b98c6965afe2b619ff8dc"}},
       {"dqn/cartpole_cleanrl.toml",
        rainbow,
-       {"6fb3ee24205c338ba2085efd28b60e42", "f6b3392301fca604fa77aec6dd74192a"}},
+       {"7aaaa23adbc315fd91f6cb799fe79ce9", "755e8ae8a16145f0dcb53e9b63c4fc71"}},
       {"dqn/minatar_breakout.toml",
        minatar,
        {"f898529e367d4e18ef07d8ac6da48d41", "998799267af717096f002aeeecb66c9a"}},

@@ -11,7 +11,6 @@ Prints the greedy (deterministic) mean return over 100 episodes, as
 """
 import sys
 
-import gymnasium as gym
 import torch
 from stable_baselines3 import A2C
 from stable_baselines3.common.env_util import make_vec_env
@@ -28,6 +27,7 @@ model = A2C("MlpPolicy", make_vec_env("LunarLander-v3", n_envs=8, seed=seed), n_
             gamma=0.995, learning_rate=lambda remaining: remaining * 8.3e-4, ent_coef=1e-5,
             seed=seed, verbose=0)
 model.learn(steps)
-mean, std = evaluate_policy(model, gym.make("LunarLander-v3"), n_eval_episodes=100,
-                            deterministic=True, warn=False)
+# A seeded evaluation env: without one, every run evaluates other episodes.
+evaluation = make_vec_env("LunarLander-v3", n_envs=1, seed=seed + 10_000)
+mean, std = evaluate_policy(model, evaluation, n_eval_episodes=100, deterministic=True, warn=False)
 print(f"seed {seed}, {steps} steps: greedy {mean:.1f} +- {std:.1f} over 100 episodes")

@@ -137,12 +137,16 @@ foreach(algo ddpg td3 sac)
                 "--set=net.actor_hidden=[64, 64]" "--set=net.critic_hidden=[64, 64]"
                 --eval-min-return -300)
 endforeach()
-# MinAtar Breakout, short: PPO (the preset, 500k steps) well above the random
-# policy's 0.4.
 # 300k of the preset's 1M steps (~8-9 s on one thread): measured 63.2 / 71.9 / 67.0
 # for seeds 1-3, where a random policy scores -184.
 learning_test(ppo_lunarlander ppo/lunarlander.toml --set total_steps=300000 --min-return 0)
+# MinAtar Breakout, short: PPO (the preset, 500k steps) well above the random
+# policy's 0.4.
 learning_test(ppo_minatar_breakout ppo/minatar_breakout.toml --set total_steps=500000 --min-return 3)
+# Rainbow (all six parts), 50k of the preset's 5M steps (~25 s a seed on one
+# thread): the last 100 training episodes measured 3.25 / 3.00 / 3.14 for
+# seeds 1-3, where a random policy scores 0.4.
+learning_test(rainbow_minatar_breakout rainbow/minatar_breakout.toml --set total_steps=50000 --min-return 2)
 # The book's tabular presets, shortened: greedy evaluation (one episode per
 # instance, instance i acting with agent i mod 100's table). Q-learning takes
 # the 13-move edge route, SARSA a safe one of 15-17 moves (-13 would be the

@@ -195,9 +195,12 @@ TEST(Pinned, DqnRuns) {
       {"dqn/cartpole_cleanrl.toml",
        rainbow,
        {"7aaaa23adbc315fd91f6cb799fe79ce9", "755e8ae8a16145f0dcb53e9b63c4fc71"}},
-      {"dqn/minatar_breakout.toml",
+      {"dqn/minatar_breakout_paper.toml",
        minatar,
        {"f898529e367d4e18ef07d8ac6da48d41", "998799267af717096f002aeeecb66c9a"}},
+      {"dqn/minatar_breakout.toml",  // Adam, epsilon to 0.01
+       minatar,
+       {"c6c23870c69fac5d61e77b49b02d8bc0", "15660fa84c442fb0bf872261d34832ed"}},
   };
   for (const Pin& pin : pins)
     for (int threads : {1, 2}) {

@@ -82,7 +82,12 @@ void WrappedVectorEnv::step_impl(std::span<const Action> actions, std::vector<Ac
       }
     }
   }
-  if (options_.shaping) std::copy(observations_.begin(), observations_.end(), obs_before_.begin());
+  // The inner env's observation, not this wrapper's copy: a checkpoint
+  // restores the inner env's, while the copy is rebuilt only by a step.
+  if (options_.shaping) {
+    const auto before = inner_->observations();
+    std::copy(before.begin(), before.end(), obs_before_.begin());
+  }
   if constexpr (std::is_same_v<Action, float>) {
     if (options_.clip_actions) {
       const Space& box = spec_.action_space;

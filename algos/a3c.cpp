@@ -27,10 +27,6 @@ void validate(const A3cConfig& c) {
   if (c.env.num_envs % c.workers != 0)
     throw InputError("key 'num_envs' (" + std::to_string(c.env.num_envs) +
                      ") must be a multiple of 'a3c.workers' (" + std::to_string(c.workers) + ")");
-  if (c.env.normalize_obs)
-    throw InputError(
-        "key 'env.normalize_obs': A3C's workers would each keep their own observation "
-        "statistics, which no single policy could be evaluated with");
   validate(static_cast<const OnPolicyConfig&>(c), "a3c", c.steps_per_update() / c.workers);
 }
 
@@ -63,6 +59,7 @@ struct A3c::Worker {
         grads(agent.grad_blocks()),
         shard_stats(ThreadPool::shard_count(c.rollout_steps * instances, c.env.shard_size)) {
     episodes.reserve(c.rollout_steps * instances);
+    env.freeze_obs_stats();  // the global statistics' versions, as the parameters'
     env.reset();
   }
   size_t instances;
@@ -88,6 +85,10 @@ A3c::A3c(const A3cConfig& config, ThreadPool& pool)
   versions_.resize((config.staleness + 1) * param_count_);
   float* slot = versions_.data();  // version 0: the initial parameters
   for (const auto& block : global_params_) slot = std::copy(block.begin(), block.end(), slot);
+  if (config.env.normalize_obs) {
+    obs_stats_ = RunningMeanStd(observed_spec(config.env).observation_space.flat_size());
+    obs_stats_versions_.assign(config.staleness + 1, obs_stats_);
+  }
   for (size_t w = 0; w < config.workers; ++w)
     workers_.push_back(std::make_unique<Worker>(config_, pool, w));
   episodes_.reserve(config.steps_per_update());
@@ -118,6 +119,8 @@ void A3c::compute(size_t w, uint64_t application) {
     std::copy_n(slot, block.size(), block.begin());
     slot += block.size();
   }
+  if (config_.env.normalize_obs)
+    worker.env.use_obs_stats(obs_stats_versions_[version % (config_.staleness + 1)]);
   worker.episodes.clear();
   const uint64_t first_step = round() * config_.rollout_steps;  // the worker's own vector steps
   worker.env.collect(pool_, worker.agent, worker.rollout, first_step, config_.gamma,
@@ -143,6 +146,11 @@ void A3c::apply(size_t w, uint64_t application) {
   worker.stats.grad_norm = optimizer_.step(global_params_, worker.grads, round());
   float* slot = &versions_[((application + 1) % (config_.staleness + 1)) * param_count_];
   for (const auto& block : global_params_) slot = std::copy(block.begin(), block.end(), slot);
+  if (config_.env.normalize_obs) {
+    obs_stats_.merge(worker.env.gathered_obs_stats());
+    worker.env.gathered_obs_stats().clear();
+    obs_stats_versions_[(application + 1) % (config_.staleness + 1)].assign(obs_stats_);
+  }
 }
 
 UpdateStats A3c::iterate() {
@@ -196,6 +204,11 @@ std::vector<BufferView> A3c::state_buffers() {
   std::vector<BufferView> views = global_.state_buffers();
   for (const BufferView& v : optimizer_.state_buffers()) views.push_back(v);
   views.push_back(view_of("parameter_versions", versions_, StatePart::Parameters));
+  if (config_.env.normalize_obs) {
+    obs_stats_.append_state("obs_stats", views);  // the name evaluation loads
+    for (size_t v = 0; v < obs_stats_versions_.size(); ++v)
+      obs_stats_versions_[v].append_state("obs_stats_version" + std::to_string(v), views);
+  }
   for (size_t w = 0; w < workers_.size(); ++w)
     for (BufferView v : workers_[w]->env.state_buffers()) {
       v.name = "worker" + std::to_string(w) + "_" + v.name;

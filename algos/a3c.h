@@ -62,8 +62,8 @@ void visit_fields(V& v, A3cConfig& c) {
     between(0, 4095));
   v("a3c.sum_losses", c.sum_losses, "sum the losses over a rollout (the book) instead of the mean");
 }
-// Every declared check, then: S below W, num_envs a multiple of W, no
-// observation normaliser (each worker would keep its own), naming the key.
+// Every declared check, then: S below W, num_envs a multiple of W, naming
+// the key.
 void validate(const A3cConfig& config);
 
 class A3c {
@@ -87,8 +87,8 @@ class A3c {
   std::span<const EpisodeRecord> episodes() const { return episodes_; }  // of the last round
   const PhaseTimes& times() const { return times_; }
   double network_flops_done() const;  // the global network's and every worker's
-  // The global network, its optimiser, the version ring, every worker's
-  // environments and the counters.
+  // The global network, its optimiser, the version ring (with the
+  // observation statistics), every worker's environments and the counters.
   std::vector<BufferView> state_buffers();
   StateDigest state_digest();
 
@@ -107,6 +107,11 @@ class A3c {
   BlockOptimizer optimizer_;
   size_t param_count_;
   std::vector<float> versions_;  // (S + 1) x param_count_: version v in slot v mod (S + 1)
+  // With env.normalize_obs: the global observation statistics, which each
+  // application merges its rollout's raw observations into, versioned with
+  // the parameters (version v's in slot v mod (S + 1)).
+  RunningMeanStd obs_stats_;
+  std::vector<RunningMeanStd> obs_stats_versions_;
   std::vector<std::unique_ptr<Worker>> workers_;
   std::vector<EpisodeRecord> episodes_;
   PhaseTimes times_;

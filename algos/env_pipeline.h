@@ -148,6 +148,13 @@ class OnPolicyEnv {
   std::vector<BufferView> state_buffers();
   // Observation statistics, for evaluation with a frozen copy.
   RunningMeanStd& obs_stats() { return obs_stats_; }
+  // A3C's workers: the statistics come from outside (use_obs_stats, which
+  // also normalises the current observation again with them) and stay fixed;
+  // the raw observations seen are gathered into gathered_obs_stats() instead,
+  // for the owner to merge and clear.
+  void freeze_obs_stats();
+  void use_obs_stats(const RunningMeanStd& stats);
+  RunningMeanStd& gathered_obs_stats() { return gathered_obs_stats_; }
   WrappedVectorEnv& env() { return *env_; }
   std::span<const float> observations() const { return obs_; }  // normalised current obs
 
@@ -160,6 +167,9 @@ class OnPolicyEnv {
   bool training_;
   std::unique_ptr<WrappedVectorEnv> env_;
   RunningMeanStd obs_stats_, return_stats_;
+  bool frozen_obs_stats_ = false;
+  RunningMeanStd gathered_obs_stats_;      // with frozen statistics: the moments seen since cleared
+  std::vector<float> raw_obs_;             // with frozen statistics: the current observation, raw
   std::vector<double> discounted_return_;  // NormalizeReward's running return per instance
   std::vector<float> obs_;                 // N x obs_dim, normalised
   std::vector<float> final_obs_;           // scratch: bootstrapped final observations

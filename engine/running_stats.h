@@ -4,6 +4,7 @@
 // initial count of 1e-4, population variance). Batch moments are summed in
 // row order, so the statistics depend only on the data. They are training
 // state: exposed as buffers for checkpoints and digests.
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <vector>
@@ -45,6 +46,35 @@ class RunningMeanStd {
       var_[k] = m2 / total;
     }
     count_[0] = total;
+  }
+
+  // Adds another set of statistics (Chan et al.'s parallel formula); an
+  // empty one (count 0) changes nothing.
+  void merge(const RunningMeanStd& other) {
+    const double n = other.count();
+    if (n == 0) return;
+    const double total = count_[0] + n;
+    for (size_t k = 0; k < dim(); ++k) {
+      const double delta = other.mean_[k] - mean_[k];
+      const double m2 =
+          var_[k] * count_[0] + other.var_[k] * n + delta * delta * count_[0] * n / total;
+      mean_[k] += delta * n / total;
+      var_[k] = m2 / total;
+    }
+    count_[0] = total;
+  }
+
+  // Empty statistics (count 0), to gather a batch's moments for merge().
+  void clear() {
+    for (size_t k = 0; k < dim(); ++k) mean_[k] = var_[k] = 0.0;
+    count_[0] = 0.0;
+  }
+
+  // Another's statistics, without allocating (the dims must agree).
+  void assign(const RunningMeanStd& other) {
+    std::copy(other.mean_.begin(), other.mean_.end(), mean_.begin());
+    std::copy(other.var_.begin(), other.var_.end(), var_.begin());
+    count_[0] = other.count_[0];
   }
 
   // (x - mean) / sqrt(var + eps), clipped to [-clip, clip] (clip <= 0: none).

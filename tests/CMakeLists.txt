@@ -126,6 +126,10 @@ learning_test(book_trpo_mountaincar_continuous book/trpo_mountaincar_continuous.
 # The book's A3C on CartPole-v0 (W = 4, staleness 3): greedy 200 on seeds 1-3
 # at 300k steps (~5 s).
 learning_test(book_a3c_cartpole book/a3c_cartpole.toml --eval-min-return 195)
+# A3C on LunarLander with A2C's recipe and normalised observations, 400k of
+# the preset's 3M steps (~7 s): training mean 38.7 / 137.3 / 80.1 on seeds
+# 1-3, where a random policy scores about -180.
+learning_test(a3c_lunarlander a3c/lunarlander.toml --set total_steps=400000 --min-return 0)
 # DQN on CartPole: the greedy policy balances the pole for the whole 500 steps.
 learning_test(dqn_cartpole dqn/cartpole.toml --eval-min-return 475)
 # DDPG and TD3 on Pendulum with RLtools-sized 64-64 nets, 12k steps (~4 s on

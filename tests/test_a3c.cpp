@@ -79,6 +79,41 @@ TEST(A3c, SameBitsForAnyThreadCountAndStaleness) {
   EXPECT_NE(digests[1], digests[2]);
 }
 
+// Observation statistics are global and versioned as the parameters: every
+// raw observation (the resets' and every step's) is merged once, whatever the
+// threads; the statistics a rollout reads depend on S.
+TEST(A3c, NormalisedObservationsSameBitsAndEveryObservationMergedOnce) {
+  std::vector<Digest128> digests;
+  for (auto [workers, staleness] : {std::pair<size_t, size_t>{4, 0}, {4, 3}, {3, 1}}) {
+    A3cConfig c = small(workers, staleness);
+    c.env.normalize_obs = true;
+    const Trace one = run(c, 1);
+    for (int threads : {2, 3})
+      EXPECT_EQ(run(c, threads).digest, one.digest)
+          << "W " << workers << ", S " << staleness << ", " << threads << " threads";
+    ThreadPool pool(2);
+    A3c a3c(c, pool);
+    while (a3c.more(0)) a3c.iterate();
+    EXPECT_EQ(a3c.state_digest().total, one.digest);
+    double count = -1, worker_count = -1;
+    std::vector<double> mean;
+    for (const BufferView& v : a3c.state_buffers()) {
+      const double* values = static_cast<const double*>(v.data);
+      if (v.name == "obs_stats_count") count = values[0];
+      if (v.name == "obs_stats_mean") mean.assign(values, values + v.count);
+      if (v.name == "worker0_gathered_obs_stats_count") worker_count = values[0];
+    }
+    EXPECT_DOUBLE_EQ(count, 1e-4 + static_cast<double>(c.env.num_envs + c.total_steps));
+    EXPECT_EQ(worker_count, 0.0);  // merged and cleared by its application
+    ASSERT_EQ(mean.size(), 4u);
+    EXPECT_NE(mean[0], 0.0);
+    digests.push_back(one.digest);
+  }
+  EXPECT_NE(digests[0], digests[1]);
+  A3cConfig plain = small(4, 0);
+  EXPECT_NE(run(plain, 1).digest, digests[0]);  // the normaliser is used
+}
+
 // One worker with no staleness is A2C: the same streams, the same loss, the
 // same optimiser steps on the same parameters.
 TEST(A3c, OneWorkerIsA2c) {
@@ -121,7 +156,6 @@ TEST(A3c, BadConfigsNameTheKey) {
   expect_key("a3c.staleness", [](A3cConfig& c) { c.staleness = 4; });  // W = 4
   expect_key("a3c.workers", [](A3cConfig& c) { c.workers = 0; });
   expect_key("num_envs", [](A3cConfig& c) { c.env.num_envs = 6; });
-  expect_key("env.normalize_obs", [](A3cConfig& c) { c.env.normalize_obs = true; });
   EXPECT_EQ(message(A3cConfig{}), "no error");
 }
 

@@ -230,6 +230,7 @@ TEST(Allocation, TrpoAndA3cUpdatesAllocateNothing) {
       c.env.num_envs = 12;
       c.workers = 4;
       c.staleness = staleness;
+      c.env.normalize_obs = staleness > 0;  // the statistics' versions too
       c.net.trunk = {32};
       c.rollout_steps = 10;
       c.total_steps = 12 * 10 * 6;

@@ -339,6 +339,34 @@ TEST(OnPolicy, RunningMeanStdMergesBatchesLikeOneBatch) {
   }
 }
 
+// A3C's global statistics: batches gathered from empty statistics and merged
+// in order give what updating with the same batches in order gives.
+TEST(OnPolicy, RunningMeanStdMergeOfGatheredBatchesEqualsUpdates) {
+  RunningMeanStd updated(3), merged(3), gathered(3);
+  RngStream rng(11, StreamPurpose::Test, 2);
+  for (int batch = 0; batch < 6; ++batch) {
+    std::vector<double> x(3 * 5);
+    for (double& v : x) v = rng.normal() * (batch + 1) + batch;
+    updated.update(x.data(), 5);
+    gathered.clear();
+    EXPECT_EQ(gathered.count(), 0.0);
+    merged.merge(gathered);  // empty: nothing changes
+    gathered.update(x.data(), 5);
+    EXPECT_EQ(gathered.count(), 5.0);
+    merged.merge(gathered);
+  }
+  EXPECT_DOUBLE_EQ(merged.count(), updated.count());
+  for (size_t k = 0; k < 3; ++k) {
+    EXPECT_NEAR(merged.mean()[k], updated.mean()[k], 1e-12);
+    EXPECT_NEAR(merged.var()[k], updated.var()[k], 1e-12 * updated.var()[k]);
+  }
+  RunningMeanStd copy(3);
+  copy.assign(merged);
+  EXPECT_EQ(copy.mean(), merged.mean());
+  EXPECT_EQ(copy.var(), merged.var());
+  EXPECT_EQ(copy.count(), merged.count());
+}
+
 TEST(OnPolicy, WrapperHoldsActionsShapesAndScalesRewardsButLogsTrueReturns) {
   ThreadPool pool(1);
   VectorEnvOptions options;

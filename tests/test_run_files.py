@@ -124,10 +124,12 @@ class RunFiles(unittest.TestCase):
                      ["--total-steps", 30 * 2 * 128, "--set", "trpo.rollout_steps=128",
                       "--set", "trpo.critic_minibatch=100", "--set", "trpo.critic_epochs=2",
                       "--set", "env.normalize_obs=true", "--set", "env.normalize_reward=true"]),
-            # A3C: the ring of parameter versions a stale schedule reads (S = W - 1),
-            # the global Adam, every worker's environments.
+            # A3C: the ring of parameter versions a stale schedule reads (S = W - 1)
+            # with the observation statistics versioned beside them, the global
+            # Adam, every worker's environments.
             "a3c": (f"{CONFIGS}/book/a3c_cartpole.toml",
-                    ["--total-steps", 30 * 4 * 25, "--set", "net.trunk=[32, 16]"]),
+                    ["--total-steps", 30 * 4 * 25, "--set", "net.trunk=[32, 16]",
+                     "--set", "env.normalize_obs=true"]),
             # Racing: the chassis's floats put back into rebuilt worlds on resume.
             "ppo_racing": (f"{CONFIGS}/ppo/racing.toml",
                            ["--total-steps", 30 * 16 * 64, "--set", "ppo.rollout_steps=64",

@@ -367,6 +367,38 @@ TEST(OnPolicy, RunningMeanStdMergeOfGatheredBatchesEqualsUpdates) {
   EXPECT_EQ(copy.count(), merged.count());
 }
 
+// A shaping sees the observation before the step, also in the first step
+// after the state was restored into another env (the book's LunarLander
+// shaping ends an episode that moved less than 1e-4 in a step). This one
+// pays the first observation component before the step.
+TEST(OnPolicy, ShapingAfterARestoreSeesTheRestoredObservation) {
+  ThreadPool pool(1);
+  VectorEnvOptions options;
+  options.num_envs = 3;
+  WrapperOptions w;
+  w.shaping = [](const ShapingBatch& b) {
+    for (size_t i = 0; i < b.n; ++i) b.rewards[i] = b.obs[i * b.obs_dim];
+  };
+  WrappedVectorEnv a(envs::make_vector_env("CartPole-v1", options, pool), w);
+  WrappedVectorEnv b(envs::make_vector_env("CartPole-v1", options, pool), w);
+  a.reset(5);
+  b.reset(99);
+  const std::vector<int32_t> actions = {1, 0, 1};
+  for (int t = 0; t < 6; ++t) a.step(std::span<const int32_t>(actions));
+  const auto from = a.state_buffers();
+  const auto to = b.state_buffers();
+  ASSERT_EQ(from.size(), to.size());
+  for (size_t k = 0; k < from.size(); ++k)
+    std::memcpy(to[k].data, from[k].data, from[k].count * dtype_size(from[k].dtype));
+  const std::vector<float> before(a.observations().begin(), a.observations().end());
+  a.step(std::span<const int32_t>(actions));
+  b.step(std::span<const int32_t>(actions));
+  for (size_t i = 0; i < 3; ++i) {
+    EXPECT_EQ(a.rewards()[i], before[i * 4]) << i;
+    EXPECT_EQ(b.rewards()[i], a.rewards()[i]) << i;
+  }
+}
+
 TEST(OnPolicy, WrapperHoldsActionsShapesAndScalesRewardsButLogsTrueReturns) {
   ThreadPool pool(1);
   VectorEnvOptions options;

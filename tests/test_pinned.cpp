@@ -146,7 +146,9 @@ TEST(Pinned, TrpoRuns) {
     }
 }
 
-// A3C: the book's CartPole preset (W = 4, staleness 3), and serial (S = 0).
+// A3C: the book's CartPole preset (W = 4, staleness 3), serial (S = 0), and
+// the LunarLander preset (W = 2, S = 1) with its versioned observation
+// statistics.
 TEST(Pinned, A3cRuns) {
   if (!pinned_isa()) GTEST_SKIP();
   const Pin pins[] = {
@@ -156,6 +158,9 @@ TEST(Pinned, A3cRuns) {
       {"book/a3c_cartpole.toml",
        {"total_steps=4000", "a3c.staleness=0"},
        {"b167cabbd2bb22c8711944263776697f", "8e2d7a3d4630bca43b45051a1951e344"}},
+      {"a3c/lunarlander.toml",
+       {"total_steps=4000"},
+       {"d7fad0ea0a18a9ffa2d2fca14e5870b2", "e9303c7487e0762870591190dbffd55f"}},
   };
   for (const Pin& pin : pins)
     for (int threads : {1, 2}) {
@@ -164,9 +169,10 @@ TEST(Pinned, A3cRuns) {
                                                               pin.preset, "a3c"),
                      pool);
       while (a3c.more(0)) a3c.iterate();
-      expect_pinned(std::string(pin.preset) + (pin.overrides.size() > 1 ? " (S = 0)" : "") + ", " +
-                        std::to_string(threads) + " threads",
-                    a3c.state_digest().total, pin.digest);
+      std::string name = pin.preset;
+      for (const std::string& o : pin.overrides) name += " " + o;
+      expect_pinned(name + ", " + std::to_string(threads) + " threads", a3c.state_digest().total,
+                    pin.digest);
     }
 }
 

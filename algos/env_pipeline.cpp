@@ -93,8 +93,7 @@ OnPolicyEnv::OnPolicyEnv(const EnvConfig& c, ThreadPool& pool, uint64_t seed, bo
 void OnPolicyEnv::observe(std::span<const float> raw, bool update_stats) {
   std::copy(raw.begin(), raw.end(), obs_.begin());
   if (!config_.normalize_obs) return;
-  if (frozen_obs_stats_ && raw.data() != raw_obs_.data())
-    std::copy(raw.begin(), raw.end(), raw_obs_.begin());
+  if (frozen_obs_stats_) std::copy(raw.begin(), raw.end(), raw_obs_.begin());
   if (update_stats)
     (frozen_obs_stats_ ? gathered_obs_stats_ : obs_stats_).update(raw.data(), num_envs());
   obs_stats_.normalize(obs_.data(), num_envs(), config_.obs_clip);
@@ -111,9 +110,10 @@ void OnPolicyEnv::freeze_obs_stats() {
 void OnPolicyEnv::use_obs_stats(const RunningMeanStd& stats) {
   if (!config_.normalize_obs) return;
   obs_stats_.assign(stats);
-  // From its own raw copy, a checkpoint's too (the wrapper's float copy is not
-  // one: it is rebuilt only by the next step).
-  observe(raw_obs_, false);
+  // From its own raw copy, which a checkpoint restores (the wrapper's float
+  // copy is not restored: only the next step rebuilds it).
+  std::copy(raw_obs_.begin(), raw_obs_.end(), obs_.begin());
+  obs_stats_.normalize(obs_.data(), num_envs(), config_.obs_clip);
 }
 
 void OnPolicyEnv::reset() {

@@ -153,8 +153,11 @@ class VectorEnv {
   // The observation space's dtype: Float32, or UInt8 (MinAtar's 0/1 grids).
   Dtype observation_dtype() const { return spec_.observation_space.dtype; }
   // Float32 observations [N][obs_dim] (for a UInt8 env, its float copy; empty
-  // when the options turned that copy off).
-  std::span<const float> observations() const { return observations_; }
+  // when the options turned that copy off). Virtual so that a wrapper that
+  // leaves them unchanged passes its inner env's through: a copy of its own
+  // would be stale after a checkpoint restored the inner env. One call a
+  // batch, not one an instance.
+  virtual std::span<const float> observations() const { return observations_; }
   std::span<const float> final_observations() const { return final_obs_; }  // rows where done
   // A UInt8 env's own observations, [N][obs_dim]; empty for Float32 envs.
   std::span<const uint8_t> observations_u8() const { return obs_u8_; }

@@ -35,7 +35,6 @@ WrappedVectorEnv::WrappedVectorEnv(std::unique_ptr<VectorEnv> inner, const Wrapp
 }
 
 void WrappedVectorEnv::copy_outputs() {
-  std::copy(inner_->observations().begin(), inner_->observations().end(), observations_.begin());
   std::copy(inner_->observations_u8().begin(), inner_->observations_u8().end(), obs_u8_.begin());
   // Final observations are meaningful only in the rows whose episode ended.
   const auto final_obs = inner_->final_observations();
@@ -82,10 +81,8 @@ void WrappedVectorEnv::step_impl(std::span<const Action> actions, std::vector<Ac
       }
     }
   }
-  // The inner env's observation, not this wrapper's copy: a checkpoint
-  // restores the inner env's, while the copy is rebuilt only by a step.
   if (options_.shaping) {
-    const auto before = inner_->observations();
+    const auto before = observations();
     std::copy(before.begin(), before.end(), obs_before_.begin());
   }
   if constexpr (std::is_same_v<Action, float>) {
@@ -106,7 +103,8 @@ void WrappedVectorEnv::step_impl(std::span<const Action> actions, std::vector<Ac
   for (size_t i = 0; i < num_envs_; ++i)
     episode_step_[i] = terminated_[i] || truncated_[i] ? 0 : episode_step_[i] + 1;
   if (options_.shaping) {
-    std::copy(observations_.begin(), observations_.end(), next_obs_.begin());
+    const auto after = observations();
+    std::copy(after.begin(), after.end(), next_obs_.begin());
     for (size_t i = 0; i < num_envs_; ++i) {
       ended_[i] = terminated_[i] || truncated_[i];
       if (ended_[i])
@@ -155,7 +153,6 @@ void WrappedVectorEnv::end_episodes_by_limit() {
 
 void WrappedVectorEnv::take_inner_ends(std::span<const uint8_t> end, bool truncate) {
   inner_->end_episodes(end, truncate);
-  std::copy(inner_->observations().begin(), inner_->observations().end(), observations_.begin());
   std::copy(inner_->observations_u8().begin(), inner_->observations_u8().end(), obs_u8_.begin());
   const auto final_obs = inner_->final_observations();
   const auto final_u8 = inner_->final_observations_u8();

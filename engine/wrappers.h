@@ -69,6 +69,9 @@ class WrappedVectorEnv final : public VectorEnv {
   bool keep_final_state() override { return inner_->keep_final_state(); }
   std::vector<BufferView> final_physics_state() override { return inner_->final_physics_state(); }
   bool draw_scene(size_t i, Scene& scene) const override { return inner_->draw_scene(i, scene); }
+  // The inner env's, which a checkpoint restores (the wrapper never changes
+  // them; the base class's observations_ stays unused here).
+  std::span<const float> observations() const override { return inner_->observations(); }
 
   // True when the executed actions can differ from the agent's.
   bool changes_actions() const { return options_.action_every != 1 || options_.action_noise > 0; }

@@ -399,6 +399,32 @@ TEST(OnPolicy, ShapingAfterARestoreSeesTheRestoredObservation) {
   }
 }
 
+// What a reader sees between a restore and the next step: the restored
+// observations, float and uint8, not those of the wrapper's own last reset.
+TEST(OnPolicy, WrapperObservationsAfterARestoreAreTheRestoredOnes) {
+  ThreadPool pool(1);
+  for (const std::string id : {"CartPole-v1", "MinAtar/Breakout-v1"}) {
+    VectorEnvOptions options;
+    options.num_envs = 3;
+    WrapperOptions w;
+    w.reward_scale = 0.5;
+    WrappedVectorEnv a(envs::make_vector_env(id, options, pool), w);
+    WrappedVectorEnv b(envs::make_vector_env(id, options, pool), w);
+    a.reset(5);
+    b.reset(99);
+    const std::vector<int32_t> actions = {1, 0, id == "CartPole-v1" ? 1 : 2};
+    for (int t = 0; t < 6; ++t) a.step(std::span<const int32_t>(actions));
+    const auto from = a.state_buffers();
+    const auto to = b.state_buffers();
+    ASSERT_EQ(from.size(), to.size());
+    for (size_t k = 0; k < from.size(); ++k)
+      std::memcpy(to[k].data, from[k].data, from[k].count * dtype_size(from[k].dtype));
+    ASSERT_FALSE(a.observations().empty()) << id;
+    EXPECT_TRUE(std::ranges::equal(a.observations(), b.observations())) << id;
+    EXPECT_TRUE(std::ranges::equal(a.observations_u8(), b.observations_u8())) << id;
+  }
+}
+
 TEST(OnPolicy, WrapperHoldsActionsShapesAndScalesRewardsButLogsTrueReturns) {
   ThreadPool pool(1);
   VectorEnvOptions options;

@@ -4,8 +4,10 @@
 
 #include <cerrno>
 #include <fstream>
+#include <iostream>
 #include <optional>
 #include <system_error>
+#include <vector>
 
 #include "engine/error.h"
 #include "io/hdf5.h"
@@ -26,6 +28,27 @@ bool vanished(const fs::directory_entry& e) {
 }
 bool is_folder(const fs::directory_entry& e) {
   return fs::is_directory(e.symlink_status());
+}
+
+// Every entry under `dir`, links not followed, parents before children.
+std::vector<fs::path> list_tree(const fs::path& dir) {
+  std::vector<fs::path> entries;
+  std::error_code error;
+  for (fs::recursive_directory_iterator it(dir, error), end; !error && it != end;
+       it.increment(error))
+    entries.push_back(it->path());
+  return entries;
+}
+
+// Removes exactly the listed entries and then `dir`, children before parents;
+// a folder that still holds anything (an entry that arrived after the list
+// was made) stays, with what it holds. Returns whether `dir` is gone.
+bool remove_listed(const fs::path& dir, const std::vector<fs::path>& entries) {
+  std::error_code error;
+  for (auto it = entries.rbegin(); it != entries.rend(); ++it)
+    fs::remove(*it, error);  // a folder only when empty: remove() never recurses
+  fs::remove(dir, error);
+  return !fs::exists(fs::symlink_status(dir, error));
 }
 
 // The root "kind" attribute of an HDF5 file, or nothing when it is not one.
@@ -222,7 +245,10 @@ void OutputFolder::commit() {
                      " (the new one is in " + writing_.string() + ")");
   // Once more where no one writing by the old name can reach it: a file that
   // arrived between the check above and the move is in `old` now, and the
-  // old folder goes back to its name with it.
+  // old folder goes back to its name with it. What is deleted at the end is
+  // what was listed here, before that check: a file that arrives later (a
+  // program whose working directory is inside) is not on the list and stays.
+  const std::vector<fs::path> listed = list_tree(old);
   try {
     require_owned_(old);
   } catch (const InputError& e) {
@@ -240,7 +266,10 @@ void OutputFolder::commit() {
                      error.message() + " (it is in " + writing_.string() + ")");
   }
   writing_ = final_;
-  fs::remove_all(old, error);  // proven lockstep's by require_owned_ above, and locked by us
+  // Proven lockstep's by require_owned_ above, and locked by us.
+  if (!remove_listed(old, listed))
+    std::cerr << "lockstep: kept " << old.string() << " (the folder " << final_.string()
+              << " replaced): files arrived in it while it was replaced\n";
 }
 
 }  // namespace lockstep::runner

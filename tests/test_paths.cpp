@@ -145,5 +145,41 @@ TEST(Paths, AFileAddedJustBeforeTheSwapKeepsTheOldFolder) {
   fs::remove_all(dir);
 }
 
+// A file that lands in the old folder after commit()'s last check (a program
+// whose working directory is inside it) is kept, with its folder; only what
+// was there when the folder was checked is deleted.
+TEST(Paths, AFileAddedAfterTheLastCheckIsNotDeleted) {
+  const fs::path dir = fs::temp_directory_path() / ("lockstep_late_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  const fs::path final_path = dir / "run";
+  fs::create_directories(final_path / "checkpoints");
+  std::ofstream(final_path / "run.h5") << "old";
+  std::ofstream(final_path / "checkpoints" / "step_10.h5") << "old";
+  fs::path old_path;
+  const auto require_owned = [&](const fs::path& folder) {
+    if (fs::exists(folder / "checkpoints" / "late.txt"))
+      throw InputError(folder.string() + ": holds late.txt, which lockstep did not write");
+    if (folder != final_path) {  // the check of the moved-aside folder: the file comes after it
+      old_path = folder;
+      std::ofstream(folder / "checkpoints" / "late.txt") << "written after the check";
+    }
+  };
+  {
+    runner::OutputFolder folder(final_path, true, false, require_owned);
+    ASSERT_TRUE(folder.replacing());
+    std::ofstream(folder.path() / "run.h5") << "new";
+    folder.commit();
+  }
+  std::string run, late;
+  std::getline(std::ifstream(final_path / "run.h5"), run);
+  EXPECT_EQ(run, "new");
+  ASSERT_FALSE(old_path.empty());
+  std::getline(std::ifstream(old_path / "checkpoints" / "late.txt"), late);
+  EXPECT_EQ(late, "written after the check");
+  EXPECT_FALSE(fs::exists(old_path / "run.h5"));                      // listed: deleted
+  EXPECT_FALSE(fs::exists(old_path / "checkpoints" / "step_10.h5"));  // listed: deleted
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace lockstep

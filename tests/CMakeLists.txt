@@ -132,6 +132,9 @@ learning_test(book_a3c_cartpole book/a3c_cartpole.toml --eval-min-return 195)
 learning_test(a3c_lunarlander a3c/lunarlander.toml --set total_steps=400000 --min-return 0)
 # DQN on CartPole: the greedy policy balances the pole for the whole 500 steps.
 learning_test(dqn_cartpole dqn/cartpole.toml --eval-min-return 475)
+# Rainbow (all six parts) on CartPole at DQN's 50k steps (~25 s a seed):
+# greedy 500 on seeds 1-3.
+learning_test(rainbow_cartpole rainbow/cartpole.toml --eval-min-return 475)
 # DDPG and TD3 on Pendulum with RLtools-sized 64-64 nets, 12k steps (~4 s on
 # one thread): greedy -140.4 / -205.8 / -148.3 (DDPG) and -141.1 / -174.1 /
 # -146.9 (TD3) for seeds 1-3, where a random policy scores about -1200.

@@ -110,8 +110,9 @@ void OnPolicyEnv::freeze_obs_stats() {
 void OnPolicyEnv::use_obs_stats(const RunningMeanStd& stats) {
   if (!config_.normalize_obs) return;
   obs_stats_.assign(stats);
-  // From its own raw copy, which a checkpoint restores (the wrapper's float
-  // copy is not restored: only the next step rebuilds it).
+  // From its own raw copy, which a checkpoint restores. (The env's own
+  // observations are restored too since the wrapper passes them through;
+  // the copy stays because dropping it changes the A3C pins.)
   std::copy(raw_obs_.begin(), raw_obs_.end(), obs_.begin());
   obs_stats_.normalize(obs_.data(), num_envs(), config_.obs_clip);
 }

@@ -269,7 +269,8 @@ void OutputFolder::commit() {
   // Proven lockstep's by require_owned_ above, and locked by us.
   if (!remove_listed(old, listed))
     std::cerr << "lockstep: kept " << old.string() << " (the folder " << final_.string()
-              << " replaced): files arrived in it while it was replaced\n";
+              << " replaced): it still holds entries, which arrived after it was checked or "
+                 "could not be removed\n";
 }
 
 }  // namespace lockstep::runner

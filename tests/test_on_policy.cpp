@@ -20,6 +20,15 @@ using namespace lockstep::algos;
 
 namespace {
 
+// Restores one env's or run's state into another, as a checkpoint does.
+void copy_state(const std::vector<BufferView>& from, const std::vector<BufferView>& to) {
+  ASSERT_EQ(from.size(), to.size());
+  for (size_t k = 0; k < from.size(); ++k) {
+    ASSERT_EQ(from[k].count, to[k].count) << from[k].name;
+    std::memcpy(to[k].data, from[k].data, from[k].count * dtype_size(from[k].dtype));
+  }
+}
+
 // --- Policy heads through the whole network: backward vs central differences ---
 
 // loss = sum_r a log pi(action_r | obs_r) + b H(pi(. | obs_r)) + c V(obs_r)
@@ -385,11 +394,7 @@ TEST(OnPolicy, ShapingAfterARestoreSeesTheRestoredObservation) {
   b.reset(99);
   const std::vector<int32_t> actions = {1, 0, 1};
   for (int t = 0; t < 6; ++t) a.step(std::span<const int32_t>(actions));
-  const auto from = a.state_buffers();
-  const auto to = b.state_buffers();
-  ASSERT_EQ(from.size(), to.size());
-  for (size_t k = 0; k < from.size(); ++k)
-    std::memcpy(to[k].data, from[k].data, from[k].count * dtype_size(from[k].dtype));
+  copy_state(a.state_buffers(), b.state_buffers());
   const std::vector<float> before(a.observations().begin(), a.observations().end());
   a.step(std::span<const int32_t>(actions));
   b.step(std::span<const int32_t>(actions));
@@ -414,11 +419,7 @@ TEST(OnPolicy, WrapperObservationsAfterARestoreAreTheRestoredOnes) {
     b.reset(99);
     const std::vector<int32_t> actions = {1, 0, id == "CartPole-v1" ? 1 : 2};
     for (int t = 0; t < 6; ++t) a.step(std::span<const int32_t>(actions));
-    const auto from = a.state_buffers();
-    const auto to = b.state_buffers();
-    ASSERT_EQ(from.size(), to.size());
-    for (size_t k = 0; k < from.size(); ++k)
-      std::memcpy(to[k].data, from[k].data, from[k].count * dtype_size(from[k].dtype));
+    copy_state(a.state_buffers(), b.state_buffers());
     ASSERT_FALSE(a.observations().empty()) << id;
     EXPECT_TRUE(std::ranges::equal(a.observations(), b.observations())) << id;
     EXPECT_TRUE(std::ranges::equal(a.observations_u8(), b.observations_u8())) << id;
@@ -624,11 +625,7 @@ TEST(OnPolicy, TotalEpisodesStopsTheRunAfterTheUpdateThatReachesIt) {
   Ppo first(c, pool), second(c, pool);
   first.train(nullptr, 16 * 32 * 2);
   ASSERT_LT(first.run().episodes_done(), c.total_episodes);  // stopped mid-run
-  const std::vector<BufferView> from = first.run().state_buffers(),
-                                to = second.run().state_buffers();
-  ASSERT_EQ(from.size(), to.size());
-  for (size_t k = 0; k < from.size(); ++k)
-    std::memcpy(to[k].data, from[k].data, from[k].count * dtype_size(from[k].dtype));
+  copy_state(first.run().state_buffers(), second.run().state_buffers());
   second.train(nullptr);
   EXPECT_EQ(second.run().update(), out.updates.size());
   EXPECT_EQ(second.run().episodes_done(), out.episodes.size());

@@ -18,8 +18,11 @@
 #include "envs/box2d/lunar_lander.h"
 #include "envs/registry.h"
 #include "io/csv.h"
+#include "state_copy.h"
 
 namespace lockstep {
+using lockstep::test_support::copy_state;
+
 namespace {
 
 using envs::box2d::LunarLander;
@@ -319,17 +322,6 @@ void step(VectorEnv& env, uint32_t t, std::vector<int32_t>& discrete,
     env.step(std::span<const float>(continuous));
 }
 
-void copy_state(VectorEnv& from, VectorEnv& to) {
-  const auto a = from.state_buffers();
-  const auto b = to.state_buffers();
-  ASSERT_EQ(a.size(), b.size());
-  for (size_t k = 0; k < a.size(); ++k) {
-    ASSERT_EQ(a[k].name, b[k].name);
-    ASSERT_EQ(a[k].count, b[k].count) << a[k].name;
-    std::memcpy(b[k].data, a[k].data, a[k].count * dtype_size(a[k].dtype));
-  }
-}
-
 TEST(LunarLander, StateBuffersResumeExactly) {
   for (const char* id : {"LunarLander-v3", "LunarLanderContinuous-v3"}) {
     ThreadPool pool(2);
@@ -343,7 +335,7 @@ TEST(LunarLander, StateBuffersResumeExactly) {
     a->reset(5);
     b->reset(99);  // other worlds: b's must be rebuilt, not reused
     for (uint32_t t = 0; t < 120; ++t) step(*a, t, discrete, continuous);
-    copy_state(*a, *b);
+    ASSERT_NO_FATAL_FAILURE(copy_state(a->state_buffers(), b->state_buffers()));
     size_t episodes = 0, at_rest = 0;
     for (uint32_t t = 120; t < 500; ++t) {
       step(*a, t, discrete, continuous);
@@ -377,7 +369,7 @@ void expect_refused(const char* name, Alter alter, const std::string& expected) 
   a->reset(5);
   b->reset(5);
   for (uint32_t t = 0; t < 20; ++t) step(*a, t, discrete, continuous);
-  copy_state(*a, *b);
+  ASSERT_NO_FATAL_FAILURE(copy_state(a->state_buffers(), b->state_buffers()));
   for (const BufferView& v : b->state_buffers())
     if (v.name == name) alter(static_cast<int32_t*>(v.data));
   try {

@@ -14,8 +14,10 @@
 #include "engine/thread_pool.h"
 #include "envs/registry.h"
 #include "io/csv.h"
+#include "state_copy.h"
 
 using namespace lockstep;
+using lockstep::test_support::copy_state;
 
 namespace {
 
@@ -219,13 +221,7 @@ TEST(MinAtar, StateBuffersResumeExactly) {
       uniform_ints_at(1, StreamPurpose::Test, t, n_actions, 0, 300, actions.data());
       a->step(std::span<const int32_t>(actions));
     }
-    const auto from = a->state_buffers();
-    const auto to = b->state_buffers();
-    ASSERT_EQ(from.size(), to.size());
-    for (size_t k = 0; k < from.size(); ++k) {
-      ASSERT_EQ(from[k].count, to[k].count) << from[k].name;
-      std::memcpy(to[k].data, from[k].data, from[k].count * dtype_size(from[k].dtype));
-    }
+    ASSERT_NO_FATAL_FAILURE(copy_state(a->state_buffers(), b->state_buffers()));
     size_t episodes = 0;
     for (uint32_t t = 150; t < 600; ++t) {
       uniform_ints_at(1, StreamPurpose::Test, t, n_actions, 0, 300, actions.data());

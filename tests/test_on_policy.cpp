@@ -14,20 +14,13 @@
 #include "engine/wrappers.h"
 #include "envs/registry.h"
 #include "envs/shaping.h"
+#include "state_copy.h"
 
 using namespace lockstep;
+using lockstep::test_support::copy_state;
 using namespace lockstep::algos;
 
 namespace {
-
-// Restores one env's or run's state into another, as a checkpoint does.
-void copy_state(const std::vector<BufferView>& from, const std::vector<BufferView>& to) {
-  ASSERT_EQ(from.size(), to.size());
-  for (size_t k = 0; k < from.size(); ++k) {
-    ASSERT_EQ(from[k].count, to[k].count) << from[k].name;
-    std::memcpy(to[k].data, from[k].data, from[k].count * dtype_size(from[k].dtype));
-  }
-}
 
 // --- Policy heads through the whole network: backward vs central differences ---
 
@@ -394,7 +387,7 @@ TEST(OnPolicy, ShapingAfterARestoreSeesTheRestoredObservation) {
   b.reset(99);
   const std::vector<int32_t> actions = {1, 0, 1};
   for (int t = 0; t < 6; ++t) a.step(std::span<const int32_t>(actions));
-  copy_state(a.state_buffers(), b.state_buffers());
+  ASSERT_NO_FATAL_FAILURE(copy_state(a.state_buffers(), b.state_buffers()));
   const std::vector<float> before(a.observations().begin(), a.observations().end());
   a.step(std::span<const int32_t>(actions));
   b.step(std::span<const int32_t>(actions));
@@ -419,7 +412,7 @@ TEST(OnPolicy, WrapperObservationsAfterARestoreAreTheRestoredOnes) {
     b.reset(99);
     const std::vector<int32_t> actions = {1, 0, id == "CartPole-v1" ? 1 : 2};
     for (int t = 0; t < 6; ++t) a.step(std::span<const int32_t>(actions));
-    copy_state(a.state_buffers(), b.state_buffers());
+    ASSERT_NO_FATAL_FAILURE(copy_state(a.state_buffers(), b.state_buffers()));
     ASSERT_FALSE(a.observations().empty()) << id;
     EXPECT_TRUE(std::ranges::equal(a.observations(), b.observations())) << id;
     EXPECT_TRUE(std::ranges::equal(a.observations_u8(), b.observations_u8())) << id;
@@ -625,7 +618,7 @@ TEST(OnPolicy, TotalEpisodesStopsTheRunAfterTheUpdateThatReachesIt) {
   Ppo first(c, pool), second(c, pool);
   first.train(nullptr, 16 * 32 * 2);
   ASSERT_LT(first.run().episodes_done(), c.total_episodes);  // stopped mid-run
-  copy_state(first.run().state_buffers(), second.run().state_buffers());
+  ASSERT_NO_FATAL_FAILURE(copy_state(first.run().state_buffers(), second.run().state_buffers()));
   second.train(nullptr);
   EXPECT_EQ(second.run().update(), out.updates.size());
   EXPECT_EQ(second.run().episodes_done(), out.episodes.size());

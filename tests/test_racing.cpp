@@ -17,8 +17,11 @@
 #include "engine/thread_pool.h"
 #include "envs/box2d/racing.h"
 #include "envs/registry.h"
+#include "state_copy.h"
 
 namespace lockstep {
+using lockstep::test_support::copy_state;
+
 namespace {
 
 using envs::box2d::Racing;
@@ -262,17 +265,6 @@ void step_mixed(VectorEnv& env, uint32_t t, std::vector<float>& actions) {
   env.step(std::span<const float>(actions));
 }
 
-void copy_state(VectorEnv& a, VectorEnv& b) {
-  const auto from = a.state_buffers();
-  const auto to = b.state_buffers();
-  ASSERT_EQ(from.size(), to.size());
-  for (size_t k = 0; k < from.size(); ++k) {
-    ASSERT_EQ(from[k].name, to[k].name);
-    ASSERT_EQ(from[k].count, to[k].count);
-    std::memcpy(to[k].data, from[k].data, from[k].count * dtype_size(from[k].dtype));
-  }
-}
-
 TEST(Racing, StateBuffersResumeExactly) {
   ThreadPool pool(2);
   VectorEnvOptions options;
@@ -284,7 +276,7 @@ TEST(Racing, StateBuffersResumeExactly) {
   a->reset(5);
   b->reset(99);  // other tracks and cars: b's worlds must be rebuilt from the state
   for (uint32_t t = 0; t < 150; ++t) step_mixed(*a, t, actions);
-  copy_state(*a, *b);
+  ASSERT_NO_FATAL_FAILURE(copy_state(a->state_buffers(), b->state_buffers()));
   size_t episodes = 0;
   for (uint32_t t = 150; t < 700; ++t) {
     step_mixed(*a, t, actions);
@@ -310,7 +302,7 @@ TEST(Racing, AnInvalidStateIsRefusedByInstance) {
     b->reset(5);
     std::vector<float> actions(12, 0.5f);
     a->step(std::span<const float>(actions));
-    copy_state(*a, *b);
+    ASSERT_NO_FATAL_FAILURE(copy_state(a->state_buffers(), b->state_buffers()));
     for (const BufferView& v : b->state_buffers())
       if (v.name == name) alter(v.data);
     for (int attempt = 0; attempt < 2; ++attempt) {  // and again: a refusal is not forgotten

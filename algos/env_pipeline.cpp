@@ -93,7 +93,6 @@ OnPolicyEnv::OnPolicyEnv(const EnvConfig& c, ThreadPool& pool, uint64_t seed, bo
 void OnPolicyEnv::observe(std::span<const float> raw, bool update_stats) {
   std::copy(raw.begin(), raw.end(), obs_.begin());
   if (!config_.normalize_obs) return;
-  if (frozen_obs_stats_) std::copy(raw.begin(), raw.end(), raw_obs_.begin());
   if (update_stats)
     (frozen_obs_stats_ ? gathered_obs_stats_ : obs_stats_).update(raw.data(), num_envs());
   obs_stats_.normalize(obs_.data(), num_envs(), config_.obs_clip);
@@ -104,16 +103,15 @@ void OnPolicyEnv::freeze_obs_stats() {
   frozen_obs_stats_ = true;
   gathered_obs_stats_ = RunningMeanStd(obs_stats_.dim());
   gathered_obs_stats_.clear();
-  raw_obs_.resize(obs_.size());
 }
 
 void OnPolicyEnv::use_obs_stats(const RunningMeanStd& stats) {
   if (!config_.normalize_obs) return;
   obs_stats_.assign(stats);
-  // From its own raw copy, which a checkpoint restores. (The env's own
-  // observations are restored too since the wrapper passes them through;
-  // the copy stays because dropping it changes the A3C pins.)
-  std::copy(raw_obs_.begin(), raw_obs_.end(), obs_.begin());
+  // The env's raw observations are the wrapper's pass-through of the inner
+  // env's, which a checkpoint restores.
+  const auto raw = env_->observations();
+  std::copy(raw.begin(), raw.end(), obs_.begin());
   obs_stats_.normalize(obs_.data(), num_envs(), config_.obs_clip);
 }
 
@@ -269,10 +267,7 @@ void OnPolicyEnv::act(ThreadPool& pool, ActorCritic& agent, uint64_t vector_step
 std::vector<BufferView> OnPolicyEnv::state_buffers() {
   std::vector<BufferView> views = env_->state_buffers();
   if (config_.normalize_obs) obs_stats_.append_state("obs_stats", views);
-  if (frozen_obs_stats_) {
-    gathered_obs_stats_.append_state("gathered_obs_stats", views);
-    views.push_back(view_of("current_raw_obs", raw_obs_, StatePart::Environment));
-  }
+  if (frozen_obs_stats_) gathered_obs_stats_.append_state("gathered_obs_stats", views);
   if (config_.normalize_reward) return_stats_.append_state("return_stats", views);
   views.push_back(view_of("discounted_return", discounted_return_, StatePart::Environment));
   views.push_back(view_of("current_obs", obs_, StatePart::Environment));

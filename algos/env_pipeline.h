@@ -169,7 +169,6 @@ class OnPolicyEnv {
   RunningMeanStd obs_stats_, return_stats_;
   bool frozen_obs_stats_ = false;
   RunningMeanStd gathered_obs_stats_;      // with frozen statistics: the moments seen since cleared
-  std::vector<float> raw_obs_;             // with frozen statistics: the current observation, raw
   std::vector<double> discounted_return_;  // NormalizeReward's running return per instance
   std::vector<float> obs_;                 // N x obs_dim, normalised
   std::vector<float> final_obs_;           // scratch: bootstrapped final observations

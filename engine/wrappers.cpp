@@ -32,6 +32,7 @@ WrappedVectorEnv::WrappedVectorEnv(std::unique_ptr<VectorEnv> inner, const Wrapp
   else
     float_actions_.resize(num_envs_ * action_dim_);
   if (options_.clip_actions) clipped_actions_.resize(float_actions_.size());
+  SoaArray<float>().swap(observations_);  // observations() passes the inner env's through
 }
 
 void WrappedVectorEnv::copy_outputs() {

@@ -70,7 +70,7 @@ class WrappedVectorEnv final : public VectorEnv {
   std::vector<BufferView> final_physics_state() override { return inner_->final_physics_state(); }
   bool draw_scene(size_t i, Scene& scene) const override { return inner_->draw_scene(i, scene); }
   // The inner env's, which a checkpoint restores (the wrapper never changes
-  // them; the base class's observations_ stays unused here).
+  // them, and frees the base class's observations_).
   std::span<const float> observations() const override { return inner_->observations(); }
 
   // True when the executed actions can differ from the agent's.

@@ -1,6 +1,7 @@
 #include "runner/run_folder.h"
 
 #include <signal.h>
+#include <sys/stat.h>
 
 #include <cerrno>
 #include <fstream>
@@ -30,23 +31,47 @@ bool is_folder(const fs::directory_entry& e) {
   return fs::is_directory(e.symlink_status());
 }
 
+// An entry as it was listed: its path and which file it was (device, inode
+// and, for anything but a folder, the time its inode last changed, so that a
+// new file reusing a freed inode number does not pass for the listed one).
+struct ListedEntry {
+  fs::path path;
+  struct stat identity;
+};
+
+bool same_file(const struct stat& a, const struct stat& b) {
+  if (a.st_dev != b.st_dev || a.st_ino != b.st_ino || S_ISDIR(a.st_mode) != S_ISDIR(b.st_mode))
+    return false;
+  // A folder's change time moves as its entries are removed; its inode is enough.
+  return S_ISDIR(a.st_mode) ||
+         (a.st_ctim.tv_sec == b.st_ctim.tv_sec && a.st_ctim.tv_nsec == b.st_ctim.tv_nsec);
+}
+
 // Every entry under `dir`, links not followed, parents before children.
-std::vector<fs::path> list_tree(const fs::path& dir) {
-  std::vector<fs::path> entries;
+std::vector<ListedEntry> list_tree(const fs::path& dir) {
+  std::vector<ListedEntry> entries;
   std::error_code error;
   for (fs::recursive_directory_iterator it(dir, error), end; !error && it != end;
-       it.increment(error))
-    entries.push_back(it->path());
+       it.increment(error)) {
+    ListedEntry entry{it->path(), {}};
+    if (::lstat(entry.path.c_str(), &entry.identity) == 0) entries.push_back(std::move(entry));
+  }
   return entries;
 }
 
 // Removes exactly the listed entries and then `dir`, children before parents;
-// a folder that still holds anything (an entry that arrived after the list
-// was made) stays, with what it holds. Returns whether `dir` is gone.
-bool remove_listed(const fs::path& dir, const std::vector<fs::path>& entries) {
+// an entry that is no longer the file listed under its name (replaced since)
+// stays, and so does a folder that still holds anything (an entry that
+// arrived after the list was made), with what it holds. Returns whether
+// `dir` is gone. (Between an entry's check and its removal there is no
+// window a caller can widen: POSIX has no unlink-if-same-inode.)
+bool remove_listed(const fs::path& dir, const std::vector<ListedEntry>& entries) {
   std::error_code error;
-  for (auto it = entries.rbegin(); it != entries.rend(); ++it)
-    fs::remove(*it, error);  // a folder only when empty: remove() never recurses
+  for (auto it = entries.rbegin(); it != entries.rend(); ++it) {
+    struct stat now;
+    if (::lstat(it->path.c_str(), &now) != 0 || !same_file(it->identity, now)) continue;
+    fs::remove(it->path, error);  // a folder only when empty: remove() never recurses
+  }
   fs::remove(dir, error);
   return !fs::exists(fs::symlink_status(dir, error));
 }
@@ -248,7 +273,7 @@ void OutputFolder::commit() {
   // old folder goes back to its name with it. What is deleted at the end is
   // what was listed here, before that check: a file that arrives later (a
   // program whose working directory is inside) is not on the list and stays.
-  const std::vector<fs::path> listed = list_tree(old);
+  const std::vector<ListedEntry> listed = list_tree(old);
   try {
     require_owned_(old);
   } catch (const InputError& e) {

@@ -181,5 +181,41 @@ TEST(Paths, AFileAddedAfterTheLastCheckIsNotDeleted) {
   fs::remove_all(dir);
 }
 
+// A listed file replaced under its name after the last check (another
+// program's file renamed over it) is no longer the file that was checked: it
+// stays, with its folder; the rest of the list goes.
+TEST(Paths, AFileReplacedAfterTheLastCheckIsNotDeleted) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("lockstep_replaced_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  const fs::path final_path = dir / "run";
+  fs::create_directories(final_path / "checkpoints");
+  std::ofstream(final_path / "run.h5") << "old";
+  std::ofstream(final_path / "checkpoints" / "step_10.h5") << "old";
+  std::ofstream(final_path / "checkpoints" / "step_20.h5") << "old";
+  fs::path old_path;
+  const auto require_owned = [&](const fs::path& folder) {
+    if (folder == final_path) return;
+    old_path = folder;  // the moved-aside folder, checked: now its file is replaced
+    std::ofstream(dir / "theirs.h5") << "theirs";
+    fs::rename(dir / "theirs.h5", folder / "checkpoints" / "step_10.h5");
+  };
+  {
+    runner::OutputFolder folder(final_path, true, false, require_owned);
+    ASSERT_TRUE(folder.replacing());
+    std::ofstream(folder.path() / "run.h5") << "new";
+    folder.commit();
+  }
+  std::string run, theirs;
+  std::getline(std::ifstream(final_path / "run.h5"), run);
+  EXPECT_EQ(run, "new");
+  ASSERT_FALSE(old_path.empty());
+  std::getline(std::ifstream(old_path / "checkpoints" / "step_10.h5"), theirs);
+  EXPECT_EQ(theirs, "theirs");
+  EXPECT_FALSE(fs::exists(old_path / "run.h5"));                      // listed, unchanged: deleted
+  EXPECT_FALSE(fs::exists(old_path / "checkpoints" / "step_20.h5"));  // listed, unchanged: deleted
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace lockstep

@@ -148,7 +148,8 @@ int show_command(const std::string& run_dir, size_t agent, bool json, bool value
   table.assign(control ? c.agents * S * A : c.agents * S, 0.0);
   runner::load_checkpoint(run, runner::find_checkpoint(run),
                           {control ? view_of("q", table, StatePart::Parameters, {c.agents, S, A})
-                                   : view_of("v", table, StatePart::Parameters, {c.agents, S})});
+                                   : view_of("v", table, StatePart::Parameters, {c.agents, S})},
+                          runner::StateScope::Part);
   if (values) {
     std::printf("agent,state,action,value\n");
     for (size_t k = 0; k < c.agents; ++k)

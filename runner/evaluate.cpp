@@ -25,7 +25,8 @@ EvalResult evaluate(const EvalOptions& o) {
     throw InputError("--policy must be latest or heuristic, got '" + o.policy + "'");
   const envs::HeuristicPolicy heuristic =
       o.policy == "heuristic" ? envs::find_heuristic(actor->env_spec().id) : nullptr;
-  if (!heuristic) load_checkpoint(o.run, find_checkpoint(o.run), actor->checkpoint_buffers());
+  if (!heuristic)
+    load_checkpoint(o.run, find_checkpoint(o.run), actor->checkpoint_buffers(), StateScope::Part);
   WrappedVectorEnv& env = actor->env();
   // Progress measures, read from the state each instance ended its episode in.
   const std::vector<std::string>& progress = envs::find_env(actor->env_spec().id).progress;

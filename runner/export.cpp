@@ -993,7 +993,7 @@ ExportResult export_dataset(const ExportOptions& o) {
     if (!trainer->replay())
       throw InputError("--source replay: " + o.run_dir + " is a " + stored.algo +
                        " run, which has no replay buffer");
-    load_checkpoint(run, checkpoint, trainer->state());
+    load_checkpoint(run, checkpoint, trainer->state(), StateScope::Whole);
     info.spec = trainer->env_spec();
     info.from_replay = true;
     info.instances = trainer->replay()->spec().instances;
@@ -1001,7 +1001,8 @@ ExportResult export_dataset(const ExportOptions& o) {
         stored.algo + " replay (" + o.policy + ", step " + std::to_string(policy_step) + ")";
   } else {
     actor = config->actor(pool, o.instances, seed, algos::ActorUse::Export);
-    if (!checkpoint.empty()) load_checkpoint(run, checkpoint, actor->checkpoint_buffers());
+    if (!checkpoint.empty())
+      load_checkpoint(run, checkpoint, actor->checkpoint_buffers(), StateScope::Part);
     info.spec = actor->env_spec();
   }
   // infos/<state>: one value per instance, in a dtype a double holds exactly

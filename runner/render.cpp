@@ -81,7 +81,8 @@ void rasterise(const Scene& scene, int width, int height, std::vector<uint8_t>& 
 RenderResult render_scene(const RenderOptions& o, algos::Actor& actor) {
   const envs::HeuristicPolicy heuristic =
       o.policy == "heuristic" ? envs::find_heuristic(actor.env_spec().id) : nullptr;
-  if (!heuristic) load_checkpoint(o.run, find_checkpoint(o.run), actor.checkpoint_buffers());
+  if (!heuristic)
+    load_checkpoint(o.run, find_checkpoint(o.run), actor.checkpoint_buffers(), StateScope::Part);
   actor.reset();
   WrappedVectorEnv& env = actor.env();
   Scene scene;
@@ -154,7 +155,7 @@ RenderResult render(const RenderOptions& o) {
         "render draws grid observations (height x width x up to 8 channels of "
         "uint8, as MinAtar's); " +
         spec.id + "'s are " + spec.observation_space.describe());
-  load_checkpoint(o.run, find_checkpoint(o.run), actor->checkpoint_buffers());
+  load_checkpoint(o.run, find_checkpoint(o.run), actor->checkpoint_buffers(), StateScope::Part);
   actor->reset();
   WrappedVectorEnv& env = actor->env();
   const size_t h = shape[0], w = shape[1], c = shape[2];

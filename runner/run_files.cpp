@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <set>
 
 #include "engine/build_info.h"
 #include "engine/error.h"
@@ -379,8 +380,51 @@ void load_ring(const fs::path& run, const io::H5Reader& checkpoint, const std::s
 
 }  // namespace
 
+namespace {
+
+// A checkpoint whose state lists other buffers than this build's trainer
+// (one written by a lockstep that kept more or less state) is refused by
+// name, before its bits are compared with the log (which would fail too,
+// but as if the file were damaged). Every checkpoint of the run is alike, so
+// the error suggests no other one.
+struct StateLayoutError : InputError {
+  using InputError::InputError;
+};
+
+void require_state_names(const io::H5Reader& checkpoint, const std::string& group,
+                         const std::vector<BufferView>& state, StateScope scope) {
+  std::set<std::string> expected, found;
+  for (const BufferView& b : state) expected.insert(b.name);
+  const std::string prefix = group + "/";
+  for (const io::H5Reader::Member& m : checkpoint.tree())
+    if (m.kind == "dataset" && m.path.rfind(prefix, 0) == 0)
+      found.insert(m.path.substr(prefix.size()));
+  const auto first_absent = [](const std::set<std::string>& from, const std::set<std::string>& in) {
+    for (const std::string& name : from)
+      if (!in.contains(name)) return name;
+    return std::string();
+  };
+  const std::string extra = scope == StateScope::Whole ? first_absent(found, expected) : "";
+  const std::string missing = first_absent(expected, found);
+  if (extra.empty() && missing.empty()) return;
+  const std::string commit = checkpoint.has_attribute("", "git_commit")
+                                 ? checkpoint.attribute("git_commit")
+                                 : std::string("unknown");
+  const std::string ours = build_info::kGitCommit;
+  throw StateLayoutError(
+      checkpoint.path() + ": its state " +
+      (extra.empty() ? "lacks '" + prefix + missing + "', which this build's trainer needs"
+                     : "holds '" + prefix + extra + "', which this build's trainer does not keep") +
+      ": written by lockstep commit " + commit +
+      (commit == ours ? " (this build reports the same commit: it was rebuilt from changed sources)"
+                      : ", this is " + ours) +
+      "; resume or verify it with the build that wrote it");
+}
+
+}  // namespace
+
 void load_checkpoint(const fs::path& run, const fs::path& path,
-                     const std::vector<BufferView>& state, RunLog* log) {
+                     const std::vector<BufferView>& state, StateScope scope, RunLog* log) {
   const io::H5Reader run_file((run / "run.h5").string());
   if (file_kind(run_file) != "lockstep run") throw InputError(run_file.path() + ": not a run file");
   try {
@@ -395,6 +439,8 @@ void load_checkpoint(const fs::path& run, const fs::path& path,
                        " has " + run_file.attribute("run_id") + ")");
     std::vector<BufferView> whole, rings;
     for (const BufferView& b : state) (b.ring_written ? rings : whole).push_back(b);
+    require_state_names(checkpoint, "state", whole, scope);
+    require_state_names(checkpoint, "rings", rings, scope);
     checkpoint.read("state", whole);
     for (const BufferView& b : rings) load_ring(run, checkpoint, run_file.attribute("run_id"), b);
     if (log) {
@@ -414,6 +460,8 @@ void load_checkpoint(const fs::path& run, const fs::path& path,
         throw InputError(run_file.path() + ": its log up to " + checkpoint.path() +
                          " does not match the checkpoint's log digest");
     }
+  } catch (const StateLayoutError&) {
+    throw;
   } catch (const InputError& e) {
     throw InputError(e.what() + previous_checkpoint_hint(run, path));
   }

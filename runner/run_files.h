@@ -87,10 +87,15 @@ void require_this_isa(const io::H5Reader& run_file, const std::string& action);
 RunLog read_log(const io::H5Reader& file);
 // Reads a checkpoint of the run folder `run` into `state` (and its logs into
 // `log`, if given) after checking that it is a checkpoint of that run (its
-// run_id is run.h5's); every buffer is checked against the digest it carries.
-// InputError names the first corrupt part and suggests the previous checkpoint.
+// run_id is run.h5's) and that it holds every buffer `state` names (with
+// StateScope::Whole, also none that `state` lacks: a trainer's whole state,
+// for resume and verify); a difference is an InputError naming the first
+// buffer that differs and the commit that wrote the file. Every buffer is
+// checked against the digest it carries; InputError names the first corrupt
+// part and suggests the previous checkpoint.
+enum class StateScope { Part, Whole };
 void load_checkpoint(const std::filesystem::path& run, const std::filesystem::path& checkpoint,
-                     const std::vector<BufferView>& state, RunLog* log = nullptr);
+                     const std::vector<BufferView>& state, StateScope scope, RunLog* log = nullptr);
 // "; the previous checkpoint is step_N (--from step_N)", or that there is none.
 std::string previous_checkpoint_hint(const std::filesystem::path& run,
                                      const std::filesystem::path& checkpoint);

@@ -494,7 +494,7 @@ SessionResult resume(const std::string& from, const SessionOptions& o, Reporter&
   start.lock = io::FolderLock(o.run);
   remove_stale_temporaries(o.run);
   if (!checkpoint.empty()) {
-    load_checkpoint(o.run, checkpoint, trainer->state(), &log);
+    load_checkpoint(o.run, checkpoint, trainer->state(), StateScope::Whole, &log);
     if (log.updates.size() != trainer->iteration() || log.metric_names != trainer->metric_names() ||
         (!log.updates.empty() && !(log.updates.back().digest == trainer->digest())))
       throw InputError(checkpoint + ": its state does not match its log (update " +

@@ -80,7 +80,7 @@ VerifyResult verify(const VerifyOptions& o) {
   uint64_t start = 0;
   if (!o.from_checkpoint.empty()) {
     const fs::path path = find_checkpoint(o.run, o.from_checkpoint);
-    load_checkpoint(o.run, path, trainer->state());
+    load_checkpoint(o.run, path, trainer->state(), StateScope::Whole);
     start = trainer->iteration();
     if (start == 0 || start > stored.updates.size())
       throw InputError(path.string() + ": its update " + std::to_string(start) +

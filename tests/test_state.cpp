@@ -13,6 +13,7 @@
 #include "algos/train_log.h"
 #include "engine/error.h"
 #include "io/hdf5.h"
+#include "runner/run_files.h"
 
 namespace lockstep {
 namespace {
@@ -52,6 +53,53 @@ TEST(State, BuffersKeepTheirShapeAndAnotherShapeIsRefused) {
   EXPECT_THROW(bad.write("state", view_of("x", odd, StatePart::Parameters, {2, 2})),
                std::logic_error);
   fs::remove_all(dir);
+}
+
+// A checkpoint whose state names other buffers than the trainer's (written
+// by a lockstep that kept more or less state) is refused by the first name
+// that differs, before any bits are compared, and no other checkpoint is
+// suggested (they are all alike).
+TEST(State, ACheckpointOfAnotherStateLayoutIsRefusedByName) {
+  const fs::path run = fs::temp_directory_path() / ("lockstep_layout_" + std::to_string(getpid()));
+  fs::remove_all(run);
+  fs::create_directories(run / "checkpoints");
+  const runner::RunInfo info{"ppo", "seed = 1\n", 1, 1};
+  const runner::RunLog log;
+  std::vector<float> alpha(4, 1.0f), beta(3, 2.0f), gamma(2, 3.0f);
+  const fs::path checkpoint = runner::checkpoint_path(run, 0);
+  runner::write_checkpoint(checkpoint, info,
+                           {view_of("alpha", alpha, StatePart::Parameters),
+                            view_of("beta", beta, StatePart::Environment)},
+                           log, 0, 0);
+  runner::write_run_file(run / "run.h5", info, log, checkpoint.filename().string());
+  const auto refusal = [&](const std::vector<BufferView>& state,
+                           runner::StateScope scope = runner::StateScope::Whole) -> std::string {
+    try {
+      runner::load_checkpoint(run, checkpoint, state, scope);
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    return "loaded";
+  };
+  const std::string fewer = refusal({view_of("alpha", alpha, StatePart::Parameters)});
+  EXPECT_NE(fewer.find("holds 'state/beta', which this build's trainer does not keep"),
+            std::string::npos)
+      << fewer;
+  EXPECT_EQ(fewer.find("previous checkpoint"), std::string::npos) << fewer;
+  // Evaluation and export read a part of a trainer's state (the policy's buffers).
+  EXPECT_EQ(refusal({view_of("alpha", alpha, StatePart::Parameters)}, runner::StateScope::Part),
+            "loaded");
+  const std::string more = refusal({view_of("alpha", alpha, StatePart::Parameters),
+                                    view_of("beta", beta, StatePart::Environment),
+                                    view_of("gamma", gamma, StatePart::Environment)});
+  EXPECT_NE(more.find("lacks 'state/gamma', which this build's trainer needs"), std::string::npos)
+      << more;
+  std::fill(beta.begin(), beta.end(), 0.0f);
+  EXPECT_EQ(refusal({view_of("alpha", alpha, StatePart::Parameters),
+                     view_of("beta", beta, StatePart::Environment)}),
+            "loaded");
+  EXPECT_EQ(beta, std::vector<float>(3, 2.0f));
+  fs::remove_all(run);
 }
 
 // Files fuzz_hdf5 found that crash libhdf5 1.10.8 inside the library: one in

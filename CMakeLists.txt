@@ -64,11 +64,17 @@ if(LOCKSTEP_BUILD_BENCH)
 endif()
 find_package(Threads REQUIRED)
 
-execute_process(COMMAND git -C ${CMAKE_CURRENT_SOURCE_DIR} rev-parse --short=12 HEAD
-  OUTPUT_VARIABLE LOCKSTEP_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT LOCKSTEP_GIT_COMMIT)
-  set(LOCKSTEP_GIT_COMMIT "unknown")
-endif()
+# The commit goes into the binary at every build (a new commit or an edited
+# tree after configuring must not be recorded as the configured one).
+set(LOCKSTEP_GIT_COMMIT_CPP ${CMAKE_BINARY_DIR}/generated/engine/git_commit.cpp)
+add_custom_target(lockstep_git_commit
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR} -DOUT=${LOCKSTEP_GIT_COMMIT_CPP}
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/git_commit.cmake
+  BYPRODUCTS ${LOCKSTEP_GIT_COMMIT_CPP}
+  COMMENT "Recording the git commit")
+# Once now as well, so that the file exists when the build is generated.
+execute_process(COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}
+  -DOUT=${LOCKSTEP_GIT_COMMIT_CPP} -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/git_commit.cmake)
 configure_file(engine/build_info.h.in ${CMAKE_BINARY_DIR}/generated/engine/build_info.h @ONLY)
 
 # Folders are the architecture; each is one library, dependencies point down:

@@ -52,6 +52,9 @@ cli_test(bad.minatar_wrong_game 2 "missing column 'pre_"
 cli_test(envcheck.detects_mismatch 1 "1 mismatching rows" envcheck CartPole-v1 ${DATA}/bad/perturbed.csv)
 
 cli_test(version 0 "isa: x86-64" --version)
+add_test(NAME cli.version_commit
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/version_commit.sh ${PROJECT_SOURCE_DIR} ${LOCKSTEP})
+set_tests_properties(cli.version_commit PROPERTIES LABELS cli SKIP_RETURN_CODE 77 TIMEOUT 60)
 cli_test(envs 0 "Acrobot-v1 +Box" envs)
 cli_test(bench_env_json 0 "\"digest\": \"[0-9a-f]{32}\"" bench env CartPole-v1 --num-envs 512 --steps 50 --threads 2 --json)
 

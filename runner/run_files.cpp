@@ -378,10 +378,6 @@ void load_ring(const fs::path& run, const io::H5Reader& checkpoint, const std::s
   }
 }
 
-}  // namespace
-
-namespace {
-
 // A checkpoint whose state lists other buffers than this build's trainer
 // (one written by a lockstep that kept more or less state) is refused by
 // name, before its bits are compared with the log (which would fail too,
@@ -410,14 +406,11 @@ void require_state_names(const io::H5Reader& checkpoint, const std::string& grou
   const std::string commit = checkpoint.has_attribute("", "git_commit")
                                  ? checkpoint.attribute("git_commit")
                                  : std::string("unknown");
-  const std::string ours = build_info::kGitCommit;
   throw StateLayoutError(
       checkpoint.path() + ": its state " +
       (extra.empty() ? "lacks '" + prefix + missing + "', which this build's trainer needs"
                      : "holds '" + prefix + extra + "', which this build's trainer does not keep") +
-      ": written by lockstep commit " + commit +
-      (commit == ours ? " (this build reports the same commit: it was rebuilt from changed sources)"
-                      : ", this is " + ours) +
+      ": written by lockstep commit " + commit + ", this is " + build_info::kGitCommit +
       "; resume or verify it with the build that wrote it");
 }
 

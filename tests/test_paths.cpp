@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <string>
 
 #include "engine/error.h"
@@ -110,6 +111,23 @@ TEST(Paths, TemporariesAreCreatedExclusivelyAndStaleSweepsTakeOnlyOurs) {
   fs::remove_all(dir);
 }
 
+// The first line of a file ("" when it is missing).
+std::string first_line(const fs::path& file) {
+  std::string line;
+  std::getline(std::ifstream(file), line);
+  return line;
+}
+
+// Replaces the run folder `final_path` (--force) with one whose run.h5 says
+// "new", `require_owned` standing in for the ownership check.
+void replace_with_new_run(const fs::path& final_path,
+                          const std::function<void(const fs::path&)>& require_owned) {
+  runner::OutputFolder folder(final_path, true, false, require_owned);
+  ASSERT_TRUE(folder.replacing());
+  std::ofstream(folder.path() / "run.h5") << "new";
+  folder.commit();
+}
+
 // A file that lands in the old folder after commit()'s check and before the
 // swap (another program writing there) must not be deleted with the folder.
 TEST(Paths, AFileAddedJustBeforeTheSwapKeepsTheOldFolder) {
@@ -135,13 +153,9 @@ TEST(Paths, AFileAddedJustBeforeTheSwapKeepsTheOldFolder) {
     std::ofstream(new_run / "run.h5") << "new";
     EXPECT_THROW(folder.commit(), InputError);
   }
-  std::string notes, old_run, kept_run;
-  std::getline(std::ifstream(final_path / "notes.txt"), notes);
-  std::getline(std::ifstream(final_path / "run.h5"), old_run);
-  std::getline(std::ifstream(new_run / "run.h5"), kept_run);
-  EXPECT_EQ(notes, "written in the window");
-  EXPECT_EQ(old_run, "old");
-  EXPECT_EQ(kept_run, "new");  // the new run stays where the error says
+  EXPECT_EQ(first_line(final_path / "notes.txt"), "written in the window");
+  EXPECT_EQ(first_line(final_path / "run.h5"), "old");
+  EXPECT_EQ(first_line(new_run / "run.h5"), "new");  // the new run stays where the error says
   fs::remove_all(dir);
 }
 
@@ -164,18 +178,10 @@ TEST(Paths, AFileAddedAfterTheLastCheckIsNotDeleted) {
       std::ofstream(folder / "checkpoints" / "late.txt") << "written after the check";
     }
   };
-  {
-    runner::OutputFolder folder(final_path, true, false, require_owned);
-    ASSERT_TRUE(folder.replacing());
-    std::ofstream(folder.path() / "run.h5") << "new";
-    folder.commit();
-  }
-  std::string run, late;
-  std::getline(std::ifstream(final_path / "run.h5"), run);
-  EXPECT_EQ(run, "new");
+  ASSERT_NO_FATAL_FAILURE(replace_with_new_run(final_path, require_owned));
+  EXPECT_EQ(first_line(final_path / "run.h5"), "new");
   ASSERT_FALSE(old_path.empty());
-  std::getline(std::ifstream(old_path / "checkpoints" / "late.txt"), late);
-  EXPECT_EQ(late, "written after the check");
+  EXPECT_EQ(first_line(old_path / "checkpoints" / "late.txt"), "written after the check");
   EXPECT_FALSE(fs::exists(old_path / "run.h5"));                      // listed: deleted
   EXPECT_FALSE(fs::exists(old_path / "checkpoints" / "step_10.h5"));  // listed: deleted
   fs::remove_all(dir);
@@ -200,18 +206,10 @@ TEST(Paths, AFileReplacedAfterTheLastCheckIsNotDeleted) {
     std::ofstream(dir / "theirs.h5") << "theirs";
     fs::rename(dir / "theirs.h5", folder / "checkpoints" / "step_10.h5");
   };
-  {
-    runner::OutputFolder folder(final_path, true, false, require_owned);
-    ASSERT_TRUE(folder.replacing());
-    std::ofstream(folder.path() / "run.h5") << "new";
-    folder.commit();
-  }
-  std::string run, theirs;
-  std::getline(std::ifstream(final_path / "run.h5"), run);
-  EXPECT_EQ(run, "new");
+  ASSERT_NO_FATAL_FAILURE(replace_with_new_run(final_path, require_owned));
+  EXPECT_EQ(first_line(final_path / "run.h5"), "new");
   ASSERT_FALSE(old_path.empty());
-  std::getline(std::ifstream(old_path / "checkpoints" / "step_10.h5"), theirs);
-  EXPECT_EQ(theirs, "theirs");
+  EXPECT_EQ(first_line(old_path / "checkpoints" / "step_10.h5"), "theirs");
   EXPECT_FALSE(fs::exists(old_path / "run.h5"));                      // listed, unchanged: deleted
   EXPECT_FALSE(fs::exists(old_path / "checkpoints" / "step_20.h5"));  // listed, unchanged: deleted
   fs::remove_all(dir);

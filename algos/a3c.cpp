@@ -78,6 +78,7 @@ A3c::A3c(const A3cConfig& config, ThreadPool& pool)
       pool_(pool),
       total_rounds_(config.total_steps / config.steps_per_update()),
       global_(config.net, observed_spec(config.env), 1, config.env.shard_size, config.seed),
+      average_(global_, config.eval_average_tau),
       global_params_(global_.param_blocks()),
       optimizer_(config.optim, global_params_, total_rounds_) {
   param_count_ = 0;
@@ -192,6 +193,7 @@ UpdateStats A3c::iterate() {
     times_.advantages += t.advantages;
     times_.loss += t.loss;
   }
+  average_.update();
   counters_[1] += config_.steps_per_update();
   counters_[2] += episodes_.size();
   stats.update = ++counters_[0];
@@ -202,6 +204,7 @@ UpdateStats A3c::iterate() {
 
 std::vector<BufferView> A3c::state_buffers() {
   std::vector<BufferView> views = global_.state_buffers();
+  average_.append_state(views);
   for (const BufferView& v : optimizer_.state_buffers()) views.push_back(v);
   views.push_back(view_of("parameter_versions", versions_, StatePart::Parameters));
   if (config_.env.normalize_obs) {

@@ -87,7 +87,7 @@ class A3c {
   std::span<const EpisodeRecord> episodes() const { return episodes_; }  // of the last round
   const PhaseTimes& times() const { return times_; }
   double network_flops_done() const;  // the global network's and every worker's
-  // The global network, its optimiser, the version ring (with the
+  // The global network (and its average), its optimiser, the version ring (with the
   // observation statistics), every worker's environments and the counters.
   std::vector<BufferView> state_buffers();
   StateDigest state_digest();
@@ -103,6 +103,7 @@ class A3c {
   ThreadPool& pool_;
   uint64_t total_rounds_;
   ActorCritic global_;
+  ParameterAverage average_;  // of the global network, once a round (eval_average_tau > 0)
   std::vector<std::span<float>> global_params_;
   BlockOptimizer optimizer_;
   size_t param_count_;

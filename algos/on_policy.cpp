@@ -94,6 +94,7 @@ OnPolicyRun::OnPolicyRun(const OnPolicyConfig& c, ThreadPool& pool_, size_t max_
       total_updates(c.total_steps / c.steps_per_update()),
       env(c.env, pool_, c.seed, true),
       agent(c.net, env.spec(), max_batch, c.env.shard_size, c.seed),
+      average(agent, c.eval_average_tau),
       optimizer(c.optim,
                 optimised == Optimised::CriticOnly ? std::vector{agent.critic_params()}
                                                    : agent.param_blocks(),
@@ -123,6 +124,7 @@ void OnPolicyRun::collect() {
 }
 
 UpdateStats OnPolicyRun::count(UpdateStats stats) {
+  average.update();
   stats.update = ++counters[0];
   stats.steps = steps();
   stats.digest = state_digest();
@@ -131,6 +133,7 @@ UpdateStats OnPolicyRun::count(UpdateStats stats) {
 
 std::vector<BufferView> OnPolicyRun::state_buffers() {
   std::vector<BufferView> views = agent.state_buffers();
+  average.append_state(views);
   for (const BufferView& v : optimizer.state_buffers()) views.push_back(v);
   for (const BufferView& v : env.state_buffers()) views.push_back(v);
   views.push_back(view_of("counters", counters, StatePart::Rng));

@@ -36,6 +36,10 @@ struct OnPolicyConfig {
   double vf_coef = 0.5;      // weight of 0.5 (V - R)^2
   double ent_coef = 0.01;    // entropy bonus
   bool norm_adv = true;      // normalise advantages (PPO: per minibatch)
+  // > 0: evaluation, render and export act with a moving average of the
+  // parameters (ParameterAverage: weight tau an update, the plain mean of the
+  // first 1/tau updates); 0: with the last parameters.
+  double eval_average_tau = 0.0;
   uint64_t steps_per_update() const { return rollout_steps * env.num_envs; }
 };
 
@@ -57,6 +61,10 @@ void visit_fields(V& v, OnPolicyConfig& c, const std::string& t) {
   v(t + ".vf_coef", c.vf_coef, "weight of the value loss 0.5 (V - R)^2", non_negative);
   v(t + ".ent_coef", c.ent_coef, "entropy bonus", non_negative);
   v(t + ".norm_adv", c.norm_adv, "normalise advantages (PPO: per minibatch)");
+  v(t + ".eval_average_tau", c.eval_average_tau,
+    "> 0: eval, render and export act with a moving average of the parameters, weight tau an "
+    "update (the plain mean of the first 1/tau updates); 0: the last parameters",
+    unit_interval);
 }
 // What the declared checks (visit_fields) cannot say, naming the key
 // (`table`: "ppo" or "a2c"): layer shapes, total_steps against one rollout,
@@ -93,6 +101,7 @@ struct OnPolicyRun {
   const uint64_t total_updates;
   OnPolicyEnv env;
   ActorCritic agent;
+  ParameterAverage average;  // the evaluated policy, with eval_average_tau > 0
   BlockOptimizer optimizer;
   Rollout rollout;
   std::vector<std::span<float>> params, grads;  // the optimised blocks

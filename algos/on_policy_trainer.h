@@ -60,12 +60,15 @@ class OnPolicyActor final : public Actor {
                 ActorUse use)
       : pool_(pool),
         normalize_obs_(c.env.normalize_obs),
+        eval_average_(c.eval_average_tau > 0.0),
         env_(with_instances(c.env, instances), pool, seed, false, actor_reset_purpose(use),
              actor_action_purpose(use)),
         agent_(c.net, env_.spec(), instances, c.env.shard_size, c.seed) {}
   const EnvSpec& env_spec() const override { return env_.spec(); }
   std::vector<BufferView> checkpoint_buffers() override {
     std::vector<BufferView> buffers = agent_.state_buffers();
+    if (eval_average_)  // act with the trainer's average (ParameterAverage)
+      for (BufferView& v : buffers) v.name = ParameterAverage::name_of(v.name);
     if (normalize_obs_) env_.obs_stats().append_state("obs_stats", buffers);
     return buffers;
   }
@@ -81,6 +84,7 @@ class OnPolicyActor final : public Actor {
  private:
   ThreadPool& pool_;
   bool normalize_obs_;
+  bool eval_average_;
   OnPolicyEnv env_;
   ActorCritic agent_;
 };

@@ -53,7 +53,8 @@ A3cConfig small(size_t workers, size_t staleness) {
 TEST(A3c, SameBitsForAnyThreadCountAndStaleness) {
   std::vector<Digest128> digests;
   for (auto [workers, staleness] : {std::pair<size_t, size_t>{4, 0}, {4, 1}, {4, 3}, {3, 1}}) {
-    const A3cConfig c = small(workers, staleness);
+    A3cConfig c = small(workers, staleness);
+    if (workers == 3) c.eval_average_tau = 0.2;  // the global network's average is state too
     const Trace one = run(c, 1);
     ASSERT_EQ(one.rounds.size(), 8u);
     EXPECT_FALSE(one.episodes.empty());

@@ -4,9 +4,12 @@
 
 #include <cstring>
 
+#include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "algos/a2c.h"
+#include "algos/on_policy_trainer.h"
 #include "algos/ppo.h"
 #include "engine/digest.h"
 #include "engine/error.h"
@@ -651,7 +654,117 @@ TEST(OnPolicy, A2cContinuousIsBitIdenticalForAnyThreadCount) {
   c.norm_adv = true;
   c.rollout_steps = 10;
   c.total_steps = 24 * 10 * 5;
+  c.eval_average_tau = 0.1;  // the parameter average is part of the state
   expect_same_for_any_threads<A2c>(c);
+}
+
+// --- The parameter average (eval_average_tau) ---
+
+std::vector<float> float_buffer(const std::vector<BufferView>& state, const std::string& name) {
+  for (const BufferView& v : state)
+    if (v.name == name) {
+      const auto* values = static_cast<const float*>(v.data);
+      return {values, values + v.count};
+    }
+  ADD_FAILURE() << "no state buffer '" << name << "'";
+  return {};
+}
+
+A2cConfig averaged_a2c() {
+  A2cConfig c;
+  c.env.env_id = "Pendulum-v1";
+  c.env.num_envs = 8;
+  c.env.normalize_obs = true;
+  c.rollout_steps = 5;
+  c.total_steps = 8 * 5 * 10;
+  c.optim.lr = 3e-3;  // updates that move the parameters visibly
+  c.eval_average_tau = 0.25;
+  return c;
+}
+
+// The plain mean of the first 1/tau = 4 updates' parameters, then
+// average <- tau params + (1 - tau) average; checked against sums in double.
+TEST(OnPolicy, ParameterAverageIsTheMeanThenAnExponentialAverage) {
+  const A2cConfig c = averaged_a2c();
+  ThreadPool pool(1);
+  for (const char* name : {"actor_params", "critic_params", "log_std"}) {
+    std::vector<double> expected, sum;
+    std::vector<float> live;
+    A2c run(c, pool);
+    for (int update = 1; update <= 8; ++update) {
+      run.iterate();
+      const std::vector<BufferView> state = run.run().state_buffers();
+      live = float_buffer(state, name);
+      const std::vector<float> average = float_buffer(state, ParameterAverage::name_of(name));
+      ASSERT_EQ(average.size(), live.size()) << name;
+      sum.resize(live.size(), 0.0);
+      expected.resize(live.size(), 0.0);
+      for (size_t i = 0; i < live.size(); ++i) {
+        sum[i] += live[i];
+        expected[i] = update <= 4 ? sum[i] / update : 0.25 * live[i] + 0.75 * expected[i];
+      }
+      double worst = 0.0;
+      for (size_t i = 0; i < live.size(); ++i)
+        worst = std::max(worst, std::abs(average[i] - expected[i]));
+      EXPECT_LT(worst, 1e-6) << name << " after update " << update;
+    }
+    EXPECT_NE(float_buffer(run.run().state_buffers(), ParameterAverage::name_of(name)), live)
+        << name << ": the average is not the last parameters";
+  }
+}
+
+// A run resumed from a copy of its state after 3 updates ends with the
+// uninterrupted run's average (it is checkpointed with its count).
+TEST(OnPolicy, ParameterAverageResumesBitExact) {
+  const A2cConfig c = averaged_a2c();
+  ThreadPool pool(2);
+  A2c whole(c, pool), first(c, pool), second(c, pool);
+  whole.train(nullptr);
+  first.train(nullptr, 8 * 5 * 3);
+  ASSERT_NO_FATAL_FAILURE(copy_state(first.run().state_buffers(), second.run().state_buffers()));
+  second.train(nullptr);
+  EXPECT_EQ(float_buffer(second.run().state_buffers(), "average_actor_params"),
+            float_buffer(whole.run().state_buffers(), "average_actor_params"));
+  EXPECT_EQ(second.run().state_digest().total, whole.run().state_digest().total);
+}
+
+// Evaluation (and so render and export) acts with the average: the same
+// actions as a policy whose parameters are the average, not the last ones'.
+TEST(OnPolicy, EvaluationActsWithTheParameterAverage) {
+  const A2cConfig c = averaged_a2c();
+  A2cConfig last = c;
+  last.eval_average_tau = 0.0;
+  ThreadPool pool(1);
+  A2c algo(c, pool);
+  algo.train(nullptr);
+  const std::vector<BufferView> state = algo.run().state_buffers();
+  // Loads the actor's buffers by name, each from `source(name)`.
+  auto greedy_actions = [&](const A2cConfig& config, auto source) {
+    OnPolicyActor actor(config, pool, 6, 77, ActorUse::Evaluation);
+    for (const BufferView& to : actor.checkpoint_buffers()) {
+      const std::string from = source(to.name);
+      bool found = false;
+      for (const BufferView& v : state)
+        if (v.name == from) {
+          EXPECT_EQ(v.count, to.count) << from;
+          std::memcpy(to.data, v.data, v.count * dtype_size(v.dtype));
+          found = true;
+        }
+      EXPECT_TRUE(found) << from;
+    }
+    actor.reset();
+    std::vector<float> actions(6);
+    actor.draw_actions(0, true, {}, actions);
+    return actions;
+  };
+  auto same = [](const std::string& name) { return name; };
+  auto average_of_parameters = [](const std::string& name) {
+    const bool parameters = name.ends_with("_params") || name == "log_std";
+    return parameters ? ParameterAverage::name_of(name) : name;
+  };
+  const std::vector<float> averaged = greedy_actions(c, same);
+  EXPECT_EQ(averaged, greedy_actions(last, average_of_parameters));
+  EXPECT_NE(averaged, greedy_actions(last, same));
 }
 
 // The first update of a fresh policy: the probability ratio is exactly 1, so

@@ -160,7 +160,7 @@ TEST(Pinned, A3cRuns) {
        {"b167cabbd2bb22c8711944263776697f", "8e2d7a3d4630bca43b45051a1951e344"}},
       {"a3c/lunarlander.toml",
        {"total_steps=4000"},
-       {"bcd9a12dadc2a148465db53458368eb4", "8f46d8d8a528d96d8c175c7e309a92b3"}},
+       {"1ab5874486236ecd0181a2a6babdf2da", "e3474a0d3d177520cc127fa175856057"}},
   };
   for (const Pin& pin : pins)
     for (int threads : {1, 2}) {

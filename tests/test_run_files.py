@@ -54,12 +54,13 @@ class RunFiles(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.work = tempfile.mkdtemp(prefix="lockstep-runfiles-")
-        # PPO (discrete) and A2C (continuous, normalised observations): 30 updates each.
+        # PPO (discrete) and A2C (continuous, normalised observations, the
+        # parameter average): 30 updates each.
         cls.cases = {
             "ppo": (f"{CONFIGS}/ppo/cartpole.toml", ["--total-steps", 30 * 1024]),
             "a2c": (f"{CONFIGS}/a2c/cartpole.toml",
                     ["--total-steps", 30 * 128, "--set", "env_id=Pendulum-v1",
-                     "--set", "env.normalize_obs=true"]),
+                     "--set", "env.normalize_obs=true", "--set", "a2c.eval_average_tau=0.05"]),
             # MinAtar: uint8 grids, sticky actions drawn inside steps, a conv
             # trunk (PPO) and a conv Q net over a bit-packed, prioritised,
             # 3-step replay that wraps (DQN).
@@ -129,7 +130,7 @@ class RunFiles(unittest.TestCase):
             # Adam, every worker's environments.
             "a3c": (f"{CONFIGS}/book/a3c_cartpole.toml",
                     ["--total-steps", 30 * 4 * 25, "--set", "net.trunk=[32, 16]",
-                     "--set", "env.normalize_obs=true"]),
+                     "--set", "env.normalize_obs=true", "--set", "a3c.eval_average_tau=0.05"]),
             # Racing: the chassis's floats put back into rebuilt worlds on resume.
             "ppo_racing": (f"{CONFIGS}/ppo/racing.toml",
                            ["--total-steps", 30 * 16 * 64, "--set", "ppo.rollout_steps=64",

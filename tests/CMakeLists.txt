@@ -133,6 +133,11 @@ learning_test(book_a3c_cartpole book/a3c_cartpole.toml --eval-min-return 195)
 # the preset's 3M steps (~7 s): training mean 38.7 / 137.3 / 80.1 on seeds
 # 1-3, where a random policy scores about -180.
 learning_test(a3c_lunarlander a3c/lunarlander.toml --set total_steps=400000 --min-return 0)
+# A2C on LunarLander, 400k of the preset's 3M steps (~7-15 s): training mean
+# 89.9 / 83.5 / 164.2 on seeds 1-3. (Its evaluated policy, the parameter
+# average, is the plain mean of every update's parameters this early: the
+# unit tests check it.)
+learning_test(a2c_lunarlander a2c/lunarlander.toml --set total_steps=400000 --min-return 0)
 # DQN on CartPole: the greedy policy balances the pole for the whole 500 steps.
 learning_test(dqn_cartpole dqn/cartpole.toml --eval-min-return 475)
 # Rainbow (all six parts) on CartPole at DQN's 50k steps (~25 s a seed):

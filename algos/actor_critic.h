@@ -231,7 +231,7 @@ class ActorCritic {
 // training goes on with the live parameters (weight averaging: Nikishin et
 // al. 2018; PPO-EWMA, Hilton et al. 2022). A2C's greedy return on
 // LunarLander swings by ~80 between checkpoints 100k steps apart; the
-// average's does not (bench/RESULTS.md).
+// average's ends above 200 on 29 of 30 seeds (bench/RESULTS.md).
 class ParameterAverage {
  public:
   // Averages `agent`'s parameter buffers; tau == 0: off, and no state.

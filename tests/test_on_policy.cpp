@@ -687,30 +687,33 @@ A2cConfig averaged_a2c() {
 TEST(OnPolicy, ParameterAverageIsTheMeanThenAnExponentialAverage) {
   const A2cConfig c = averaged_a2c();
   ThreadPool pool(1);
-  for (const char* name : {"actor_params", "critic_params", "log_std"}) {
-    std::vector<double> expected, sum;
-    std::vector<float> live;
-    A2c run(c, pool);
-    for (int update = 1; update <= 8; ++update) {
-      run.iterate();
-      const std::vector<BufferView> state = run.run().state_buffers();
-      live = float_buffer(state, name);
-      const std::vector<float> average = float_buffer(state, ParameterAverage::name_of(name));
-      ASSERT_EQ(average.size(), live.size()) << name;
-      sum.resize(live.size(), 0.0);
-      expected.resize(live.size(), 0.0);
-      for (size_t i = 0; i < live.size(); ++i) {
-        sum[i] += live[i];
-        expected[i] = update <= 4 ? sum[i] / update : 0.25 * live[i] + 0.75 * expected[i];
-      }
+  A2c run(c, pool);
+  const std::vector<std::string> names{"actor_params", "critic_params", "log_std"};
+  std::vector<std::vector<double>> expected(names.size()), sum(names.size());
+  std::vector<std::vector<float>> live(names.size());
+  for (int update = 1; update <= 8; ++update) {
+    run.iterate();
+    const std::vector<BufferView> state = run.run().state_buffers();
+    for (size_t k = 0; k < names.size(); ++k) {
+      live[k] = float_buffer(state, names[k]);
+      const std::vector<float> average = float_buffer(state, ParameterAverage::name_of(names[k]));
+      ASSERT_EQ(average.size(), live[k].size()) << names[k];
+      sum[k].resize(live[k].size(), 0.0);
+      expected[k].resize(live[k].size(), 0.0);
       double worst = 0.0;
-      for (size_t i = 0; i < live.size(); ++i)
-        worst = std::max(worst, std::abs(average[i] - expected[i]));
-      EXPECT_LT(worst, 1e-6) << name << " after update " << update;
+      for (size_t i = 0; i < live[k].size(); ++i) {
+        sum[k][i] += live[k][i];
+        expected[k][i] =
+            update <= 4 ? sum[k][i] / update : 0.25 * live[k][i] + 0.75 * expected[k][i];
+        worst = std::max(worst, std::abs(average[i] - expected[k][i]));
+      }
+      EXPECT_LT(worst, 1e-6) << names[k] << " after update " << update;
     }
-    EXPECT_NE(float_buffer(run.run().state_buffers(), ParameterAverage::name_of(name)), live)
-        << name << ": the average is not the last parameters";
   }
+  const std::vector<BufferView> state = run.run().state_buffers();
+  for (size_t k = 0; k < names.size(); ++k)
+    EXPECT_NE(float_buffer(state, ParameterAverage::name_of(names[k])), live[k])
+        << names[k] << ": the average is not the last parameters";
 }
 
 // A run resumed from a copy of its state after 3 updates ends with the

@@ -38,6 +38,8 @@ class Export(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.work = tempfile.mkdtemp(prefix="lockstep-export-")
+        # Also when a command below fails (tearDownClass runs only after a setUpClass that returned).
+        cls.addClassCleanup(shutil.rmtree, cls.work, True)
         cls.run_dir = f"{cls.work}/cartpole"
         lockstep("train", f"{CONFIGS}/ppo/cartpole.toml", "--out", cls.run_dir, "--total-steps", 40960)
         cls.minari = json.loads(lockstep("export", cls.run_dir, "--format", "minari", "--episodes", 40,
@@ -47,10 +49,6 @@ class Export(unittest.TestCase):
                                        "--instances", 16, "--out", f"{cls.work}/cartpole_d4rl.hdf5",
                                        "--json"))
         cls.data = f"{cls.work}/minari/lockstep/cartpole/ppo-v0/data"
-
-    @classmethod
-    def tearDownClass(cls):
-        shutil.rmtree(cls.work, ignore_errors=True)
 
     def test_minari_layout(self):
         with open(f"{self.data}/metadata.json") as f:

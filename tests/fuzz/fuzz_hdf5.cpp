@@ -3,14 +3,17 @@
 // holds a small run's run.h5 and checkpoint, sealed). A mutated file fails
 // its seal before libhdf5 parses it (libhdf5 1.10.8 crashes on some corrupted
 // files: tests/data/bad/). The input is written to a temporary file, as HDF5
-// opens files by name.
+// opens files by name: one file a process, made by mkstemps in $TMPDIR (or
+// /tmp), so never another's, and removed at exit.
 #include <unistd.h>
 
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "algos/ppo.h"
 #include "engine/error.h"
@@ -36,11 +39,31 @@ struct Target {
   }
 };
 
+std::string input_file;  // made by the first input_path(), removed at exit
+
+const std::string& input_path() {
+  if (!input_file.empty()) return input_file;
+  const char* dir = std::getenv("TMPDIR");
+  const std::string name =
+      std::string(dir != nullptr && *dir != '\0' ? dir : "/tmp") + "/lockstep-fuzz-hdf5-XXXXXX.h5";
+  std::vector<char> buffer(name.begin(), name.end());
+  buffer.push_back('\0');
+  const int fd = mkstemps(buffer.data(), 3);
+  if (fd < 0) {
+    std::perror(name.c_str());
+    std::abort();
+  }
+  close(fd);
+  input_file = buffer.data();
+  std::atexit([] { std::remove(input_file.c_str()); });
+  return input_file;
+}
+
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   static Target target;
-  static const std::string path = "/tmp/lockstep-fuzz-hdf5-" + std::to_string(getpid()) + ".h5";
+  const std::string& path = input_path();
   if (FILE* f = std::fopen(path.c_str(), "wb")) {
     std::fwrite(data, 1, size, f);
     std::fclose(f);

@@ -78,7 +78,7 @@ A3c::A3c(const A3cConfig& config, ThreadPool& pool)
       pool_(pool),
       total_rounds_(config.total_steps / config.steps_per_update()),
       global_(config.net, observed_spec(config.env), 1, config.env.shard_size, config.seed),
-      average_(global_, config.eval_average_tau),
+      average_(global_.state_buffers(), config.eval_average_tau),
       global_params_(global_.param_blocks()),
       optimizer_(config.optim, global_params_, total_rounds_) {
   param_count_ = 0;

@@ -226,33 +226,6 @@ class ActorCritic {
   size_t batch_ = 0;
 };
 
-// A moving average of an actor-critic's parameters: with `eval_average_tau`
-// > 0 it is the policy that evaluation, render and export act with, while
-// training goes on with the live parameters (weight averaging: Nikishin et
-// al. 2018; PPO-EWMA, Hilton et al. 2022). A2C's greedy return on
-// LunarLander swings by ~80 between checkpoints 100k steps apart; the
-// average's ends above 200 on 29 of 30 seeds (bench/RESULTS.md).
-class ParameterAverage {
- public:
-  // Averages `agent`'s parameter buffers; tau == 0: off, and no state.
-  ParameterAverage(ActorCritic& agent, double tau);
-  bool enabled() const { return tau_ > 0.0; }
-  // After an update: average += w (params - average) with w = max(tau, 1/n),
-  // n the updates averaged with this one: the plain mean of the first 1/tau
-  // updates' parameters, then an exponential average with weight tau.
-  void update();
-  // "average_<buffer>" for each of the agent's parameter buffers, and the count.
-  void append_state(std::vector<BufferView>& views);
-  // The name the average of parameter buffer `name` is checkpointed under.
-  static std::string name_of(const std::string& name) { return "average_" + name; }
-
- private:
-  double tau_;
-  std::vector<BufferView> live_;  // the agent's parameter buffers
-  std::vector<std::vector<float>> average_;
-  std::vector<uint64_t> updates_{0};
-};
-
 template <class Action, class Coefficients>
 void ActorCritic::policy_loss_row(size_t row, const Action* action, Coefficients&& coefficients) {
   float* d = &d_policy_[row * out_width_];

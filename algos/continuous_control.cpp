@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "algos/parameter_average.h"
 #include "engine/error.h"
 #include "engine/memory.h"
 #include "engine/rng.h"
@@ -146,6 +147,12 @@ PlannedUpdates planned_updates(const ReplayLoopConfig& loop, uint64_t total_step
 BufferView parameters_state(const char* name, kernels::Network& net) {
   return BufferView{name, Dtype::Float32, net.params().data(), net.params().size(),
                     StatePart::Parameters};
+}
+
+BufferView evaluated_actor_state(kernels::Network& actor, const ReplayLoopConfig& loop) {
+  BufferView view = parameters_state("actor_params", actor);
+  if (loop.eval_average_tau > 0.0) view.name = ParameterAverage::name_of(view.name);
+  return view;
 }
 
 void add_optimizer_state(std::vector<BufferView>& state, const std::string& prefix,

@@ -100,6 +100,9 @@ PlannedUpdates planned_updates(const ReplayLoopConfig& loop, uint64_t total_step
 // A network's parameters as checkpoint state, and an optimiser's state
 // buffers under a prefix.
 BufferView parameters_state(const char* name, kernels::Network& net);
+// The checkpoint buffer an acting actor (eval, render, export) loads: the
+// trainer's "actor_params", or with eval_average_tau their average.
+BufferView evaluated_actor_state(kernels::Network& actor, const ReplayLoopConfig& loop);
 void add_optimizer_state(std::vector<BufferView>& state, const std::string& prefix,
                          BlockOptimizer& optimizer);
 

@@ -112,6 +112,7 @@ DdpgTrainer::DdpgTrainer(const DdpgConfig& c, ThreadPool& pool)
                         planned_updates(c.loop, c.run_steps()).critic),
       critic2_optimizer_(c.critic_optim, critic2_blocks_,
                          planned_updates(c.loop, c.run_steps()).critic),
+      actor_average_({parameters_state("actor_params", actor_)}, c.loop.eval_average_tau),
       replay_(continuous_replay_spec(c.env, env_.spec(), c.loop)),
       batch_(replay_.spec(), c.loop.batch_size),
       bounds_(env_.spec().action_space) {
@@ -136,6 +137,7 @@ DdpgTrainer::DdpgTrainer(const DdpgConfig& c, ThreadPool& pool)
   state_ = {parameters_state("actor_params", actor_), parameters_state("critic_params", critic_),
             parameters_state("actor_target_params", actor_target_),
             parameters_state("critic_target_params", critic_target_)};
+  actor_average_.append_state(state_);
   if (c.twin_critics) {
     state_.push_back(parameters_state("critic2_params", critic2_));
     state_.push_back(parameters_state("critic2_target_params", critic2_target_));
@@ -309,6 +311,7 @@ void DdpgTrainer::update() {
   {
     PhaseTimer timer(times_.optimizer);
     actor_optimizer_.step(actor_blocks_, actor_grads_, counters_[4]);
+    actor_average_.update();
     const auto tau = static_cast<float>(config_.loop.tau);
     kernels::polyak_update(actor_.params(), actor_target_.params(), tau);
     kernels::polyak_update(critic_.params(), critic_target_.params(), tau);
@@ -339,8 +342,7 @@ class DdpgActor final : public Actor {
                instances, c.env.shard_size, c.seed) {}
   const EnvSpec& env_spec() const override { return env_.spec(); }
   std::vector<BufferView> checkpoint_buffers() override {
-    return {{"actor_params", Dtype::Float32, actor_.params().data(), actor_.params().size(),
-             StatePart::Parameters}};
+    return {evaluated_actor_state(actor_, config_.loop)};
   }
   void reset() override { env_.reset(); }
   void draw_actions(uint64_t vector_step, bool deterministic, std::span<int32_t>,

@@ -16,6 +16,7 @@
 #include "algos/continuous_control.h"
 #include "algos/env_pipeline.h"
 #include "algos/optimizer.h"
+#include "algos/parameter_average.h"
 #include "engine/config_fields.h"
 #include "engine/replay.h"
 #include "kernels/network.h"
@@ -152,6 +153,7 @@ class DdpgTrainer final : public Trainer {
   std::vector<std::span<float>> actor_blocks_, critic_blocks_, actor_grads_, critic_grads_;
   std::vector<std::span<float>> critic2_blocks_, critic2_grads_;
   BlockOptimizer actor_optimizer_, critic_optimizer_, critic2_optimizer_;
+  ParameterAverage actor_average_;  // the evaluated actor, with eval_average_tau > 0
   ReplayBuffer replay_;
   ReplayBatch batch_;
   ActionBounds bounds_;  // the tanh output to the action box

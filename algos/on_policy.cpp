@@ -94,7 +94,7 @@ OnPolicyRun::OnPolicyRun(const OnPolicyConfig& c, ThreadPool& pool_, size_t max_
       total_updates(c.total_steps / c.steps_per_update()),
       env(c.env, pool_, c.seed, true),
       agent(c.net, env.spec(), max_batch, c.env.shard_size, c.seed),
-      average(agent, c.eval_average_tau),
+      average(agent.state_buffers(), c.eval_average_tau),
       optimizer(c.optim,
                 optimised == Optimised::CriticOnly ? std::vector{agent.critic_params()}
                                                    : agent.param_blocks(),

@@ -12,6 +12,7 @@
 #include "algos/actor_critic.h"
 #include "algos/env_pipeline.h"
 #include "algos/optimizer.h"
+#include "algos/parameter_average.h"
 #include "algos/rollout.h"
 #include "algos/train_log.h"
 #include "engine/config_fields.h"

@@ -23,6 +23,10 @@ struct ReplayLoopConfig {
   // Actor-critic learners: critic updates per actor update (CleanRL's
   // policy_frequency); DQN has no actor and does not declare the key.
   uint64_t policy_every = 2;
+  // Actor-critic learners, > 0: evaluation, render and export act with a
+  // moving average of the actor's parameters (ParameterAverage: weight this
+  // an actor update, the plain mean of the first 1/tau); 0: the last ones.
+  double eval_average_tau = 0.0;
   double tau = 0.005;  // the target update: 1 copies, below 1 a Polyak step
   double gamma = 0.99;
   uint64_t iteration_steps = 1000;  // environment steps per iteration (a log row)
@@ -52,6 +56,11 @@ void visit_fields(V& v, ReplayLoopConfig& c, const std::string& t, bool actor_cr
       "critic updates per actor update (DDPG, TD3: and per target update; SAC's targets follow "
       "every critic update)",
       between(1, 1 << 16));
+  if (actor_critic)
+    v(t + ".eval_average_tau", c.eval_average_tau,
+      "> 0: eval, render and export act with a moving average of the actor's parameters, weight "
+      "tau an actor update (the plain mean of the first 1/tau updates); 0: the last parameters",
+      unit_interval);
   v(t + ".tau", c.tau, "the target update: 1 copies, below 1 a Polyak step", step_size);
   v(t + ".gamma", c.gamma, "discount", unit_interval);
   v(t + ".iteration_steps", c.iteration_steps, "environment steps per iteration (a log row)",

@@ -180,6 +180,7 @@ SacTrainer::SacTrainer(const SacConfig& c, ThreadPool& pool)
       critic_optimizer_(c.critic_optim, critic_blocks_,
                         planned_updates(c.loop, c.run_steps()).critic),
       alpha_optimizer_(c.alpha_optim, alpha_blocks_, planned_updates(c.loop, c.run_steps()).actor),
+      actor_average_({parameters_state("actor_params", actor_)}, c.loop.eval_average_tau),
       replay_(continuous_replay_spec(c.env, env_.spec(), c.loop)),
       batch_(replay_.spec(), c.loop.batch_size),
       bounds_(env_.spec().action_space),
@@ -211,6 +212,7 @@ SacTrainer::SacTrainer(const SacConfig& c, ThreadPool& pool)
             parameters_state("critic_target_params", critic_target_),
             parameters_state("critic2_target_params", critic2_target_),
             view_of("log_alpha", log_alpha_, StatePart::Parameters)};
+  actor_average_.append_state(state_);
   add_optimizer_state(state_, "actor_", actor_optimizer_);
   add_optimizer_state(state_, "critic_", critic_optimizer_);
   add_optimizer_state(state_, "alpha_", alpha_optimizer_);
@@ -373,6 +375,7 @@ void SacTrainer::update() {
     }
     PhaseTimer timer(times_.optimizer);
     actor_optimizer_.step(actor_blocks_, actor_grads_, counters_[4]);
+    actor_average_.update();
     if (config_.autotune) {
       alpha_grad_[0] = static_cast<float>(
           temperature_gradient(std::span(policy_.log_probs).first(B), target_entropy_));
@@ -411,8 +414,7 @@ class SacActor final : public Actor {
         log_probs_(instances) {}
   const EnvSpec& env_spec() const override { return env_.spec(); }
   std::vector<BufferView> checkpoint_buffers() override {
-    return {{"actor_params", Dtype::Float32, actor_.params().data(), actor_.params().size(),
-             StatePart::Parameters}};
+    return {evaluated_actor_state(actor_, config_.loop)};
   }
   void reset() override { env_.reset(); }
   void draw_actions(uint64_t vector_step, bool deterministic, std::span<int32_t>,

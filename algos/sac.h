@@ -16,6 +16,7 @@
 #include "algos/continuous_control.h"
 #include "algos/env_pipeline.h"
 #include "algos/optimizer.h"
+#include "algos/parameter_average.h"
 #include "engine/config_fields.h"
 #include "engine/replay.h"
 #include "kernels/network.h"
@@ -160,6 +161,7 @@ class SacTrainer final : public Trainer {
   std::vector<std::span<float>> actor_blocks_, critic_blocks_, alpha_blocks_;
   std::vector<std::span<float>> actor_grads_, critic_grads_, alpha_grads_;
   BlockOptimizer actor_optimizer_, critic_optimizer_, alpha_optimizer_;
+  ParameterAverage actor_average_;  // the evaluated actor, with eval_average_tau > 0
   ReplayBuffer replay_;
   ReplayBatch batch_;
   ActionBounds bounds_;

@@ -87,6 +87,8 @@ cli_test(bad.epsilon_out_of_range 2 "epsilon must be in \\[0, 1\\]"
          train ${CONFIGS}/book/sarsa_cliff.toml --set tabular.epsilon=3 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/bad)
 cli_test(bad.eval_average_tau 2 "--set a2c.eval_average_tau must be in \\[0, 1\\], got 1.5"
          train ${CONFIGS}/a2c/cartpole.toml --set a2c.eval_average_tau=1.5 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/bad)
+cli_test(bad.td3_eval_average_tau 2 "--set td3.eval_average_tau must be in \\[0, 1\\], got -0.1"
+         train ${CONFIGS}/td3/pendulum.toml --set td3.eval_average_tau=-0.1 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/bad)
 cli_test(bad.unknown_key 2 "unknown key 'tabular.alhpa'"
          train ${CONFIGS}/book/sarsa_cliff.toml --set tabular.alhpa=0.1 --out ${CMAKE_CURRENT_BINARY_DIR}/runs/bad)
 cli_test(bad.wrong_type 2 "--set tabular.episodes must be an integer"

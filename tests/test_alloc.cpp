@@ -344,6 +344,7 @@ TEST(Allocation, DdpgIterationsAllocateNothing) {
       const bool td3 = std::string(noise) == "td3";
       algos::DdpgConfig c = small_pendulum_run(td3 ? algos::td3_defaults() : algos::DdpgConfig{});
       if (!td3) c.noise = noise;
+      if (td3) c.loop.eval_average_tau = 0.1;  // the actor's average moves in every actor update
       ThreadPool pool(threads);
       algos::DdpgTrainer trainer(c, pool);
       EXPECT_EQ(allocations_once_running(trainer), 0) << noise << ", " << threads << " threads";
@@ -355,6 +356,7 @@ TEST(Allocation, SacIterationsAllocateNothing) {
     for (int threads : {1, 2}) {
       algos::SacConfig c = small_pendulum_run(algos::SacConfig{});
       c.autotune = autotune;
+      c.loop.eval_average_tau = 0.1;
       ThreadPool pool(threads);
       algos::SacTrainer trainer(c, pool);
       EXPECT_EQ(allocations_once_running(trainer), 0)

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <string>
 #include <vector>
 
 #include "algos/continuous_control.h"
@@ -12,6 +13,9 @@
 #include "engine/error.h"
 #include "engine/rng.h"
 #include "engine/thread_pool.h"
+#include "io/config.h"
+#include "runner/session.h"
+#include "state_copy.h"
 
 namespace lockstep {
 namespace {
@@ -283,6 +287,77 @@ TEST(Td3, TargetSmoothingNoiseIsClippedAndActionsBounded) {
   EXPECT_EQ(again, actions);
   EXPECT_NE(other, actions);
 }
+
+// --- The actor's parameter average (eval_average_tau), DDPG's, TD3's and SAC's ---
+
+using test_support::float_buffer;
+
+uint64_t average_updates(const std::vector<BufferView>& state) {
+  for (const BufferView& v : state)
+    if (v.name == "average_updates") return static_cast<const uint64_t*>(v.data)[0];
+  ADD_FAILURE() << "no state buffer 'average_updates'";
+  return 0;
+}
+
+std::unique_ptr<algos::AlgorithmConfig> averaged_config(const std::string& algo, double tau) {
+  io::Config config = io::Config::parse(
+      "algo = \"" + algo + "\"\nenv_id = \"Pendulum-v1\"\nnum_envs = 1\ntotal_steps = 40\n" +
+          "[net]\nactor_hidden = [16]\ncritic_hidden = [16]\n[actor]\nlr = 0.01\n[" + algo +
+          "]\nlearning_starts = 30\nbatch_size = 8\niteration_steps = 1\npolicy_every = 1\n" +
+          "eval_average_tau = " + std::to_string(tau) + "\n",
+      "averaged.toml");
+  return runner::read_algorithm_config(config, runner::read_algo(config));
+}
+
+class ActorAverage : public testing::TestWithParam<const char*> {};
+
+// The average is the plain mean of the first 1/tau = 4 actor updates'
+// parameters, then average <- tau actor + (1 - tau) average (checked against
+// sums in double), and it is what evaluation, render and export load.
+TEST_P(ActorAverage, IsTheMeanThenAnExponentialAverageAndWhatTheActorLoads) {
+  const std::string algo = GetParam();
+  const auto averaged = averaged_config(algo, 0.25);
+  ThreadPool pool(1);
+  const auto trainer = averaged->trainer(pool);
+  std::vector<double> sum, expected;
+  std::vector<float> live;
+  uint64_t seen = 0;
+  while (trainer->more(0)) {
+    trainer->iterate();
+    const std::vector<BufferView> state = trainer->state();
+    const uint64_t n = average_updates(state);
+    if (n == seen) continue;  // the warm-up's steps: no actor update
+    ASSERT_EQ(n, seen + 1) << "one actor update a step";
+    seen = n;
+    live = float_buffer(state, "actor_params");
+    sum.resize(live.size(), 0.0);
+    expected.resize(live.size(), 0.0);
+    double worst = 0.0;
+    const std::vector<float> average = float_buffer(state, "average_actor_params");
+    ASSERT_EQ(average.size(), live.size());
+    for (size_t i = 0; i < live.size(); ++i) {
+      sum[i] += live[i];
+      expected[i] = n <= 4 ? sum[i] / static_cast<double>(n) : 0.25 * live[i] + 0.75 * expected[i];
+      worst = std::max(worst, std::abs(average[i] - expected[i]));
+    }
+    EXPECT_LT(worst, 1e-6) << "after actor update " << n;
+  }
+  EXPECT_EQ(seen, 10u);  // steps 30-39
+  EXPECT_NE(float_buffer(trainer->state(), "average_actor_params"), live);
+  const auto actor = averaged->actor(pool, 2, 7, algos::ActorUse::Evaluation);
+  const std::vector<BufferView> loads = actor->checkpoint_buffers();
+  ASSERT_EQ(loads.size(), 1u);
+  EXPECT_EQ(loads[0].name, "average_actor_params");
+  EXPECT_EQ(loads[0].count, live.size());
+  // Without the key: no average in the state, and the actor loads the last parameters.
+  const auto last = averaged_config(algo, 0.0);
+  for (const BufferView& v : last->trainer(pool)->state())
+    EXPECT_FALSE(v.name.starts_with("average_")) << v.name;
+  EXPECT_EQ(last->actor(pool, 2, 7, algos::ActorUse::Evaluation)->checkpoint_buffers()[0].name,
+            "actor_params");
+}
+
+INSTANTIATE_TEST_SUITE_P(ContinuousControl, ActorAverage, testing::Values("ddpg", "td3", "sac"));
 
 }  // namespace
 }  // namespace lockstep

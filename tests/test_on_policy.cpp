@@ -21,6 +21,7 @@
 
 using namespace lockstep;
 using lockstep::test_support::copy_state;
+using lockstep::test_support::float_buffer;
 using namespace lockstep::algos;
 
 namespace {
@@ -659,16 +660,6 @@ TEST(OnPolicy, A2cContinuousIsBitIdenticalForAnyThreadCount) {
 }
 
 // --- The parameter average (eval_average_tau) ---
-
-std::vector<float> float_buffer(const std::vector<BufferView>& state, const std::string& name) {
-  for (const BufferView& v : state)
-    if (v.name == name) {
-      const auto* values = static_cast<const float*>(v.data);
-      return {values, values + v.count};
-    }
-  ADD_FAILURE() << "no state buffer '" << name << "'";
-  return {};
-}
 
 A2cConfig averaged_a2c() {
   A2cConfig c;

@@ -100,7 +100,7 @@ class RunFiles(unittest.TestCase):
             "td3": (f"{CONFIGS}/td3/pendulum.toml",
                     ["--total-steps", 30 * 200, "--set", "num_envs=2",
                      "--set", "td3.learning_starts=1000", "--set", "td3.buffer_size=2000",
-                     "--set", "td3.iteration_steps=200",
+                     "--set", "td3.iteration_steps=200", "--set", "td3.eval_average_tau=0.05",
                      "--set", "net.actor_hidden=[32, 32]", "--set", "net.critic_hidden=[32, 32]",
                      "--set", "shard_size=16"]),
             # The book's DDPG on Racing-v0: its episode-length schedule (the
@@ -117,6 +117,7 @@ class RunFiles(unittest.TestCase):
                     ["--total-steps", 30 * 200, "--set", "num_envs=2",
                      "--set", "sac.learning_starts=1000", "--set", "sac.buffer_size=2000",
                      "--set", "sac.iteration_steps=200", "--set", "sac.keep_end_obs=true",
+                     "--set", "sac.eval_average_tau=0.05",
                      "--set", "net.actor_hidden=[32, 32]", "--set", "net.critic_hidden=[32, 32]",
                      "--set", "shard_size=16"]),
             # TRPO: the critic's Adam alone, the policy moved by its line search;
